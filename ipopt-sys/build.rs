@@ -1,0 +1,71 @@
+//! Finds the system Ipopt and links its shared library.
+//!
+//! Debian's `ipopt.pc` lists Ipopt's *static* dependencies (lapack, blas, dmumps_seq, gfortran…) in
+//! `Libs:`, so asking pkg-config to emit the link line fails unless all their `-dev` packages are
+//! installed. The shared `libipopt.so` already records those dependencies itself, so we only use
+//! pkg-config for the version and the include/library directories and link `ipopt` alone.
+
+use std::env;
+use std::path::Path;
+
+const APT_HINT: &str = "install it with `sudo apt-get install -y coinor-libipopt-dev pkg-config` \
+                        (Debian/Ubuntu), or point PKG_CONFIG_PATH at an Ipopt 3.11/3.12/3.13 install";
+
+fn main() {
+    println!("cargo:rerun-if-env-changed=PKG_CONFIG_PATH");
+    println!("cargo:rerun-if-env-changed=IPOPT_LIB_DIR");
+
+    // An explicit override skips pkg-config entirely (for hand-built Ipopts without a .pc file).
+    if let Ok(dir) = env::var("IPOPT_LIB_DIR") {
+        println!("cargo:rustc-link-search=native={dir}");
+        println!("cargo:rustc-link-lib=dylib=ipopt");
+        return;
+    }
+
+    let lib = match pkg_config::Config::new()
+        .cargo_metadata(false)
+        .env_metadata(false)
+        .probe("ipopt")
+    {
+        Ok(lib) => lib,
+        Err(err) => {
+            let header = Path::new("/usr/include/coin/IpStdCInterface.h");
+            let found = if header.exists() {
+                "the header exists but pkg-config cannot find ipopt.pc (is `pkg-config` installed?)"
+            } else {
+                "Ipopt is not installed"
+            };
+            panic!(
+                "\n\nipopt-sys: could not find the system Ipopt library: {found}.\n  {APT_HINT}.\n  \
+                 pkg-config said: {err}\n\n"
+            );
+        }
+    };
+
+    let version = lib.version.clone();
+    let mut parts = version.split('.').map(|p| p.parse::<u32>().unwrap_or(0));
+    let (major, minor) = (parts.next().unwrap_or(0), parts.next().unwrap_or(0));
+    // Ipopt 3.14 changed the C interface: `Bool` became C's `bool` (1 byte) in every callback, and
+    // IpoptSolve's types moved to ipopt_index/ipopt_number. These bindings encode the 3.11 ABI
+    // (`Bool` = 4-byte int). Linking them against 3.14 would compile and then corrupt the stack at
+    // the first callback, so refuse to build instead.
+    if major != 3 || minor >= 14 || minor < 11 {
+        panic!(
+            "\n\nipopt-sys: found Ipopt {version}, but these bindings are for the C ABI of Ipopt \
+             3.11–3.13 (where `Bool` is a 4-byte int). Ipopt 3.14 changed the callback ABI to C `bool`.\n  \
+             Install Debian's 3.11.9 (`apt-get install coinor-libipopt-dev`) or set PKG_CONFIG_PATH to a \
+             3.11–3.13 build.\n\n"
+        );
+    }
+
+    for dir in &lib.link_paths {
+        println!("cargo:rustc-link-search=native={}", dir.display());
+    }
+    println!("cargo:rustc-link-lib=dylib=ipopt");
+    // Exposed to dependents' build scripts as DEP_IPOPT_VERSION / DEP_IPOPT_INCLUDE.
+    println!("cargo:version={version}");
+    if let Some(inc) = lib.include_paths.first() {
+        println!("cargo:include={}", inc.display());
+    }
+    println!("cargo:rustc-env=IPOPT_SYS_LINKED_VERSION={version}");
+}

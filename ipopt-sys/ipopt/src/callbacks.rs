@@ -1,0 +1,362 @@
+//! The `extern "C"` trampolines Ipopt calls. This is the only place where Ipopt's raw pointers
+//! become Rust slices, and where panics are stopped before they reach C.
+
+use crate::problem::{Index, Problem};
+use crate::solver::{Control, IterationInfo, Observer};
+use ipopt_sys::{Bool, Number, UserDataPtr, FALSE, TRUE};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::{Duration, Instant};
+
+/// What stopped a solve from inside a callback.
+#[derive(Debug, Clone)]
+pub(crate) enum Failure {
+    Eval {
+        callback: &'static str,
+        message: String,
+    },
+    Panic {
+        callback: &'static str,
+        message: String,
+    },
+}
+
+/// Number of calls of each callback during one solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EvalCounts {
+    /// `eval_f` calls.
+    pub objective: u32,
+    /// `eval_grad_f` calls.
+    pub gradient: u32,
+    /// `eval_g` calls.
+    pub constraints: u32,
+    /// `eval_jac_g` value calls.
+    pub jacobian: u32,
+    /// `eval_h` value calls.
+    pub hessian: u32,
+}
+
+/// Everything a solve's callbacks share; Ipopt hands a pointer to it back as `user_data`.
+pub(crate) struct Context<'a, 'p, 'o> {
+    pub problem: &'a mut (dyn Problem + 'p),
+    pub observer: Option<&'a mut (dyn Observer + 'o)>,
+    pub n: usize,
+    pub m: usize,
+    pub jac_rows: &'a [Index],
+    pub jac_cols: &'a [Index],
+    pub hess_rows: &'a [Index],
+    pub hess_cols: &'a [Index],
+    pub failure: Option<Failure>,
+    pub callback_time: Duration,
+    pub counts: EvalCounts,
+    pub last: Option<IterationInfo>,
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_owned()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "non-string panic payload".to_owned()
+    }
+}
+
+fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
+    values
+        .iter()
+        .copied()
+        .enumerate()
+        .find(|(_, v)| !v.is_finite())
+}
+
+impl Context<'_, '_, '_> {
+    /// Runs one evaluation: refuses after a failure, times it, catches panics, checks outputs.
+    fn run(
+        &mut self,
+        callback: &'static str,
+        f: impl FnOnce(&mut dyn Problem) -> Result<(), String>,
+    ) -> Bool {
+        if self.failure.is_some() {
+            return FALSE;
+        }
+        let start = Instant::now();
+        let outcome = catch_unwind(AssertUnwindSafe(|| f(&mut *self.problem)));
+        self.callback_time += start.elapsed();
+        match outcome {
+            Ok(Ok(())) => TRUE,
+            Ok(Err(message)) => {
+                self.failure = Some(Failure::Eval { callback, message });
+                FALSE
+            }
+            Err(payload) => {
+                self.failure = Some(Failure::Panic {
+                    callback,
+                    message: panic_message(&*payload),
+                });
+                FALSE
+            }
+        }
+    }
+}
+
+fn check(values: &[f64], what: &str) -> Result<(), String> {
+    match first_non_finite(values) {
+        Some((i, v)) => Err(format!("non-finite {what} {v} at index {i}")),
+        None => Ok(()),
+    }
+}
+
+/// # Safety
+/// `user_data` must be the `Context` passed to `IpoptSolve`, `x` must hold `n` numbers.
+pub(crate) unsafe extern "C" fn eval_f(
+    n: Index,
+    x: *mut Number,
+    new_x: Bool,
+    obj_value: *mut Number,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: Ipopt passes back the `&mut Context` given to IpoptSolve, which outlives the solve,
+    // and calls the callbacks one at a time on the solving thread, so this is the only reference.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    if x.is_null() || obj_value.is_null() || n as usize != ctx.n {
+        return FALSE;
+    }
+    // SAFETY: Ipopt's x holds n numbers and obj_value points to one, valid during this call.
+    let (x, out) = unsafe { (std::slice::from_raw_parts(x, n as usize), &mut *obj_value) };
+    ctx.counts.objective += 1;
+    ctx.run("eval_f", |p| {
+        let v = p.objective(x, new_x != 0).map_err(|e| e.message)?;
+        check(&[v], "objective")?;
+        *out = v;
+        Ok(())
+    })
+}
+
+/// # Safety
+/// As [`eval_f`]; `grad_f` must hold `n` numbers.
+pub(crate) unsafe extern "C" fn eval_grad_f(
+    n: Index,
+    x: *mut Number,
+    new_x: Bool,
+    grad_f: *mut Number,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: see eval_f.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    if x.is_null() || grad_f.is_null() || n as usize != ctx.n {
+        return FALSE;
+    }
+    // SAFETY: x and grad_f are Ipopt's arrays of n numbers, distinct, valid during this call.
+    let (x, out) = unsafe {
+        (
+            std::slice::from_raw_parts(x, n as usize),
+            std::slice::from_raw_parts_mut(grad_f, n as usize),
+        )
+    };
+    ctx.counts.gradient += 1;
+    ctx.run("eval_grad_f", |p| {
+        p.objective_gradient(x, new_x != 0, out)
+            .map_err(|e| e.message)?;
+        check(out, "gradient entry")
+    })
+}
+
+/// # Safety
+/// As [`eval_f`]; `g` must hold `m` numbers.
+pub(crate) unsafe extern "C" fn eval_g(
+    n: Index,
+    x: *mut Number,
+    new_x: Bool,
+    m: Index,
+    g: *mut Number,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: see eval_f.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    if x.is_null() || n as usize != ctx.n || m as usize != ctx.m || (g.is_null() && m > 0) {
+        return FALSE;
+    }
+    // SAFETY: x holds n and g holds m numbers (Ipopt's arrays), valid during this call.
+    let (x, out) = unsafe {
+        let out: &mut [f64] = if m == 0 {
+            &mut []
+        } else {
+            std::slice::from_raw_parts_mut(g, m as usize)
+        };
+        (std::slice::from_raw_parts(x, n as usize), out)
+    };
+    ctx.counts.constraints += 1;
+    ctx.run("eval_g", |p| {
+        p.constraints(x, new_x != 0, out).map_err(|e| e.message)?;
+        check(out, "constraint value")
+    })
+}
+
+/// # Safety
+/// As [`eval_f`]; with `values` null, `iRow`/`jCol` must hold `nele_jac` indices, otherwise
+/// `values` must hold `nele_jac` numbers.
+#[allow(non_snake_case)]
+pub(crate) unsafe extern "C" fn eval_jac_g(
+    n: Index,
+    x: *mut Number,
+    new_x: Bool,
+    m: Index,
+    nele_jac: Index,
+    iRow: *mut Index,
+    jCol: *mut Index,
+    values: *mut Number,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: see eval_f.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    let nnz = nele_jac as usize;
+    if nnz != ctx.jac_rows.len() || m as usize != ctx.m {
+        return FALSE;
+    }
+    if values.is_null() {
+        if nnz == 0 {
+            return TRUE;
+        }
+        if iRow.is_null() || jCol.is_null() {
+            return FALSE;
+        }
+        // SAFETY: in structure mode Ipopt passes two arrays of nele_jac indices.
+        unsafe {
+            std::slice::from_raw_parts_mut(iRow, nnz).copy_from_slice(ctx.jac_rows);
+            std::slice::from_raw_parts_mut(jCol, nnz).copy_from_slice(ctx.jac_cols);
+        }
+        return TRUE;
+    }
+    if x.is_null() || n as usize != ctx.n {
+        return FALSE;
+    }
+    // SAFETY: in value mode x holds n numbers and values holds nele_jac numbers.
+    let (x, out) = unsafe {
+        (
+            std::slice::from_raw_parts(x, n as usize),
+            std::slice::from_raw_parts_mut(values, nnz),
+        )
+    };
+    ctx.counts.jacobian += 1;
+    ctx.run("eval_jac_g", |p| {
+        p.jacobian_values(x, new_x != 0, out)
+            .map_err(|e| e.message)?;
+        check(out, "Jacobian entry")
+    })
+}
+
+/// # Safety
+/// As [`eval_jac_g`], with `lambda` holding `m` numbers in value mode.
+#[allow(non_snake_case, clippy::too_many_arguments)]
+pub(crate) unsafe extern "C" fn eval_h(
+    n: Index,
+    x: *mut Number,
+    new_x: Bool,
+    obj_factor: Number,
+    m: Index,
+    lambda: *mut Number,
+    new_lambda: Bool,
+    nele_hess: Index,
+    iRow: *mut Index,
+    jCol: *mut Index,
+    values: *mut Number,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: see eval_f.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    let nnz = nele_hess as usize;
+    if nnz != ctx.hess_rows.len() || m as usize != ctx.m {
+        return FALSE;
+    }
+    if values.is_null() {
+        if nnz == 0 {
+            return TRUE;
+        }
+        if iRow.is_null() || jCol.is_null() {
+            return FALSE;
+        }
+        // SAFETY: in structure mode Ipopt passes two arrays of nele_hess indices.
+        unsafe {
+            std::slice::from_raw_parts_mut(iRow, nnz).copy_from_slice(ctx.hess_rows);
+            std::slice::from_raw_parts_mut(jCol, nnz).copy_from_slice(ctx.hess_cols);
+        }
+        return TRUE;
+    }
+    if x.is_null() || n as usize != ctx.n || (lambda.is_null() && m > 0) {
+        return FALSE;
+    }
+    // SAFETY: in value mode x holds n, lambda m and values nele_hess numbers.
+    let (x, lambda, out) = unsafe {
+        let lambda: &[f64] = if m == 0 {
+            &[]
+        } else {
+            std::slice::from_raw_parts(lambda, m as usize)
+        };
+        (
+            std::slice::from_raw_parts(x, n as usize),
+            lambda,
+            std::slice::from_raw_parts_mut(values, nnz),
+        )
+    };
+    ctx.counts.hessian += 1;
+    ctx.run("eval_h", |p| {
+        p.hessian_values(x, new_x != 0, obj_factor, lambda, new_lambda != 0, out)
+            .map_err(|e| e.message)?;
+        check(out, "Hessian entry")
+    })
+}
+
+/// # Safety
+/// `user_data` must be the `Context` passed to `IpoptSolve`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe extern "C" fn intermediate(
+    alg_mod: Index,
+    iter_count: Index,
+    obj_value: Number,
+    inf_pr: Number,
+    inf_du: Number,
+    mu: Number,
+    d_norm: Number,
+    regularization_size: Number,
+    alpha_du: Number,
+    alpha_pr: Number,
+    ls_trials: Index,
+    user_data: UserDataPtr,
+) -> Bool {
+    // SAFETY: see eval_f.
+    let ctx = unsafe { &mut *(user_data as *mut Context<'_, '_, '_>) };
+    let info = IterationInfo {
+        restoration: alg_mod == ipopt_sys::algorithm_mode::RestorationPhaseMode,
+        iteration: iter_count,
+        objective: obj_value,
+        primal_infeasibility: inf_pr,
+        dual_infeasibility: inf_du,
+        mu,
+        step_norm: d_norm,
+        regularization: regularization_size,
+        alpha_dual: alpha_du,
+        alpha_primal: alpha_pr,
+        line_search_trials: ls_trials,
+    };
+    ctx.last = Some(info);
+    if ctx.failure.is_some() {
+        return FALSE;
+    }
+    let Some(observer) = ctx.observer.as_mut() else {
+        return TRUE;
+    };
+    let start = Instant::now();
+    let outcome = catch_unwind(AssertUnwindSafe(|| observer.observe(&info)));
+    ctx.callback_time += start.elapsed();
+    match outcome {
+        Ok(Control::Continue) => TRUE,
+        Ok(Control::Stop) => FALSE,
+        Err(payload) => {
+            ctx.failure = Some(Failure::Panic {
+                callback: "observer",
+                message: panic_message(&*payload),
+            });
+            FALSE
+        }
+    }
+}

@@ -1,0 +1,45 @@
+//! A safe layer over the system Ipopt (3.11, Debian's `coinor-libipopt-dev`).
+//!
+//! * [`Problem`] describes an NLP: sizes, bounds, starting point, objective, gradient, constraints,
+//!   the sparse Jacobian and the sparse lower-triangular Hessian of the Lagrangian.
+//! * [`Solver`] holds validated [`Options`] and is created once, then solves any number of problems,
+//!   cold ([`Start::Cold`]) or warm from a previous [`Iterate`] with all three multiplier arrays
+//!   ([`Start::Warm`]).
+//! * An [`Observer`] watches every iteration and may stop the solve (deadlines, cancellation): Ipopt
+//!   3.11 has no `max_wall_time`.
+//!
+//! # Safety rules this crate enforces
+//! * MUMPS, Ipopt's only linear solver on Debian, is not thread-safe: two solves at once abort the
+//!   process inside Fortran. Every create → solve → free sequence holds one process-wide lock, so
+//!   any number of threads may call [`Solver::solve`] at once; they are served one at a time.
+//! * A panic inside a [`Problem`] method or an [`Observer`] is caught at the C boundary and the solve
+//!   ends with [`SolveError::CallbackPanicked`]; nothing unwinds through Ipopt.
+//! * A non-finite value written by a callback ends the solve with [`SolveError::Evaluation`], naming
+//!   the callback.
+//! * Ipopt reads an `ipopt.opt` file from the current directory on every solve if one exists. A
+//!   stray file would silently change the solver, so this crate *ignores it by default*
+//!   ([`Options::option_file`] reads a file you name explicitly).
+
+mod callbacks;
+mod error;
+mod options;
+mod problem;
+mod registry;
+mod solver;
+mod status;
+pub mod test_problems;
+
+pub use callbacks::EvalCounts;
+pub use error::{EvalError, SolveError};
+pub use options::{OptionValue, Options};
+pub use problem::{Index, Problem};
+pub use solver::{
+    default_warm_options, Control, Iterate, IterationInfo, Observer, Solution, Solver, Start,
+    Statistics,
+};
+pub use status::Status;
+
+/// The Ipopt version this crate was built against (`"3.11.9"` on Debian bookworm).
+pub fn ipopt_version() -> &'static str {
+    ipopt_sys::LINKED_VERSION
+}

@@ -1,0 +1,483 @@
+use crate::callbacks::{self, Context, EvalCounts, Failure};
+use crate::options::{OptionValue, Options};
+use crate::problem::{Index, Problem};
+use crate::registry;
+use crate::{SolveError, Status};
+use std::ffi::CString;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One process-wide lock: MUMPS keeps global Fortran state, so two Ipopt problems alive at once
+/// (create, solve *and* free) abort the process. Held from `CreateIpoptProblem` to
+/// `FreeIpoptProblem`.
+static IPOPT_LOCK: Mutex<()> = Mutex::new(());
+
+/// Runs `f` while holding the process-wide Ipopt lock (a poisoned lock is still a lock: the state
+/// it guards lives in C and is torn down by every `FreeIpoptProblem`).
+pub(crate) fn with_ipopt_lock<R>(f: impl FnOnce() -> R) -> (R, Duration) {
+    let start = Instant::now();
+    let guard = IPOPT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let waited = start.elapsed();
+    let r = f();
+    drop(guard);
+    (r, waited)
+}
+
+/// A primal-dual point: what a warm start needs and what a solve returns.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Iterate {
+    /// Variables (length `n`).
+    pub x: Vec<f64>,
+    /// Constraint multipliers (length `m`).
+    pub mult_g: Vec<f64>,
+    /// Multipliers of the lower variable bounds (length `n`).
+    pub mult_x_lower: Vec<f64>,
+    /// Multipliers of the upper variable bounds (length `n`).
+    pub mult_x_upper: Vec<f64>,
+}
+
+/// Where a solve starts.
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// From [`Problem::initial_point`], Ipopt's default multipliers.
+    Cold,
+    /// From these variables, Ipopt's default multipliers (a primal-only warm start saves little).
+    Primal(&'a [f64]),
+    /// From a full primal-dual point (`warm_start_init_point yes` plus the solver's warm options).
+    Warm(&'a Iterate),
+}
+
+/// What the intermediate callback reports each iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationInfo {
+    /// In the restoration phase.
+    pub restoration: bool,
+    /// Iteration number (0 is the starting point).
+    pub iteration: i32,
+    /// Objective value (unscaled).
+    pub objective: f64,
+    /// Primal infeasibility (scaled, as Ipopt prints it).
+    pub primal_infeasibility: f64,
+    /// Dual infeasibility.
+    pub dual_infeasibility: f64,
+    /// Barrier parameter.
+    pub mu: f64,
+    /// Norm of the step.
+    pub step_norm: f64,
+    /// Hessian regularization of this iteration.
+    pub regularization: f64,
+    /// Dual step size.
+    pub alpha_dual: f64,
+    /// Primal step size.
+    pub alpha_primal: f64,
+    /// Line-search trials.
+    pub line_search_trials: i32,
+}
+
+/// What an [`Observer`] tells the solver after an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// Go on.
+    Continue,
+    /// Stop now; the solve returns [`Status::UserRequestedStop`].
+    Stop,
+}
+
+/// Watches iterations (progress, logs) and may stop a solve (deadline, cancellation).
+pub trait Observer {
+    /// Called once per iteration, including iteration 0.
+    fn observe(&mut self, info: &IterationInfo) -> Control;
+}
+
+impl<F: FnMut(&IterationInfo) -> Control> Observer for F {
+    fn observe(&mut self, info: &IterationInfo) -> Control {
+        self(info)
+    }
+}
+
+/// Counters and timings of one solve.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Statistics {
+    /// Iterations Ipopt performed (the last iteration number it reported).
+    pub iterations: i32,
+    /// Final objective value.
+    pub objective: f64,
+    /// Largest violation of a constraint or variable bound at the returned point (unscaled).
+    pub constraint_violation: f64,
+    /// Last dual infeasibility Ipopt reported.
+    pub dual_infeasibility: f64,
+    /// Wall time from problem creation to free, lock wait excluded.
+    pub wall_time: Duration,
+    /// Wall time spent inside this crate's callbacks (the problem's evaluations and the observer).
+    pub callback_time: Duration,
+    /// Time spent waiting for the process-wide Ipopt lock.
+    pub lock_wait: Duration,
+    /// Number of calls of each evaluation callback.
+    pub evaluations: EvalCounts,
+}
+
+/// The result of a solve that ran: whatever Ipopt's status, the final point is kept.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// Ipopt's status.
+    pub status: Status,
+    /// Final primal-dual point (feed it back as [`Start::Warm`]).
+    pub iterate: Iterate,
+    /// Constraint values at the final point.
+    pub constraints: Vec<f64>,
+    /// Counters and timings.
+    pub stats: Statistics,
+}
+
+/// Options every solve gets unless the caller sets them: a library must not print.
+fn quiet_defaults() -> Options {
+    Options::new().with("print_level", 0).with("sb", "yes")
+}
+
+/// Options added to a [`Start::Warm`] solve (each can be overridden through
+/// [`Solver::with_warm_options`]). Small pushes keep the starting point and multipliers where the
+/// previous solve left them; `mu_init` starts the barrier near where it ended.
+pub fn default_warm_options() -> Options {
+    Options::new()
+        .with("warm_start_init_point", "yes")
+        .with("warm_start_bound_push", 1e-9)
+        .with("warm_start_bound_frac", 1e-9)
+        .with("warm_start_slack_bound_push", 1e-9)
+        .with("warm_start_slack_bound_frac", 1e-9)
+        .with("warm_start_mult_bound_push", 1e-9)
+        .with("mu_init", 1e-4)
+}
+
+/// An Ipopt solver with validated options; create it once and solve as often as you like.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    options: Options,
+    warm_options: Options,
+}
+
+impl Solver {
+    /// A solver with these options. Every option is checked against this Ipopt's registry: an
+    /// unknown name, a wrong type or a value Ipopt rejects is an error naming the option.
+    pub fn new(options: Options) -> Result<Self, SolveError> {
+        registry::validate(&options)?;
+        let warm_options = default_warm_options();
+        Ok(Self {
+            options,
+            warm_options,
+        })
+    }
+
+    /// Replaces options used on warm starts only (merged over [`default_warm_options`]).
+    pub fn with_warm_options(mut self, warm: Options) -> Result<Self, SolveError> {
+        registry::validate(&warm)?;
+        self.warm_options = default_warm_options();
+        self.warm_options.merge(&warm);
+        Ok(self)
+    }
+
+    /// The options of cold solves.
+    pub fn options(&self) -> &Options {
+        &self.options
+    }
+
+    /// Solves `problem` from `start`; `observer` sees every iteration and may stop the solve.
+    pub fn solve(
+        &self,
+        problem: &mut dyn Problem,
+        start: Start<'_>,
+        observer: Option<&mut dyn Observer>,
+    ) -> Result<Solution, SolveError> {
+        let n = problem.num_variables();
+        let m = problem.num_constraints();
+        if n == 0 {
+            return Err(SolveError::InvalidProblem(
+                "the problem has no variables".into(),
+            ));
+        }
+        let too_big = |what: &str, v: usize| {
+            SolveError::InvalidProblem(format!("{what} = {v} does not fit Ipopt's 32-bit index"))
+        };
+        let n_i = Index::try_from(n).map_err(|_| too_big("n", n))?;
+        let m_i = Index::try_from(m).map_err(|_| too_big("m", m))?;
+
+        let (mut x_l, mut x_u, mut g_l, mut g_u) =
+            (vec![0.0; n], vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+        problem.bounds(&mut x_l, &mut x_u, &mut g_l, &mut g_u);
+        check_bounds("variable", &x_l, &x_u)?;
+        check_bounds("constraint", &g_l, &g_u)?;
+
+        let nj = problem.jacobian_nonzeros();
+        let (mut jr, mut jc) = (vec![0; nj], vec![0; nj]);
+        problem.jacobian_structure(&mut jr, &mut jc);
+        check_structure("Jacobian", &jr, &jc, m, n, false)?;
+        let nh = problem.hessian_nonzeros();
+        let (mut hr, mut hc) = (vec![0; nh], vec![0; nh]);
+        problem.hessian_structure(&mut hr, &mut hc);
+        check_structure("Hessian", &hr, &hc, n, n, true)?;
+        let nj_i = Index::try_from(nj).map_err(|_| too_big("Jacobian nonzeros", nj))?;
+        let nh_i = Index::try_from(nh).map_err(|_| too_big("Hessian nonzeros", nh))?;
+
+        let mut iterate = Iterate {
+            x: vec![0.0; n],
+            mult_g: vec![0.0; m],
+            mult_x_lower: vec![0.0; n],
+            mult_x_upper: vec![0.0; n],
+        };
+        match start {
+            Start::Cold => problem.initial_point(&mut iterate.x),
+            Start::Primal(x) => {
+                size_check("x", x.len(), n)?;
+                iterate.x.copy_from_slice(x);
+            }
+            Start::Warm(w) => {
+                size_check("x", w.x.len(), n)?;
+                size_check("mult_g", w.mult_g.len(), m)?;
+                size_check("mult_x_lower", w.mult_x_lower.len(), n)?;
+                size_check("mult_x_upper", w.mult_x_upper.len(), n)?;
+                iterate.clone_from(w);
+            }
+        }
+        if let Some(i) = iterate.x.iter().position(|v| !v.is_finite()) {
+            return Err(SolveError::InvalidProblem(format!(
+                "starting point x[{i}] = {} is not finite",
+                iterate.x[i]
+            )));
+        }
+
+        let mut options = quiet_defaults();
+        // An empty option file name means Ipopt opens nothing, so a stray ./ipopt.opt is ignored.
+        let file = self
+            .options
+            .option_file_path()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
+        options.set("option_file_name", file);
+        options.merge(&self.options);
+        match start {
+            Start::Warm(_) => {
+                options.merge(&self.warm_options);
+            }
+            _ => {
+                options.set("warm_start_init_point", "no");
+            }
+        }
+        let options = to_c_options(&options)?;
+
+        let mut g = vec![0.0; m];
+        let mut obj = 0.0;
+        let mut ctx = Context {
+            problem: &mut *problem,
+            observer: observer.map(|o| &mut *o),
+            n,
+            m,
+            jac_rows: &jr,
+            jac_cols: &jc,
+            hess_rows: &hr,
+            hess_cols: &hc,
+            failure: None,
+            callback_time: Duration::ZERO,
+            counts: EvalCounts::default(),
+            last: None,
+        };
+
+        let (outcome, lock_wait) = with_ipopt_lock(|| {
+            let started = Instant::now();
+            // SAFETY: all arrays have the lengths passed alongside them; Ipopt copies the bounds.
+            let raw = unsafe {
+                ipopt_sys::CreateIpoptProblem(
+                    n_i,
+                    x_l.as_mut_ptr(),
+                    x_u.as_mut_ptr(),
+                    m_i,
+                    g_l.as_mut_ptr(),
+                    g_u.as_mut_ptr(),
+                    nj_i,
+                    nh_i,
+                    0,
+                    Some(callbacks::eval_f),
+                    Some(callbacks::eval_g),
+                    Some(callbacks::eval_grad_f),
+                    Some(callbacks::eval_jac_g),
+                    Some(callbacks::eval_h),
+                )
+            };
+            if raw.is_null() {
+                return Err(SolveError::CreateFailed);
+            }
+            let problem = ProblemGuard(raw);
+            for (name, value) in &options {
+                if !problem.set(name, value) {
+                    let name = name.to_string_lossy().into_owned();
+                    return Err(registry::explain_rejection(&name, value));
+                }
+            }
+            // SAFETY: problem.0 is a live problem; the callback has the C signature Ipopt expects.
+            unsafe { ipopt_sys::SetIntermediateCallback(problem.0, Some(callbacks::intermediate)) };
+            let ctx_ptr: *mut Context<'_, '_, '_> = &mut ctx;
+            // SAFETY: every array has the problem's size (x, mult_x_* n; g, mult_g m); none is null,
+            // as warm starts require; `ctx` outlives the call and only the callbacks touch it.
+            let code = unsafe {
+                ipopt_sys::IpoptSolve(
+                    problem.0,
+                    iterate.x.as_mut_ptr(),
+                    g.as_mut_ptr(),
+                    &mut obj,
+                    iterate.mult_g.as_mut_ptr(),
+                    iterate.mult_x_lower.as_mut_ptr(),
+                    iterate.mult_x_upper.as_mut_ptr(),
+                    ctx_ptr.cast(),
+                )
+            };
+            drop(problem);
+            Ok((code, started.elapsed()))
+        });
+        let (code, wall) = outcome?;
+
+        let violation = violation(&iterate.x, &x_l, &x_u).max(violation(&g, &g_l, &g_u));
+        let last = ctx.last;
+        let stats = Statistics {
+            iterations: last.map_or(0, |l| l.iteration),
+            objective: obj,
+            constraint_violation: violation,
+            dual_infeasibility: last.map_or(f64::NAN, |l| l.dual_infeasibility),
+            wall_time: wall,
+            callback_time: ctx.callback_time,
+            lock_wait,
+            evaluations: ctx.counts,
+        };
+        let solution = Solution {
+            status: Status::from_code(code),
+            iterate,
+            constraints: g,
+            stats,
+        };
+        match ctx.failure {
+            None => Ok(solution),
+            Some(Failure::Eval { callback, message }) => Err(SolveError::Evaluation {
+                callback,
+                message,
+                partial: Box::new(solution),
+            }),
+            Some(Failure::Panic { callback, message }) => Err(SolveError::CallbackPanicked {
+                callback,
+                message,
+                partial: Box::new(solution),
+            }),
+        }
+    }
+}
+
+/// Frees the Ipopt problem however the solve ends.
+pub(crate) struct ProblemGuard(pub(crate) ipopt_sys::IpoptProblem);
+
+impl ProblemGuard {
+    pub(crate) fn set(&self, name: &CString, value: &CValue) -> bool {
+        let key = name.as_ptr() as *mut _;
+        // SAFETY: self.0 is a live problem; Ipopt copies the strings and does not write to them.
+        unsafe {
+            match value {
+                CValue::Str(s) => {
+                    ipopt_sys::AddIpoptStrOption(self.0, key, s.as_ptr() as *mut _) != 0
+                }
+                CValue::Num(v) => ipopt_sys::AddIpoptNumOption(self.0, key, *v) != 0,
+                CValue::Int(v) => ipopt_sys::AddIpoptIntOption(self.0, key, *v) != 0,
+            }
+        }
+    }
+}
+
+impl Drop for ProblemGuard {
+    fn drop(&mut self) {
+        // SAFETY: created by CreateIpoptProblem, freed exactly once, while the lock is held.
+        unsafe { ipopt_sys::FreeIpoptProblem(self.0) }
+    }
+}
+
+/// An option value ready for C.
+pub(crate) enum CValue {
+    Str(CString),
+    Num(f64),
+    Int(i32),
+}
+
+pub(crate) fn to_c_options(options: &Options) -> Result<Vec<(CString, CValue)>, SolveError> {
+    let nul = |name: &str| SolveError::InvalidOption {
+        name: name.to_owned(),
+        reason: "contains a NUL byte".into(),
+    };
+    options
+        .iter()
+        .map(|(name, value)| {
+            let key = CString::new(name).map_err(|_| nul(name))?;
+            let v = match value {
+                OptionValue::Str(s) => {
+                    CValue::Str(CString::new(s.as_str()).map_err(|_| nul(name))?)
+                }
+                OptionValue::Num(v) => CValue::Num(*v),
+                OptionValue::Int(v) => CValue::Int(*v),
+            };
+            Ok((key, v))
+        })
+        .collect()
+}
+
+fn size_check(array: &'static str, got: usize, expected: usize) -> Result<(), SolveError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(SolveError::WarmStartSize {
+            array,
+            got,
+            expected,
+        })
+    }
+}
+
+fn check_bounds(what: &str, lower: &[f64], upper: &[f64]) -> Result<(), SolveError> {
+    for (i, (l, u)) in lower.iter().zip(upper).enumerate() {
+        if l.is_nan() || u.is_nan() {
+            return Err(SolveError::InvalidProblem(format!(
+                "{what} bound {i} is NaN"
+            )));
+        }
+        if l > u {
+            return Err(SolveError::InvalidProblem(format!(
+                "{what} {i}: lower bound {l} > upper bound {u}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn check_structure(
+    what: &str,
+    rows: &[Index],
+    cols: &[Index],
+    nr: usize,
+    nc: usize,
+    lower: bool,
+) -> Result<(), SolveError> {
+    for (k, (&r, &c)) in rows.iter().zip(cols).enumerate() {
+        if r < 0 || c < 0 || r as usize >= nr || c as usize >= nc {
+            return Err(SolveError::InvalidProblem(format!(
+                "{what} entry {k} at ({r}, {c}) is outside the {nr}×{nc} matrix"
+            )));
+        }
+        if lower && c > r {
+            return Err(SolveError::InvalidProblem(format!(
+                "{what} entry {k} at ({r}, {c}) is in the upper triangle"
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn violation(v: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+    v.iter()
+        .zip(lower.iter().zip(upper))
+        .fold(0.0, |acc, (&x, (&l, &u))| {
+            let below = if l > -1e19 { l - x } else { 0.0 };
+            let above = if u < 1e19 { x - u } else { 0.0 };
+            acc.max(below).max(above)
+        })
+}
