@@ -1,0 +1,248 @@
+//! The evaluation cache: each tier computed at most once per point, the Hessian tier filling the
+//! others, multipliers never cached, and `group_mut` invalidating.
+
+mod common;
+
+use autodiff::{DualNum, Element, GroupId, Nlp, NlpBuilder, Target};
+use common::{planner_point, planner_shaped};
+use ipopt::Problem;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+/// `c · x₀² x₁`, counting its evaluations per derivative order (`D::NDERIV`: 0 for `f64`, 1 for
+/// first-order, 2 for second-order duals).
+#[derive(Clone)]
+struct Counted {
+    c: f64,
+    calls: Arc<[AtomicUsize; 3]>,
+}
+
+impl Element<2> for Counted {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; 2]) -> D {
+        self.calls[D::NDERIV].fetch_add(1, Ordering::Relaxed);
+        x[0] * x[0] * x[1] * self.c
+    }
+}
+
+struct Fixture {
+    nlp: Nlp,
+    id: GroupId<Counted, 2>,
+    calls: Arc<[AtomicUsize; 3]>,
+}
+
+impl Fixture {
+    /// Three instances: one in the objective, two in constraint 0; one linear term in each.
+    fn new() -> Self {
+        let calls = Arc::new([
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+        ]);
+        let e = |c| Counted {
+            c,
+            calls: calls.clone(),
+        };
+        let mut b = NlpBuilder::new(3);
+        let row = b.add_constraint(0.0, 1.0);
+        let id = b.add_group(vec![
+            (e(1.0), [0, 1], Target::Objective),
+            (e(2.0), [1, 2], Target::Constraint(row)),
+            (e(-1.0), [2, 0], Target::Constraint(row)),
+        ]);
+        b.add_linear(Target::Objective, 2, 1.0);
+        b.add_linear(Target::Constraint(row), 1, 1.0);
+        Self {
+            nlp: b.build().expect("builds"),
+            id,
+            calls,
+        }
+    }
+
+    /// Evaluations per order since the last call.
+    fn take(&self) -> [usize; 3] {
+        std::array::from_fn(|k| self.calls[k].swap(0, Ordering::Relaxed))
+    }
+
+    fn hessian(&mut self, x: &[f64], new_x: bool, sigma: f64, lambda: f64) -> Vec<f64> {
+        let mut h = vec![0.0; self.nlp.hessian_nonzeros()];
+        self.nlp
+            .hessian_values(x, new_x, sigma, &[lambda], true, &mut h)
+            .expect("H");
+        h
+    }
+
+    /// `(f, g, ∇f, J)` through the `Problem` methods.
+    fn first(&mut self, x: &[f64], new_x: bool) -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let f = self.nlp.objective(x, new_x).expect("f");
+        let mut g = vec![0.0; 1];
+        self.nlp.constraints(x, false, &mut g).expect("g");
+        let mut grad = vec![0.0; 3];
+        self.nlp
+            .objective_gradient(x, false, &mut grad)
+            .expect("grad");
+        let mut jac = vec![0.0; self.nlp.jacobian_nonzeros()];
+        self.nlp.jacobian_values(x, false, &mut jac).expect("J");
+        (f, g, grad, jac)
+    }
+}
+
+const X: [f64; 3] = [1.5, -0.5, 2.0];
+const Y: [f64; 3] = [0.25, 1.0, -3.0];
+
+#[test]
+fn each_tier_is_computed_once_per_point() {
+    let mut t = Fixture::new();
+    let f = t.nlp.objective(&X, true).expect("f");
+    assert_eq!(f, 1.5 * 1.5 * -0.5 + 2.0);
+    assert_eq!(
+        t.take(),
+        [3, 0, 0],
+        "values: one f64 evaluation per instance"
+    );
+    let mut g = [0.0];
+    t.nlp.constraints(&X, false, &mut g).expect("g");
+    t.nlp.objective(&X, false).expect("f");
+    assert_eq!(t.take(), [0, 0, 0], "values are cached");
+    let mut grad = [0.0; 3];
+    t.nlp
+        .objective_gradient(&X, false, &mut grad)
+        .expect("grad");
+    assert_eq!(
+        t.take(),
+        [0, 3, 0],
+        "first derivatives: one dual evaluation per instance"
+    );
+    let mut jac = vec![0.0; t.nlp.jacobian_nonzeros()];
+    t.nlp.jacobian_values(&X, false, &mut jac).expect("J");
+    t.nlp
+        .objective_gradient(&X, false, &mut grad)
+        .expect("grad");
+    assert_eq!(t.take(), [0, 0, 0]);
+    let h1 = t.hessian(&X, false, 1.0, 1.0);
+    assert_eq!(t.take(), [0, 0, 1 + 2]);
+    // Other multipliers at the same point: no element evaluation, and H is linear in (σ, λ).
+    let h2 = t.hessian(&X, false, 2.0, -3.0);
+    let ho = t.hessian(&X, false, 1.0, 0.0);
+    assert_eq!(
+        t.take(),
+        [0, 0, 0],
+        "element Hessians are cached, multipliers are not"
+    );
+    for ((a, b), o) in h1.iter().zip(&h2).zip(&ho) {
+        let con = a - o;
+        assert!(
+            (b - (2.0 * o - 3.0 * con)).abs() < 1e-12,
+            "{h1:?} {h2:?} {ho:?}"
+        );
+    }
+    assert!(h1.iter().zip(&h2).any(|(a, b)| a != b));
+}
+
+#[test]
+fn the_hessian_tier_first_fills_the_others() {
+    let mut t = Fixture::new();
+    let mut reference = Fixture::new();
+    let expected = reference.first(&Y, true);
+    reference.take();
+    t.hessian(&Y, true, 1.0, 1.0);
+    assert_eq!(t.take(), [0, 0, 3]);
+    let got = t.first(&Y, false);
+    assert_eq!(
+        t.take(),
+        [0, 0, 0],
+        "f, g, ∇f and J come from the Hessian tier"
+    );
+    assert_eq!(got, expected);
+    // And the values-first order at a new point, then the Hessian: each tier once.
+    t.first(&X, true);
+    t.hessian(&X, false, 1.0, 1.0);
+    t.first(&X, false);
+    assert_eq!(t.take(), [3, 3, 3]);
+}
+
+#[test]
+fn a_point_is_new_if_ipopt_says_so_or_if_it_differs() {
+    let mut t = Fixture::new();
+    t.nlp.objective(&X, true).expect("f");
+    t.nlp.objective(&X, true).expect("f");
+    assert_eq!(t.take(), [6, 0, 0], "new_x = true recomputes");
+    // new_x = false but another point (a caller that got new_x wrong): recompute, right values.
+    let fy = t.nlp.objective(&Y, false).expect("f");
+    assert_eq!(t.take(), [3, 0, 0]);
+    assert_eq!(fy, 0.25 * 0.25 * 1.0 - 3.0);
+}
+
+#[test]
+fn group_mut_changes_the_values_and_invalidates_the_cache() {
+    let mut t = Fixture::new();
+    let (f0, g0, grad0, _) = t.first(&X, true);
+    let h0 = t.hessian(&X, false, 1.0, 1.0);
+    t.take();
+    assert_eq!(t.nlp.group(t.id).len(), 3);
+    assert_eq!(t.nlp.group(t.id)[1].c, 2.0);
+    t.nlp.group_mut(t.id)[0].c = 3.0; // objective instance: x₀²x₁ · 3
+    t.nlp.group_mut(t.id)[1].c = 0.0; // constraint instance vanishes
+    let (f1, g1, grad1, _) = t.first(&X, false);
+    let h1 = t.hessian(&X, false, 1.0, 1.0);
+    assert_eq!(
+        t.take(),
+        [3, 3, 3],
+        "recomputed although x and new_x say 'same point'"
+    );
+    let q = 1.5 * 1.5 * -0.5;
+    assert_eq!(f1 - f0, 2.0 * q);
+    assert_eq!(g1[0] - g0[0], -2.0 * (-0.5 * -0.5 * 2.0));
+    assert_eq!(grad1[0], 3.0 * grad0[0]);
+    assert_ne!(h1, h0);
+    // The objective-only Hessian scaled by 3.
+    let ho = t.hessian(&X, false, 1.0, 0.0);
+    let mut fresh = Fixture::new();
+    let ho0 = fresh.hessian(&X, true, 1.0, 0.0);
+    for (a, b) in ho.iter().zip(&ho0) {
+        assert_eq!(*a, 3.0 * b);
+    }
+}
+
+#[test]
+fn group_ids_belong_to_their_problem() {
+    let a = Fixture::new();
+    let b = Fixture::new();
+    assert!(a.nlp.try_group(b.id).is_none());
+    assert!(a.nlp.try_group(a.id).is_some());
+    let clone = a.nlp.clone();
+    assert_eq!(clone.group(a.id).len(), 3);
+}
+
+#[test]
+fn moving_an_obstacle_changes_the_segment_constraints() {
+    let nodes = 6;
+    let mut p = planner_shaped(nodes);
+    let x = planner_point(nodes, 0.0);
+    let m = p.nlp.num_constraints();
+    let mut g0 = vec![0.0; m];
+    p.nlp.constraints_at(&x, &mut g0);
+    for seg in p.nlp.group_mut(p.segments) {
+        seg.p[2] += 0.3;
+    }
+    let mut g1 = vec![0.0; m];
+    p.nlp.constraints_at(&x, &mut g1);
+    assert_eq!(
+        g0[..3 * nodes],
+        g1[..3 * nodes],
+        "collocation rows unchanged"
+    );
+    // Segments whose closest point to the obstacle lies outside them are gated off (≈ 0) either
+    // way; the ones near the obstacle change.
+    let changed = g0[3 * nodes..]
+        .iter()
+        .zip(&g1[3 * nodes..])
+        .filter(|(a, b)| (*a - *b).abs() > 1e-3)
+        .count();
+    assert!(changed >= 2, "{g0:?} {g1:?}");
+}
+
+#[test]
+fn nlp_is_send() {
+    fn assert_send<T: Send>() {}
+    assert_send::<Nlp>();
+}
