@@ -49,7 +49,7 @@ fn main() {
     // IpoptSolve's types moved to ipopt_index/ipopt_number. These bindings encode the 3.11 ABI
     // (`Bool` = 4-byte int). Linking them against 3.14 would compile and then corrupt the stack at
     // the first callback, so refuse to build instead.
-    if major != 3 || minor >= 14 || minor < 11 {
+    if major != 3 || !(11..14).contains(&minor) {
         panic!(
             "\n\nipopt-sys: found Ipopt {version}, but these bindings are for the C ABI of Ipopt \
              3.11–3.13 (where `Bool` is a 4-byte int). Ipopt 3.14 changed the callback ABI to C `bool`.\n  \

@@ -1,19 +1,38 @@
-//! The paper's Chebyshev pseudospectral minimum-time UAV planner with APF correction
-//! (see `DESIGN.md`).
+//! The paper's planner: a Chebyshev pseudospectral transcription of the minimum-time problem with
+//! the smooth tanh-gated obstacle constraint, solved by Ipopt with exact derivatives, re-solved
+//! warm in a receding horizon, and corrected at a high rate by an artificial potential field.
 //!
-//! Modules so far:
-//! - [`cgl`]: Chebyshev–Gauss–Lobatto nodes, differentiation matrix, interpolation, quadrature;
-//! - [`obstacle`]: obstacle motion predictions, generic over dual numbers;
-//! - [`scenario`]: TOML scenario files, validation, true obstacle motion, sweep overrides;
-//! - [`guess`]: the initial guess of DESIGN §4;
-//! - [`apf`]: the artificial potential field correction of DESIGN §6.
+//! Data flows one way: [`scenario`] → [`transcription`] (with [`constraints`], [`cgl`],
+//! [`guess`]) → [`planner`] (Ipopt) → [`plan`] (trajectory, clearance certificate) →
+//! [`apf`] and [`closed_loop`] (command).
+//!
+//! ```no_run
+//! use planner::{scenario::Scenario, Budget, Planner, SolveMode};
+//! let mut p = Planner::from_scenario(&Scenario::lab())?;
+//! let plan = p.solve(SolveMode::Cold, &Budget::default())?;
+//! println!("T = {:.3} s, {} iterations, clearance {:.3} m", plan.duration(), plan.iterations(), plan.min_clearance());
+//! # Ok::<(), planner::PlanError>(())
+//! ```
 
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod apf;
 pub mod cgl;
+pub mod closed_loop;
+pub mod constraints;
+mod error;
+pub mod estimator;
 pub mod guess;
 pub mod obstacle;
+pub mod plan;
+pub mod planner;
+pub mod realtime;
+pub mod report;
 pub mod scenario;
-// Further modules (constraints, transcription, planner/solve, ...) are added alongside.
+pub mod transcription;
+pub mod world;
+
+pub use crate::planner::{Attempt, Budget, Plan, Planner, SolveMode, SolverConfig};
+pub use error::PlanError;
+pub use plan::{Clearance, Trajectory};

@@ -1,0 +1,48 @@
+//! `uavtraj`: the command-line program of the workspace.
+//!
+//! * `uavtraj solve [SCENARIO]` — one solve of a scenario (the lab by default), a readable summary,
+//!   `--json`, `--out DIR` (trajectory CSV and SVG top view), `--check-derivatives`.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod common;
+mod run;
+mod solve;
+
+/// Minimum-time UAV trajectories around moving obstacles: the paper's Chebyshev pseudospectral
+/// planner with a smooth obstacle constraint, exact derivatives, Ipopt and an APF correction.
+#[derive(Debug, Parser)]
+#[command(name = "uavtraj", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Solve a scenario once and report the plan.
+    Solve(solve::SolveArgs),
+    /// Run the closed loop (by default the paper's 150 s lab experiment in simulated time).
+    Run(run::RunArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Solve(args) => solve::run(args),
+        Command::Run(args) => run::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("uavtraj: error: {e}");
+            let mut source = std::error::Error::source(&*e);
+            while let Some(s) = source {
+                eprintln!("  caused by: {s}");
+                source = s.source();
+            }
+            ExitCode::from(2)
+        }
+    }
+}

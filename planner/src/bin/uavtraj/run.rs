@@ -1,0 +1,291 @@
+//! `uavtraj run`: the paper's closed-loop lab experiment.
+
+use crate::common::ScenarioArgs;
+use clap::Args;
+use planner::closed_loop::{self, Clock, LoopConfig, RunResult};
+use planner::report::{create_file, draw_histogram, draw_lines, draw_top_view, TopView};
+use planner::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `uavtraj run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Run on the wall clock with the optimizer in a background thread (default: simulated time).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Output folder (default: out/<scenario>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Switch the APF off, to see what the optimizer achieves alone.
+    #[arg(long)]
+    pub no_apf: bool,
+    /// Run length, seconds (overrides experiment.duration_s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Fixed optimizer latency, seconds (overrides experiment.latency_s and sets latency = fixed).
+    #[arg(long, conflicts_with = "measured_latency")]
+    pub latency: Option<f64>,
+    /// Each solve becomes available after its own measured wall time.
+    #[arg(long)]
+    pub measured_latency: bool,
+    /// Obstacle predictor: static, constant-velocity or turn-rate.
+    #[arg(long, value_parser = parse_predictor)]
+    pub predictor: Option<PredictorKind>,
+    /// Evaluate u_opt at the plan's start, u(0), as the paper does (default: at the elapsed time).
+    #[arg(long)]
+    pub u0: bool,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_predictor(s: &str) -> Result<PredictorKind, String> {
+    match s {
+        "static" => Ok(PredictorKind::Static),
+        "constant-velocity" => Ok(PredictorKind::ConstantVelocity),
+        "turn-rate" => Ok(PredictorKind::TurnRate),
+        o => Err(format!(
+            "unknown predictor `{o}` (static, constant-velocity, turn-rate)"
+        )),
+    }
+}
+
+pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    let mut scenario = args.scenario.load()?;
+    if let Some(d) = args.duration {
+        scenario.experiment.duration_s = d;
+    }
+    if let Some(l) = args.latency {
+        scenario.experiment.latency = LatencyModel::Fixed;
+        scenario.experiment.latency_s = l;
+    }
+    if args.measured_latency {
+        scenario.experiment.latency = LatencyModel::Measured;
+    }
+    if let Some(p) = args.predictor {
+        scenario.experiment.predictor = p;
+    }
+    if args.no_apf {
+        scenario.experiment.apf = false;
+    }
+    scenario.validate()?;
+    let mut config = LoopConfig::from_scenario(&scenario);
+    if args.u0 {
+        config.u_opt = UOptMode::Initial;
+    }
+    config.clock = if args.realtime {
+        Clock::RealTime
+    } else {
+        Clock::Simulated
+    };
+    config.record_plans = true;
+
+    let name = args.scenario.name(&scenario);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(&name));
+    std::fs::create_dir_all(&out)?;
+
+    let terminal = std::io::stderr().is_terminal();
+    let mut progress = |t: f64, d: f64, legs: usize, collisions: usize| {
+        if terminal {
+            eprint!("\r  t = {t:6.1} / {d:.0} s   legs {legs:3}   collisions {collisions:4}");
+            let _ = std::io::stderr().flush();
+        }
+    };
+    let result = closed_loop::run(&scenario, &config, Some(&mut progress))?;
+    if terminal {
+        eprintln!();
+    }
+    let s = &result.summary;
+
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(s)? + "\n",
+    )?;
+    write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
+    plots(&out, &scenario, &result)?;
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(s)?);
+    } else {
+        let ok = |b: bool| if b { "ok" } else { "CHECK" };
+        println!(
+            "uavtraj run: {name} ({:?} clock, {} s)",
+            s.clock, s.sim_time_s
+        );
+        println!("  {:<22} {:>12}   {}", "metric", "value", "paper / target");
+        println!(
+            "  {:<22} {:>12}   0 ({})",
+            "collisions",
+            s.collisions,
+            ok(s.collisions == 0)
+        );
+        println!(
+            "  {:<22} {:>12.4}   ≥ 0",
+            "min clearance [m]", s.min_clearance_m
+        );
+        println!("  {:<22} {:>12}", "legs completed", s.legs_completed);
+        println!(
+            "  {:<22} {:>12.2}   ≈ 9 s (Fig. 7)",
+            "mean leg time [s]", s.mean_leg_time_s
+        );
+        println!(
+            "  {:<22} {:>12}   ({} warm, {} cold retries, {} dropped)",
+            "solves", s.solves, s.warm_solves, s.cold_retries, s.solves_dropped
+        );
+        println!("  {:<22} {:>12}", "solve failures", s.solve_failures);
+        println!(
+            "  {:<22} {:>12}   median {:.2} / p95 {:.2} / max {:.2}",
+            "solve time [ms]", "", s.solve_time_ms.median, s.solve_time_ms.p95, s.solve_time_ms.max
+        );
+        println!(
+            "  {:<22} {:>12.1}   ≈ 10 Hz",
+            "optimizer rate [Hz]", s.optimizer_hz
+        );
+        println!(
+            "  {:<22} {:>12.1}   ≈ 60 Hz",
+            "control rate [Hz]", s.control_hz
+        );
+        println!(
+            "  {:<22} {:>12.4}",
+            "max APF correction [m]", s.apf_max_correction_m
+        );
+        println!("  {:<22} {:>12.2}", "wall time [s]", s.wall_time_s);
+        println!(
+            "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, APF {}",
+            s.latency_model,
+            s.latency_s,
+            s.predictor,
+            s.constraint_variant,
+            s.cost,
+            s.nodes,
+            if s.apf { "on" } else { "off" }
+        );
+        println!("  wrote {}/{{summary.json, trajectory.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
+    }
+    Ok(if s.collisions == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+fn write_trajectory_csv(path: &Path, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
+    let mut f = create_file(path)?;
+    let n = r.steps.first().map_or(0, |s| s.obstacles.len());
+    let mut header = String::from("t,x,y,z,u_opt_x,u_opt_y,u_opt_z,u_cmd_x,u_cmd_y,u_cmd_z");
+    for k in 0..n {
+        header.push_str(&format!(",obs{k}_x,obs{k}_y,obs{k}_z"));
+    }
+    header.push_str(",clearance");
+    writeln!(f, "{header}")?;
+    for s in &r.steps {
+        let mut line = format!("{:.4}", s.t);
+        for v in s.position.iter().chain(&s.u_opt).chain(&s.u_cmd) {
+            line.push_str(&format!(",{v:.5}"));
+        }
+        for o in &s.obstacles {
+            line.push_str(&format!(",{:.5},{:.5},{:.5}", o[0], o[1], o[2]));
+        }
+        line.push_str(&format!(",{:.5}", s.clearance));
+        writeln!(f, "{line}")?;
+    }
+    f.flush()?;
+    Ok(())
+}
+
+fn plots(out: &Path, scenario: &Scenario, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
+    let b = &scenario.bounds;
+    let limits = (
+        b.position_lower[0] - 0.2,
+        b.position_upper[0] + 0.2,
+        b.position_lower[1] - 0.2,
+        b.position_upper[1] + 0.2,
+    );
+    // Top views of the first legs (like the paper's Fig. 7): flown path, obstacle disks at the
+    // window's middle, obstacle tracks, and the plans adopted in the window.
+    let mut bounds = vec![0.0];
+    bounds.extend(r.goal_times.iter().copied().take(4));
+    if bounds.len() == 1 {
+        bounds.push(r.steps.last().map_or(0.0, |s| s.t));
+    }
+    for (w, win) in bounds.windows(2).enumerate() {
+        let (t0, t1) = (win[0], win[1]);
+        let in_win: Vec<_> = r.steps.iter().filter(|s| s.t >= t0 && s.t <= t1).collect();
+        if in_win.is_empty() {
+            continue;
+        }
+        let mid = &in_win[in_win.len() / 2];
+        let plans: Vec<_> = r
+            .solves
+            .iter()
+            .filter(|s| s.started_at >= t0 && s.started_at < t1)
+            .filter_map(|s| s.plan.as_deref())
+            .collect();
+        let stride = (plans.len() / 6).max(1);
+        let shown: Vec<_> = plans.into_iter().step_by(stride).collect();
+        let view = TopView {
+            title: format!(
+                "leg {}: t = {:.1}–{:.1} s, {} plans shown",
+                w + 1,
+                t0,
+                t1,
+                shown.len()
+            ),
+            plans: shown,
+            flown: in_win
+                .iter()
+                .map(|s| (s.position[0], s.position[1]))
+                .collect(),
+            disks: scenario
+                .obstacles
+                .iter()
+                .zip(&mid.obstacles)
+                .map(|(o, p)| ((p[0], p[1]), o.radius))
+                .collect(),
+            tracks: (0..scenario.obstacles.len())
+                .map(|k| {
+                    in_win
+                        .iter()
+                        .map(|s| (s.obstacles[k][0], s.obstacles[k][1]))
+                        .collect()
+                })
+                .collect(),
+            limits,
+            markers: vec![
+                (scenario.uav.start[0], scenario.uav.start[1]),
+                (scenario.uav.goal[0], scenario.uav.goal[1]),
+            ],
+        };
+        draw_top_view(&out.join(format!("topview_{}.svg", w + 1)), &view)?;
+    }
+    let clearance: Vec<(f64, f64)> = r.steps.iter().map(|s| (s.t, s.clearance)).collect();
+    draw_lines(
+        &out.join("clearance.svg"),
+        "clearance ‖x − p‖ − R",
+        "t [s]",
+        "clearance [m]",
+        &[("clearance", clearance)],
+        Some(0.0),
+    )?;
+    let times: Vec<f64> = r
+        .solves
+        .iter()
+        .filter(|s| s.status != "injected_failure")
+        .map(|s| s.solve_time_ms)
+        .collect();
+    draw_histogram(
+        &out.join("solve_times.svg"),
+        "solve time per optimizer slot",
+        "solve time [ms]",
+        &times,
+        30,
+    )?;
+    Ok(())
+}

@@ -1,0 +1,769 @@
+//! The paper's closed loop (§III-C): the optimizer re-solves from the newest state and obstacle
+//! estimate whenever its previous solve is done, while the control loop runs at a fixed rate on
+//! the newest finished plan plus the APF correction.
+//!
+//! Two clocks:
+//! * [`Clock::Simulated`] (default, deterministic): a solve started at simulated time `t` is
+//!   computed at once but becomes available only at `t + latency` (fixed, or the solve's measured
+//!   wall time). With a fixed latency the same scenario and seed give the same run, byte for byte.
+//! * [`Clock::RealTime`]: the optimizer runs in a background thread ([`crate::realtime`]) and the
+//!   control loop sleeps to the wall clock.
+
+use crate::apf::{correction, ApfSettings};
+use crate::estimator::ObstacleEstimator;
+use crate::plan::Trajectory;
+use crate::planner::{Budget, Plan, Planner, SolveMode};
+use crate::realtime::{BackgroundOptimizer, PlanRequest};
+use crate::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
+use crate::world::World;
+use crate::PlanError;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Which clock drives the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Clock {
+    /// Deterministic simulated time.
+    Simulated,
+    /// Wall clock and a background optimizer thread.
+    RealTime,
+}
+
+/// Deliberate faults, for testing that the loop survives them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FaultInjection {
+    /// Every n-th solve (1-based) fails without producing a plan.
+    pub fail_every: Option<usize>,
+    /// Every n-th solve (1-based) takes `slow_latency_s` to become available.
+    pub slow_every: Option<usize>,
+    /// The latency of the slow solves, seconds.
+    pub slow_latency_s: f64,
+}
+
+/// Settings of a closed-loop run (from a scenario's `[experiment]` table, overridable).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopConfig {
+    /// Run length, seconds (simulated or wall).
+    pub duration_s: f64,
+    /// Control (APF) rate, Hz.
+    pub control_rate_hz: f64,
+    /// Distance at which the goal counts as reached, metres.
+    pub goal_tolerance_m: f64,
+    /// Latency model of the simulated clock.
+    pub latency: LatencyModel,
+    /// Fixed latency, seconds.
+    pub latency_s: f64,
+    /// Obstacle predictor given to the planner.
+    pub predictor: PredictorKind,
+    /// Where `u_opt` is taken from the plan.
+    pub u_opt: UOptMode,
+    /// APF settings, `None` to switch the APF off.
+    pub apf: Option<ApfSettings>,
+    /// Fly start → goal → start … for the whole run.
+    pub back_and_forth: bool,
+    /// Obstacle history used by the estimator, seconds.
+    pub estimator_window_s: f64,
+    /// Faults to inject.
+    pub faults: FaultInjection,
+    /// Keep every adopted plan for plotting (memory grows with the run).
+    pub record_plans: bool,
+    /// Which clock.
+    pub clock: Clock,
+}
+
+impl LoopConfig {
+    /// The settings of a scenario's `[experiment]` table.
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let e = &s.experiment;
+        Self {
+            duration_s: e.duration_s,
+            control_rate_hz: e.control_rate_hz,
+            goal_tolerance_m: e.goal_tolerance_m,
+            latency: e.latency,
+            latency_s: e.latency_s,
+            predictor: s.effective_predictor(),
+            u_opt: s.effective_u_opt(),
+            apf: s.effective_apf(),
+            back_and_forth: e.back_and_forth,
+            estimator_window_s: e.estimator_window_s,
+            faults: FaultInjection::default(),
+            record_plans: false,
+            clock: Clock::Simulated,
+        }
+    }
+
+    fn validate(&self) -> Result<(), PlanError> {
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(PlanError::invalid(field, format!("must be > 0, got {v}")))
+            }
+        };
+        positive("experiment.duration_s", self.duration_s)?;
+        positive("experiment.control_rate_hz", self.control_rate_hz)?;
+        positive("experiment.goal_tolerance_m", self.goal_tolerance_m)?;
+        positive("experiment.estimator_window_s", self.estimator_window_s)?;
+        if !(self.latency_s.is_finite() && self.latency_s >= 0.0) {
+            return Err(PlanError::invalid(
+                "experiment.latency_s",
+                format!("must be ≥ 0, got {}", self.latency_s),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One control step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Step {
+    /// Time, seconds.
+    pub t: f64,
+    /// True UAV position.
+    pub position: [f64; 3],
+    /// The plan's command.
+    pub u_opt: [f64; 3],
+    /// The command sent (plan + APF, clipped to the control box).
+    pub u_cmd: [f64; 3],
+    /// True obstacle positions.
+    pub obstacles: Vec<[f64; 3]>,
+    /// Smallest `‖x − p_k‖ − R_k` over the obstacles.
+    pub clearance: f64,
+}
+
+/// One optimizer slot: a solve, when it started and when its result became available.
+#[derive(Debug, Clone)]
+pub struct SolveRecord {
+    /// Start time (loop clock), seconds.
+    pub started_at: f64,
+    /// When the result became available, seconds.
+    pub available_at: f64,
+    /// Status name (`injected_failure` for a fault).
+    pub status: String,
+    /// A new plan came out of the slot.
+    pub converged: bool,
+    /// Started warm.
+    pub warm: bool,
+    /// A failed warm solve was retried cold.
+    pub retried_cold: bool,
+    /// Iterations, all attempts.
+    pub iterations: i32,
+    /// Wall time of the solve, milliseconds.
+    pub solve_time_ms: f64,
+    /// The result was dropped (goal switched while it ran).
+    pub dropped: bool,
+    /// The plan, when `record_plans` is on and the plan was adopted.
+    pub plan: Option<Arc<Trajectory>>,
+}
+
+/// Median, 95th percentile and maximum.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub median: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// Of a sample (zeros when empty); nearest-rank percentiles.
+    pub fn of(values: &[f64]) -> Self {
+        if values.is_empty() {
+            return Self::default();
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let rank = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        Self {
+            median: rank(0.5),
+            p95: rank(0.95),
+            max: v[v.len() - 1],
+        }
+    }
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Control steps with a separation below R.
+    pub collisions: usize,
+    /// Maximal runs of consecutive colliding steps.
+    pub collision_episodes: usize,
+    /// Smallest `‖x − p_k‖ − R_k` over the run, metres.
+    pub min_clearance_m: f64,
+    /// Goals reached.
+    pub legs_completed: usize,
+    /// Mean time per completed leg, seconds.
+    pub mean_leg_time_s: f64,
+    /// Optimizer slots.
+    pub solves: usize,
+    /// Slots that ended without a new plan.
+    pub solve_failures: usize,
+    /// Slots whose result was dropped at a goal switch.
+    pub solves_dropped: usize,
+    /// Slots that started warm.
+    pub warm_solves: usize,
+    /// Warm solves that failed and were retried cold.
+    pub cold_retries: usize,
+    /// Every final Ipopt status, counted.
+    pub statuses: BTreeMap<String, usize>,
+    /// Wall time per solve, milliseconds.
+    pub solve_time_ms: Percentiles,
+    /// Iterations per solve.
+    pub iterations: Percentiles,
+    /// Optimizer slots per second of run time.
+    pub optimizer_hz: f64,
+    /// Control steps per second of run time.
+    pub control_hz: f64,
+    /// Run length, seconds of loop time.
+    pub sim_time_s: f64,
+    /// Wall time of the run, seconds.
+    pub wall_time_s: f64,
+    /// Largest APF correction, metres.
+    pub apf_max_correction_m: f64,
+    /// `simulated` or `real-time`.
+    pub clock: Clock,
+    /// `fixed` or `measured`.
+    pub latency_model: String,
+    /// The fixed latency, seconds.
+    pub latency_s: f64,
+    /// Obstacle predictor.
+    pub predictor: String,
+    /// Constraint variant.
+    pub constraint_variant: String,
+    /// Cost.
+    pub cost: String,
+    /// Nodes per phase N.
+    pub nodes: usize,
+    /// APF on.
+    pub apf: bool,
+    /// Where `u_opt` is taken.
+    pub u_opt: String,
+    /// Random seed.
+    pub seed: u64,
+}
+
+impl Summary {
+    /// The summary with wall-clock fields zeroed, for comparing runs.
+    pub fn without_wall_clock(&self) -> Self {
+        let mut s = self.clone();
+        s.wall_time_s = 0.0;
+        s.solve_time_ms = Percentiles::default();
+        s
+    }
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The summary.
+    pub summary: Summary,
+    /// Every control step.
+    pub steps: Vec<Step>,
+    /// Every optimizer slot.
+    pub solves: Vec<SolveRecord>,
+    /// Times at which a goal was reached.
+    pub goal_times: Vec<f64>,
+}
+
+/// Progress reports while a run goes on.
+pub trait Progress {
+    /// Called about once per simulated second.
+    fn update(&mut self, t: f64, duration: f64, legs: usize, collisions: usize);
+}
+
+impl<F: FnMut(f64, f64, usize, usize)> Progress for F {
+    fn update(&mut self, t: f64, duration: f64, legs: usize, collisions: usize) {
+        self(t, duration, legs, collisions)
+    }
+}
+
+struct Recorder {
+    steps: Vec<Step>,
+    solves: Vec<SolveRecord>,
+    goal_times: Vec<f64>,
+    apf_max: f64,
+}
+
+/// The current target and the next one.
+struct Targets {
+    list: [[f64; 3]; 2],
+    index: usize,
+    back_and_forth: bool,
+    done: bool,
+}
+
+impl Targets {
+    fn current(&self) -> [f64; 3] {
+        self.list[self.index]
+    }
+    /// Reached the current goal: switch (or stop holding there when not flying back and forth).
+    fn reached(&mut self) {
+        if self.back_and_forth {
+            self.index = 1 - self.index;
+        } else {
+            self.done = true;
+        }
+    }
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn clip(u: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|a| u[a].clamp(lo[a], hi[a]))
+}
+
+/// `u_opt` from a plan at loop time `t`.
+pub fn planned_command(plan: &Trajectory, t: f64, mode: UOptMode) -> [f64; 3] {
+    match mode {
+        UOptMode::Elapsed => plan.control(t),
+        UOptMode::Initial => plan.control(plan.start_time()),
+    }
+}
+
+/// The command the UAV receives: `u_opt` plus the APF correction of the observed obstacles
+/// (position, radius), clipped to the control box. Returns `(u_cmd, correction)`.
+pub fn command(
+    u_opt: [f64; 3],
+    x: [f64; 3],
+    obstacles: &[([f64; 3], f64)],
+    apf: Option<&ApfSettings>,
+    control_box: ([f64; 3], [f64; 3]),
+) -> ([f64; 3], [f64; 3]) {
+    let c = apf.map_or([0.0; 3], |s| correction(s, x, obstacles));
+    let u = [u_opt[0] + c[0], u_opt[1] + c[1], u_opt[2] + c[2]];
+    (clip(u, control_box.0, control_box.1), c)
+}
+
+/// Runs the closed loop of a scenario.
+pub fn run(
+    scenario: &Scenario,
+    config: &LoopConfig,
+    progress: Option<&mut dyn Progress>,
+) -> Result<RunResult, PlanError> {
+    scenario.validate()?;
+    config.validate()?;
+    match config.clock {
+        Clock::Simulated => run_simulated(scenario, config, progress),
+        Clock::RealTime => run_realtime(scenario, config, progress),
+    }
+}
+
+fn estimators(
+    scenario: &Scenario,
+    config: &LoopConfig,
+    world: &World,
+    dt: f64,
+) -> Vec<ObstacleEstimator> {
+    // The tracker has been watching the obstacles for one window before the run starts.
+    let mut est: Vec<_> = scenario
+        .obstacles
+        .iter()
+        .map(|o| ObstacleEstimator::new(config.estimator_window_s, o.radius))
+        .collect();
+    let pre = (config.estimator_window_s / dt).ceil() as i64;
+    for k in -pre..0 {
+        let t = k as f64 * dt;
+        for (i, e) in est.iter_mut().enumerate() {
+            e.observe(t, world.obstacle_position_at(i, t));
+        }
+    }
+    est
+}
+
+fn obstacle_models(
+    est: &[ObstacleEstimator],
+    kind: PredictorKind,
+) -> Result<Vec<crate::obstacle::ObstacleModel>, PlanError> {
+    est.iter()
+        .enumerate()
+        .map(|(k, e)| {
+            e.estimate(kind)
+                .ok_or_else(|| PlanError::Internal(format!("no observation of obstacle {k}")))
+        })
+        .collect()
+}
+
+fn run_simulated(
+    scenario: &Scenario,
+    config: &LoopConfig,
+    mut progress: Option<&mut dyn Progress>,
+) -> Result<RunResult, PlanError> {
+    let wall = Instant::now();
+    let dt = 1.0 / config.control_rate_hz;
+    let steps = (config.duration_s * config.control_rate_hz).round() as usize;
+    let mut world = World::new(scenario);
+    let mut est = estimators(scenario, config, &world, dt);
+    let mut planner = Planner::from_scenario(scenario)?;
+    let mut targets = Targets {
+        list: [scenario.uav.goal, scenario.uav.start],
+        index: 0,
+        back_and_forth: config.back_and_forth,
+        done: false,
+    };
+    let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
+    let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
+    let mut rec = Recorder {
+        steps: Vec::with_capacity(steps),
+        solves: Vec::new(),
+        goal_times: Vec::new(),
+        apf_max: 0.0,
+    };
+    let mut current: Option<Arc<Plan>> = None;
+    // A solve in flight: its record index, when it becomes available, its plan, and the goal it was made for.
+    let mut in_flight: Option<(usize, f64, Option<Plan>, [f64; 3])> = None;
+    let mut next_progress = 0.0;
+
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        for (i, e) in est.iter_mut().enumerate() {
+            e.observe(t, world.obstacle_position(i));
+        }
+        let x_meas = world.measured_position();
+
+        // Adopt a solve whose latency has elapsed.
+        if in_flight.as_ref().is_some_and(|f| f.1 <= t + 1e-9) {
+            if let Some((idx, _, plan, goal)) = in_flight.take() {
+                let r = &mut rec.solves[idx];
+                if goal != targets.current() {
+                    r.dropped = true;
+                } else if let Some(plan) = plan.filter(|p| p.converged()) {
+                    let plan = Arc::new(plan);
+                    if config.record_plans {
+                        r.plan = Some(Arc::new(plan.trajectory.clone()));
+                    }
+                    current = Some(plan);
+                }
+            }
+        }
+        // Start the next solve from the newest state as soon as the previous one is done.
+        if in_flight.is_none() && !targets.done {
+            let n = rec.solves.len() + 1;
+            let goal = targets.current();
+            planner.set_goal(goal)?;
+            planner.set_start(x_meas, t)?;
+            planner.set_obstacles(obstacle_models(&est, config.predictor)?)?;
+            let injected_failure = config.faults.fail_every.is_some_and(|m| n % m == 0);
+            let (plan, record) = if injected_failure {
+                (
+                    None,
+                    SolveRecord {
+                        started_at: t,
+                        available_at: t,
+                        status: "injected_failure".into(),
+                        converged: false,
+                        warm: false,
+                        retried_cold: false,
+                        iterations: 0,
+                        solve_time_ms: 0.0,
+                        dropped: false,
+                        plan: None,
+                    },
+                )
+            } else {
+                let plan = planner.solve(SolveMode::Warm, &Budget::default())?;
+                let rec = SolveRecord {
+                    started_at: t,
+                    available_at: t,
+                    status: plan.status.name().to_owned(),
+                    converged: plan.converged(),
+                    warm: plan.attempts.first().is_some_and(|a| a.warm),
+                    retried_cold: plan.retried_cold(),
+                    iterations: plan.total_iterations(),
+                    solve_time_ms: plan.solve_time().as_secs_f64() * 1e3,
+                    dropped: false,
+                    plan: None,
+                };
+                (Some(plan), rec)
+            };
+            let slow = config.faults.slow_every.is_some_and(|m| n % m == 0);
+            let latency = if slow {
+                config.faults.slow_latency_s
+            } else {
+                match config.latency {
+                    LatencyModel::Fixed => config.latency_s,
+                    LatencyModel::Measured => record.solve_time_ms / 1e3,
+                }
+            };
+            // The very first plan is solved before the loop starts (paper, Table I, step 3).
+            let available = if k == 0 { t } else { t + latency };
+            let mut record = record;
+            record.available_at = available;
+            rec.solves.push(record);
+            in_flight = Some((rec.solves.len() - 1, available, plan, goal));
+            if k == 0 {
+                if let Some((idx, _, plan, _)) = in_flight.take() {
+                    if let Some(plan) = plan.filter(|p| p.converged()) {
+                        if config.record_plans {
+                            rec.solves[idx].plan = Some(Arc::new(plan.trajectory.clone()));
+                        }
+                        current = Some(Arc::new(plan));
+                    }
+                }
+            }
+        }
+
+        // The control step: newest plan + APF, clipped.
+        let u_opt = match &current {
+            Some(p) if !targets.done => planned_command(&p.trajectory, t, config.u_opt),
+            _ => targets.current(),
+        };
+        let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
+            .map(|i| (world.obstacle_position(i), radii[i]))
+            .collect();
+        let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
+        rec.apf_max = rec
+            .apf_max
+            .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
+        let clearance = observed
+            .iter()
+            .map(|(p, r)| dist(world.position, *p) - r)
+            .fold(f64::INFINITY, f64::min);
+        rec.steps.push(Step {
+            t,
+            position: world.position,
+            u_opt,
+            u_cmd,
+            obstacles: observed.iter().map(|o| o.0).collect(),
+            clearance,
+        });
+        world.step(u_cmd, dt);
+
+        if !targets.done && dist(world.position, targets.current()) < config.goal_tolerance_m {
+            rec.goal_times.push(t + dt);
+            targets.reached();
+            // The solve in flight has the old goal: its result is dropped when it arrives.
+            planner.reset();
+        }
+        if let Some(p) = progress.as_deref_mut() {
+            if t >= next_progress {
+                let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
+                p.update(t, config.duration_s, rec.goal_times.len(), collisions);
+                next_progress += 1.0;
+            }
+        }
+    }
+    let summary = summarize(scenario, config, &rec, config.duration_s, wall.elapsed());
+    Ok(RunResult {
+        summary,
+        steps: rec.steps,
+        solves: rec.solves,
+        goal_times: rec.goal_times,
+    })
+}
+
+fn run_realtime(
+    scenario: &Scenario,
+    config: &LoopConfig,
+    mut progress: Option<&mut dyn Progress>,
+) -> Result<RunResult, PlanError> {
+    let dt = 1.0 / config.control_rate_hz;
+    let mut world = World::new(scenario);
+    let mut est = estimators(scenario, config, &world, dt);
+    let mut planner = Planner::from_scenario(scenario)?;
+    let mut targets = Targets {
+        list: [scenario.uav.goal, scenario.uav.start],
+        index: 0,
+        back_and_forth: config.back_and_forth,
+        done: false,
+    };
+    // The initial plan, before the loop starts (paper, Table I, step 3).
+    planner.set_obstacles(obstacle_models(&est, config.predictor)?)?;
+    let first = planner.solve(SolveMode::Cold, &Budget::default())?;
+    let budget = Budget {
+        deadline: Some(Duration::from_secs_f64(scenario.solver.max_time_s)),
+        ..Budget::default()
+    };
+    let optimizer = BackgroundOptimizer::start(planner, budget);
+    let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
+    let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
+    let mut rec = Recorder {
+        steps: Vec::new(),
+        solves: Vec::new(),
+        goal_times: Vec::new(),
+        apf_max: 0.0,
+    };
+    let mut current: Option<Arc<Plan>> = first.converged().then(|| Arc::new(first));
+    let start = Instant::now();
+    let mut next_progress = 0.0;
+    let mut k: u64 = 0;
+    loop {
+        // Sleep to the next tick of the wall clock.
+        let due = Duration::from_secs_f64(k as f64 * dt);
+        let now = start.elapsed();
+        if now < due {
+            std::thread::sleep(due - now);
+        }
+        let t = start.elapsed().as_secs_f64();
+        if t >= config.duration_s {
+            break;
+        }
+        let step_dt = (t - world.time).max(0.0);
+        if step_dt > 0.0 && k > 0 {
+            // The world advances with the wall clock (the last command held over the gap).
+            let u = rec.steps.last().map_or(world.position, |s| s.u_cmd);
+            world.step(u, step_dt);
+        }
+        world.time = t;
+        for (i, e) in est.iter_mut().enumerate() {
+            e.observe(t, world.obstacle_position(i));
+        }
+        let x_meas = world.measured_position();
+        if !targets.done && dist(x_meas, targets.current()) < config.goal_tolerance_m {
+            rec.goal_times.push(t);
+            targets.reached();
+        }
+        optimizer.request(PlanRequest {
+            t0: t,
+            start: x_meas,
+            obstacles: obstacle_models(&est, config.predictor)?,
+            goal: targets.current(),
+        });
+        if let Some(p) = optimizer.newest_plan() {
+            if p.goal == targets.current() {
+                current = Some(p);
+            }
+        }
+        let u_opt = match &current {
+            Some(p) if !targets.done && p.goal == targets.current() => {
+                planned_command(&p.trajectory, t, config.u_opt)
+            }
+            _ => targets.current(),
+        };
+        let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
+            .map(|i| (world.obstacle_position(i), radii[i]))
+            .collect();
+        let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
+        rec.apf_max = rec
+            .apf_max
+            .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
+        let clearance = observed
+            .iter()
+            .map(|(p, r)| dist(world.position, *p) - r)
+            .fold(f64::INFINITY, f64::min);
+        rec.steps.push(Step {
+            t,
+            position: world.position,
+            u_opt,
+            u_cmd,
+            obstacles: observed.iter().map(|o| o.0).collect(),
+            clearance,
+        });
+        if let Some(p) = progress.as_deref_mut() {
+            if t >= next_progress {
+                let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
+                p.update(t, config.duration_s, rec.goal_times.len(), collisions);
+                next_progress += 1.0;
+            }
+        }
+        k += 1;
+    }
+    let elapsed = start.elapsed();
+    rec.solves = optimizer.stop();
+    let summary = summarize(scenario, config, &rec, elapsed.as_secs_f64(), elapsed);
+    Ok(RunResult {
+        summary,
+        steps: rec.steps,
+        solves: rec.solves,
+        goal_times: rec.goal_times,
+    })
+}
+
+fn summarize(
+    scenario: &Scenario,
+    config: &LoopConfig,
+    rec: &Recorder,
+    run_time: f64,
+    wall: Duration,
+) -> Summary {
+    let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
+    let mut episodes = 0;
+    let mut inside = false;
+    for s in &rec.steps {
+        let c = s.clearance < 0.0;
+        if c && !inside {
+            episodes += 1;
+        }
+        inside = c;
+    }
+    let min_clearance = rec
+        .steps
+        .iter()
+        .map(|s| s.clearance)
+        .fold(f64::INFINITY, f64::min);
+    let mut leg_times = Vec::new();
+    let mut last = 0.0;
+    for &g in &rec.goal_times {
+        leg_times.push(g - last);
+        last = g;
+    }
+    let mean_leg = if leg_times.is_empty() {
+        0.0
+    } else {
+        leg_times.iter().sum::<f64>() / leg_times.len() as f64
+    };
+    let mut statuses = BTreeMap::new();
+    for s in &rec.solves {
+        *statuses.entry(s.status.clone()).or_insert(0) += 1;
+    }
+    let times: Vec<f64> = rec
+        .solves
+        .iter()
+        .filter(|s| s.status != "injected_failure")
+        .map(|s| s.solve_time_ms)
+        .collect();
+    let iters: Vec<f64> = rec
+        .solves
+        .iter()
+        .filter(|s| s.status != "injected_failure")
+        .map(|s| s.iterations as f64)
+        .collect();
+    let tr = &scenario.transcription;
+    Summary {
+        scenario: scenario.name.clone(),
+        collisions,
+        collision_episodes: episodes,
+        min_clearance_m: min_clearance,
+        legs_completed: rec.goal_times.len(),
+        mean_leg_time_s: mean_leg,
+        solves: rec.solves.len(),
+        solve_failures: rec
+            .solves
+            .iter()
+            .filter(|s| !s.converged && !s.dropped)
+            .count(),
+        solves_dropped: rec.solves.iter().filter(|s| s.dropped).count(),
+        warm_solves: rec.solves.iter().filter(|s| s.warm).count(),
+        cold_retries: rec.solves.iter().filter(|s| s.retried_cold).count(),
+        statuses,
+        solve_time_ms: Percentiles::of(&times),
+        iterations: Percentiles::of(&iters),
+        optimizer_hz: rec.solves.len() as f64 / run_time,
+        control_hz: rec.steps.len() as f64 / run_time,
+        sim_time_s: run_time,
+        wall_time_s: wall.as_secs_f64(),
+        apf_max_correction_m: rec.apf_max,
+        clock: config.clock,
+        latency_model: match config.latency {
+            LatencyModel::Fixed => "fixed".into(),
+            LatencyModel::Measured => "measured".into(),
+        },
+        latency_s: config.latency_s,
+        predictor: config.predictor.as_str().into(),
+        constraint_variant: scenario.effective_constraint().as_str().into(),
+        cost: scenario.effective_cost().as_str().into(),
+        nodes: tr.nodes,
+        apf: config.apf.is_some(),
+        u_opt: config.u_opt.as_str().into(),
+        seed: scenario.experiment.seed,
+    }
+}

@@ -1,0 +1,178 @@
+//! The collision-avoidance constraints (paper §III-A, DESIGN §3) and the other nonlinear pieces
+//! of the transcription, each written once over any dual number so that the same code yields
+//! values, exact gradients and exact Hessians.
+//!
+//! Every obstacle constraint is evaluated in the obstacle's frame: with the predicted obstacle
+//! positions `p(t_i)`, `p(t_{i+1})` at the two node times, `a = C_i − p(t_i)` and
+//! `b = C_{i+1} − p(t_{i+1})`. A static prediction gives exactly the paper's constraint.
+
+use crate::obstacle::ObstacleModel;
+use crate::scenario::ConstraintVariant;
+use autodiff::Element;
+use num_dual::DualNum;
+
+fn sub<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3]) -> [D; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3]) -> D {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Projection parameter `s` of the obstacle (the origin of the obstacle frame) on the segment
+/// `a → b`, guarded by `ε²` against a zero-length segment.
+pub fn projection<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3], eps: f64) -> D {
+    let e = sub(b, a);
+    -dot(a, e) / (dot(e, e) + eps * eps)
+}
+
+/// The paper's gate `Γ(s) = tanh(s/δ) − tanh((s − 1)/δ)`: ≈ 2 for `0 < s < 1`, ≈ 0 outside,
+/// never exactly 0.
+pub fn gate<D: DualNum<Primitive = f64> + Copy>(s: D, delta: f64) -> D {
+    // num-dual's tanh goes through sinh/cosh and overflows to NaN derivatives for |s/δ| > ~710,
+    // which a narrow gate reaches easily; autodiff's tanh saturates cleanly.
+    autodiff::math::tanh(s / delta) - autodiff::math::tanh((s - 1.0) / delta)
+}
+
+/// The segment constraint value in the obstacle frame, for each variant:
+/// * `Paper` (eq. 5): `½ Γ (R − d) ≤ 0`, `d = sqrt(|a + s e|² + ε²)`;
+/// * `PaperSquared`: `½ Γ (R² − d²) ≤ 0`, `d² = |a + s e|²`;
+/// * `Segment`: `R² − |a + clamp(s, 0, 1) e|² ≤ 0` (squared distance to the closest point of the
+///   segment; not the paper's, non-smooth only where the clamp switches).
+///
+/// All three are written as `value ≤ 0`, so one bound serves every variant.
+pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
+    variant: ConstraintVariant,
+    a: [D; 3],
+    b: [D; 3],
+    radius: f64,
+    delta: f64,
+    eps: f64,
+) -> D {
+    let e = sub(b, a);
+    let s = projection(a, b, eps);
+    let closest = |s: D| [a[0] + s * e[0], a[1] + s * e[1], a[2] + s * e[2]];
+    match variant {
+        ConstraintVariant::Paper => {
+            let c = closest(s);
+            let d = (dot(c, c) + eps * eps).sqrt();
+            gate(s, delta) * (d * -1.0 + radius) * 0.5
+        }
+        ConstraintVariant::PaperSquared => {
+            let c = closest(s);
+            gate(s, delta) * (dot(c, c) * -1.0 + radius * radius) * 0.5
+        }
+        ConstraintVariant::Segment => {
+            let s = if s < 0.0 {
+                D::from(0.0)
+            } else if s > 1.0 {
+                D::from(1.0)
+            } else {
+                s
+            };
+            let c = closest(s);
+            dot(c, c) * -1.0 + radius * radius
+        }
+    }
+}
+
+/// Node times `t = S + τ T` of a phase that starts at `S` and lasts `T`.
+fn node_time<D: DualNum<Primitive = f64> + Copy>(start: D, duration: D, tau: f64) -> D {
+    start + duration * tau
+}
+
+/// The obstacle constraint on the segment between nodes `i` and `i + 1` of a phase.
+///
+/// Variables: `[C_i (3), C_{i+1} (3), T, S]` (phase duration and start time).
+#[derive(Debug, Clone)]
+pub struct SegmentConstraint {
+    /// The obstacle's motion prediction and safety radius.
+    pub obstacle: ObstacleModel,
+    /// Safety radius used in this solve (the obstacle's `R`, relaxed when the start is inside).
+    pub radius: f64,
+    /// Normalized node times `τ_i`, `τ_{i+1}`.
+    pub tau: [f64; 2],
+    /// Gate sharpness δ.
+    pub delta: f64,
+    /// Guard ε.
+    pub eps: f64,
+    /// Which formulation.
+    pub variant: ConstraintVariant,
+}
+
+impl Element<8> for SegmentConstraint {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 8]) -> D {
+        let (duration, start) = (v[6], v[7]);
+        let pi = self
+            .obstacle
+            .position_at(node_time(start, duration, self.tau[0]));
+        let pj = self
+            .obstacle
+            .position_at(node_time(start, duration, self.tau[1]));
+        let a = sub([v[0], v[1], v[2]], pi);
+        let b = sub([v[3], v[4], v[5]], pj);
+        segment_value(self.variant, a, b, self.radius, self.delta, self.eps)
+    }
+}
+
+/// The node constraint `R² − ‖C_i − p(t_i)‖² ≤ 0`: without it a corner node could sit inside a
+/// sphere where the gated segment constraints are nearly inactive.
+///
+/// Variables: `[C_i (3), T, S]`.
+#[derive(Debug, Clone)]
+pub struct NodeConstraint {
+    /// The obstacle's motion prediction and safety radius.
+    pub obstacle: ObstacleModel,
+    /// Safety radius used in this solve.
+    pub radius: f64,
+    /// Normalized node time `τ_i`.
+    pub tau: f64,
+}
+
+impl Element<5> for NodeConstraint {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
+        let p = self.obstacle.position_at(node_time(v[4], v[3], self.tau));
+        let r = sub([v[0], v[1], v[2]], p);
+        dot(r, r) * -1.0 + self.radius * self.radius
+    }
+}
+
+/// The bilinear part of the collocation row of one axis at one node: `−T K (u − x)`
+/// (the `Σ_j D_ij x_j` part is a linear term).
+///
+/// Variables: `[T, u, x]`.
+#[derive(Debug, Clone)]
+pub struct CollocationDynamics {
+    /// The autopilot gain `K` of this axis.
+    pub gain: f64,
+}
+
+impl Element<3> for CollocationDynamics {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 3]) -> D {
+        v[0] * (v[1] - v[2]) * -self.gain
+    }
+}
+
+/// The regularization term of one node: `w q_i T ‖K (u_i − x_i)‖²`, the Clenshaw–Curtis
+/// quadrature of `w ∫ ‖ẋ‖² dt`. Among the many minimum-time trajectories (only the bottleneck axis
+/// is tight) it picks the one with the least kinetic effort, which makes the optimum unique.
+///
+/// Variables: `[T, u (3), x (3)]`.
+#[derive(Debug, Clone)]
+pub struct VelocityRegularization {
+    /// `w q_i`: the weight times the quadrature weight of the node.
+    pub weight: f64,
+    /// The autopilot gains.
+    pub gains: [f64; 3],
+}
+
+impl Element<7> for VelocityRegularization {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 7]) -> D {
+        let mut sum = D::from(0.0);
+        for a in 0..3 {
+            let vel = (v[1 + a] - v[4 + a]) * self.gains[a];
+            sum += vel * vel;
+        }
+        v[0] * sum * self.weight
+    }
+}

@@ -1,0 +1,521 @@
+//! The receding-horizon planner: created once, re-solved with a new start, moved obstacles and
+//! maybe a new goal; warm-started from the previous solution shifted by the elapsed time.
+
+use crate::cgl::Cgl;
+use crate::obstacle::ObstacleModel;
+use crate::plan::{Clearance, Phase, Trajectory};
+use crate::scenario::{HessianKind, PredictorKind, Scenario};
+use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
+use crate::PlanError;
+use autodiff::{hessian_options, HessianMode};
+use ipopt::{Control, Iterate, IterationInfo, Options, Solver, Start, Status};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Solver settings of a planner (the `[solver]` table of a scenario).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverConfig {
+    /// Exact Hessian (default) or L-BFGS.
+    pub hessian: HessianKind,
+    /// Ipopt's `tol`.
+    pub tolerance: f64,
+    /// Iteration cap of a cold solve.
+    pub max_iterations: i32,
+    /// Iteration cap of a warm re-solve.
+    pub warm_max_iterations: i32,
+    /// CPU-time cap of every solve, seconds (`max_cpu_time`).
+    pub max_time_s: f64,
+}
+
+/// How a solve should start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveMode {
+    /// From a fresh initial guess (DESIGN §4).
+    Cold,
+    /// From the previous converged solution shifted by the elapsed time, with its multipliers;
+    /// falls back to cold when there is none or the goal changed, and retries cold when the warm
+    /// solve fails.
+    Warm,
+}
+
+/// Limits of one solve, enforced through Ipopt's intermediate callback.
+#[derive(Debug, Clone, Default)]
+pub struct Budget {
+    /// Stop after this many iterations (per attempt).
+    pub max_iterations: Option<i32>,
+    /// Stop an attempt after this much wall time.
+    pub deadline: Option<Duration>,
+    /// Stop when this flag becomes true (checked every iteration).
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+/// One Ipopt run within a [`Plan`]'s solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attempt {
+    /// Started warm.
+    pub warm: bool,
+    /// Ipopt's status.
+    pub status: Status,
+    /// Iterations.
+    pub iterations: i32,
+    /// Wall time of this attempt.
+    pub wall_time: Duration,
+    /// Time inside our callbacks.
+    pub callback_time: Duration,
+}
+
+/// The result of [`Planner::solve`]: the trajectory of the final attempt, whether or not it
+/// converged (check [`Plan::converged`]).
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Status of the final attempt.
+    pub status: Status,
+    /// The attempts in order (a failed warm solve followed by its cold retry gives two).
+    pub attempts: Vec<Attempt>,
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// Final objective value.
+    pub objective: f64,
+    /// Largest constraint or bound violation at the returned point.
+    pub constraint_violation: f64,
+    /// The clearance certificate per obstacle, against the predictions used in the solve.
+    pub clearance: Vec<Clearance>,
+    /// The obstacle predictions the plan was made for.
+    pub obstacles: Vec<ObstacleModel>,
+    /// Primal-dual point for warm starts.
+    pub iterate: Iterate,
+    /// The goal this plan flies to.
+    pub goal: [f64; 3],
+}
+
+impl Plan {
+    /// Ipopt converged (to the full or the acceptable tolerance).
+    pub fn converged(&self) -> bool {
+        self.status.is_success()
+    }
+    /// Total duration `Σ T_p`, seconds.
+    pub fn duration(&self) -> f64 {
+        self.trajectory.duration()
+    }
+    /// Iterations of all attempts.
+    pub fn total_iterations(&self) -> i32 {
+        self.attempts.iter().map(|a| a.iterations).sum()
+    }
+    /// Iterations of the final attempt.
+    pub fn iterations(&self) -> i32 {
+        self.attempts.last().map_or(0, |a| a.iterations)
+    }
+    /// Wall time of all attempts.
+    pub fn solve_time(&self) -> Duration {
+        self.attempts.iter().map(|a| a.wall_time).sum()
+    }
+    /// Time inside our callbacks, all attempts.
+    pub fn callback_time(&self) -> Duration {
+        self.attempts.iter().map(|a| a.callback_time).sum()
+    }
+    /// The final attempt started warm.
+    pub fn warm(&self) -> bool {
+        self.attempts.last().is_some_and(|a| a.warm)
+    }
+    /// A warm attempt failed and the plan comes from its cold retry.
+    pub fn retried_cold(&self) -> bool {
+        self.attempts.len() > 1
+    }
+    /// The smallest clearance margin over all obstacles (∞ without obstacles).
+    pub fn min_clearance(&self) -> f64 {
+        self.clearance
+            .iter()
+            .map(|c| c.min_margin_m)
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// The paper's planner as a re-solvable object.
+#[derive(Debug)]
+pub struct Planner {
+    data: ProblemData,
+    transcription: Transcription,
+    cold: Solver,
+    warm: Solver,
+    last_good: Option<Plan>,
+}
+
+impl Planner {
+    /// A planner for `data` with `nodes − 1 = N`.
+    pub fn new(nodes: usize, data: ProblemData, config: &SolverConfig) -> Result<Self, PlanError> {
+        validate_data(&data)?;
+        let cgl = Cgl::new(nodes)
+            .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
+        let mut transcription = Transcription::new(cgl, &data)?;
+        let mode = match config.hessian {
+            HessianKind::Exact => HessianMode::Exact,
+            HessianKind::Lbfgs => HessianMode::LimitedMemory,
+        };
+        transcription.nlp_mut().set_hessian_mode(mode);
+        let base = |max_iter: i32| {
+            let mut o = Options::new()
+                .with("tol", config.tolerance)
+                .with("max_iter", max_iter)
+                .with("max_cpu_time", config.max_time_s);
+            o.merge(&hessian_options(mode));
+            o
+        };
+        let cold = Solver::new(base(config.max_iterations))?;
+        let warm = Solver::new(base(config.warm_max_iterations))?;
+        Ok(Self {
+            data,
+            transcription,
+            cold,
+            warm,
+            last_good: None,
+        })
+    }
+
+    /// A planner for a scenario: its start, goal, waypoints, bounds and its obstacles at `t = 0`
+    /// predicted with the experiment's predictor.
+    pub fn from_scenario(scenario: &Scenario) -> Result<Self, PlanError> {
+        let data = problem_data(scenario, 0.0, scenario.effective_predictor());
+        Self::new(
+            scenario.transcription.nodes + 1,
+            data,
+            &solver_config(scenario),
+        )
+    }
+
+    /// The problem the next solve works on.
+    pub fn data(&self) -> &ProblemData {
+        &self.data
+    }
+
+    /// The transcription (layout, nodes, the NLP itself).
+    pub fn transcription(&self) -> &Transcription {
+        &self.transcription
+    }
+
+    /// Mutable access to the NLP (derivative checks, diagnostics).
+    pub fn nlp_mut(&mut self) -> &mut autodiff::Nlp {
+        self.transcription.nlp_mut()
+    }
+
+    /// The last converged plan.
+    pub fn last_good(&self) -> Option<&Plan> {
+        self.last_good.as_ref()
+    }
+
+    /// Sets the measured start state and the time of the next solve.
+    pub fn set_start(&mut self, position: [f64; 3], t0: f64) -> Result<(), PlanError> {
+        finite3("start", position)?;
+        if !t0.is_finite() {
+            return Err(PlanError::invalid(
+                "t0",
+                format!("must be finite, got {t0}"),
+            ));
+        }
+        self.data.start = position;
+        self.data.t0 = t0;
+        Ok(())
+    }
+
+    /// Replaces the obstacle predictions (same number as at creation).
+    pub fn set_obstacles(&mut self, obstacles: Vec<ObstacleModel>) -> Result<(), PlanError> {
+        if obstacles.len() != self.data.obstacles.len() {
+            return Err(PlanError::StructureChanged(format!(
+                "the planner was built for {} obstacles, got {}",
+                self.data.obstacles.len(),
+                obstacles.len()
+            )));
+        }
+        for (k, o) in obstacles.iter().enumerate() {
+            validate_obstacle(k, o)?;
+        }
+        self.data.obstacles = obstacles;
+        Ok(())
+    }
+
+    /// Sets a new goal; the next warm solve starts from a fresh guess.
+    pub fn set_goal(&mut self, goal: [f64; 3]) -> Result<(), PlanError> {
+        finite3("goal", goal)?;
+        self.data.goal = goal;
+        Ok(())
+    }
+
+    /// Solves from the current start, obstacles and goal.
+    pub fn solve(&mut self, mode: SolveMode, budget: &Budget) -> Result<Plan, PlanError> {
+        validate_data(&self.data)?;
+        self.transcription.update(&self.data)?;
+        let mut attempts = Vec::new();
+        let warm_start = match mode {
+            SolveMode::Warm => self.shifted_warm_start(),
+            SolveMode::Cold => None,
+        };
+        let mut failed_warm = None;
+        if let Some(iterate) = warm_start {
+            let sol = self.run(Start::Warm(&iterate), true, budget)?;
+            attempts.push(attempt(&sol, true));
+            if sol.status.is_success() {
+                let plan = self.make_plan(sol, attempts);
+                self.last_good = Some(plan.clone());
+                return Ok(plan);
+            }
+            failed_warm = Some(sol);
+        }
+        let cancelled = budget
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed));
+        let sol = match failed_warm {
+            // Cancelled: no cold retry for a result nobody wants; report the failed warm solve.
+            Some(sol) if cancelled => sol,
+            _ => {
+                self.transcription.fresh_guess(&self.data);
+                let sol = self.run(Start::Cold, false, budget)?;
+                attempts.push(attempt(&sol, false));
+                sol
+            }
+        };
+        let plan = self.make_plan(sol, attempts);
+        if plan.converged() {
+            self.last_good = Some(plan.clone());
+        }
+        Ok(plan)
+    }
+
+    /// Forgets the previous solution: the next solve starts from a fresh guess.
+    pub fn reset(&mut self) {
+        self.last_good = None;
+    }
+
+    fn run(
+        &mut self,
+        start: Start<'_>,
+        warm: bool,
+        budget: &Budget,
+    ) -> Result<ipopt::Solution, PlanError> {
+        let begun = Instant::now();
+        let mut observer = |info: &IterationInfo| {
+            let over_iter = budget.max_iterations.is_some_and(|m| info.iteration >= m);
+            let over_time = budget.deadline.is_some_and(|d| begun.elapsed() >= d);
+            let cancelled = budget
+                .cancel
+                .as_ref()
+                .is_some_and(|c| c.load(Ordering::Relaxed));
+            if over_iter || over_time || cancelled {
+                Control::Stop
+            } else {
+                Control::Continue
+            }
+        };
+        let solver = if warm { &self.warm } else { &self.cold };
+        match solver.solve(self.transcription.nlp_mut(), start, Some(&mut observer)) {
+            Ok(sol) => Ok(sol),
+            Err(ipopt::SolveError::Evaluation { partial, .. }) => {
+                // A non-finite evaluation at some trial point: report it as a failed solve and keep
+                // the point, so the caller's loop goes on with its last good plan.
+                let mut sol = *partial;
+                sol.status = Status::InvalidNumberDetected;
+                Ok(sol)
+            }
+            Err(e) => Err(PlanError::Solver(e)),
+        }
+    }
+
+    /// The previous converged plan shifted to the new start time, with its multipliers.
+    fn shifted_warm_start(&self) -> Option<Iterate> {
+        let prev = self.last_good.as_ref()?;
+        if prev.goal != self.data.goal || prev.trajectory.phases.len() != self.data.phases() {
+            return None;
+        }
+        let l = self.transcription.layout;
+        let cgl = &self.transcription.cgl;
+        let first = &prev.trajectory.phases[0];
+        let elapsed = self.data.t0 - first.start_time;
+        let remaining = first.duration - elapsed;
+        if !(0.0..).contains(&elapsed) || remaining <= 2.0 * MIN_PHASE_DURATION {
+            return None;
+        }
+        let mut iterate = prev.iterate.clone();
+        let x = &mut iterate.x;
+        for (p, phase) in prev.trajectory.phases.iter().enumerate() {
+            let (s, t) = if p == 0 {
+                (self.data.t0, remaining)
+            } else {
+                (phase.start_time, phase.duration)
+            };
+            for (i, tau) in cgl.nodes().iter().enumerate() {
+                let time = s + tau * t;
+                let (xp, up) = (
+                    prev.trajectory.position(time),
+                    prev.trajectory.control(time),
+                );
+                for a in 0..3 {
+                    x[l.x(p, i, a)] = xp[a];
+                    x[l.u(p, i, a)] = up[a];
+                }
+            }
+            x[l.t(p)] = t;
+            x[l.s(p)] = s;
+        }
+        for a in 0..3 {
+            x[l.x(0, 0, a)] = self.data.start[a];
+        }
+        Some(iterate)
+    }
+
+    fn make_plan(&self, sol: ipopt::Solution, attempts: Vec<Attempt>) -> Plan {
+        let l = self.transcription.layout;
+        let x = &sol.iterate.x;
+        let phases = (0..l.phases)
+            .map(|p| Phase {
+                start_time: x[l.s(p)],
+                duration: x[l.t(p)],
+                x: (0..l.nodes)
+                    .map(|i| [0, 1, 2].map(|a| x[l.x(p, i, a)]))
+                    .collect(),
+                u: (0..l.nodes)
+                    .map(|i| [0, 1, 2].map(|a| x[l.u(p, i, a)]))
+                    .collect(),
+            })
+            .collect();
+        let trajectory = Trajectory {
+            cgl: self.transcription.cgl.clone(),
+            phases,
+        };
+        let clearance = trajectory.clearance(&self.data.obstacles);
+        Plan {
+            status: sol.status,
+            attempts,
+            trajectory,
+            objective: sol.stats.objective,
+            constraint_violation: sol.stats.constraint_violation,
+            clearance,
+            obstacles: self.data.obstacles.clone(),
+            iterate: sol.iterate,
+            goal: self.data.goal,
+        }
+    }
+}
+
+fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
+    Attempt {
+        warm,
+        status: sol.status,
+        iterations: sol.stats.iterations,
+        wall_time: sol.stats.wall_time,
+        callback_time: sol.stats.callback_time,
+    }
+}
+
+/// The solver settings of a scenario.
+pub fn solver_config(scenario: &Scenario) -> SolverConfig {
+    let s = &scenario.solver;
+    SolverConfig {
+        hessian: s.hessian,
+        tolerance: s.tolerance,
+        max_iterations: i32::try_from(s.max_iterations).unwrap_or(i32::MAX),
+        warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
+        max_time_s: s.max_time_s,
+    }
+}
+
+/// The problem of a scenario at time `t` (start, goal, bounds, obstacles predicted from their
+/// true state at `t` with `predictor`).
+pub fn problem_data(scenario: &Scenario, t: f64, predictor: PredictorKind) -> ProblemData {
+    let tr = &scenario.transcription;
+    let b = &scenario.bounds;
+    ProblemData {
+        start: scenario.uav.start,
+        t0: t,
+        goal: scenario.uav.goal,
+        waypoints: scenario.uav.waypoints.clone(),
+        gains: scenario.uav.gains,
+        position_box: (b.position_lower, b.position_upper),
+        control_box: (b.control_lower, b.control_upper),
+        velocity_box: (b.velocity_lower, b.velocity_upper),
+        initial_speed: b.initial_speed,
+        obstacles: (0..scenario.obstacles.len())
+            .map(|k| scenario.prediction_at(k, t, predictor))
+            .collect(),
+        delta: tr.delta,
+        eps: tr.epsilon,
+        variant: scenario.effective_constraint(),
+        cost: scenario.effective_cost(),
+        regularization: scenario.effective_regularization(),
+    }
+}
+
+fn finite3(field: &str, v: [f64; 3]) -> Result<(), PlanError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(PlanError::invalid(
+            &format!("{field}[{i}]"),
+            format!("must be finite, got {}", v[i]),
+        )),
+        None => Ok(()),
+    }
+}
+
+fn validate_obstacle(k: usize, o: &ObstacleModel) -> Result<(), PlanError> {
+    finite3(&format!("obstacles[{k}].position"), o.position)?;
+    if !(o.radius.is_finite() && o.radius > 0.0) {
+        return Err(PlanError::invalid(
+            &format!("obstacles[{k}].radius"),
+            format!("must be > 0, got {}", o.radius),
+        ));
+    }
+    if !o.t_ref.is_finite() {
+        return Err(PlanError::invalid(
+            &format!("obstacles[{k}].t_ref"),
+            "must be finite",
+        ));
+    }
+    match o.prediction {
+        crate::obstacle::Prediction::Static => {}
+        crate::obstacle::Prediction::ConstantVelocity { velocity } => {
+            finite3(&format!("obstacles[{k}].velocity"), velocity)?
+        }
+        crate::obstacle::Prediction::ConstantTurnRate {
+            velocity,
+            turn_rate,
+        } => {
+            finite3(&format!("obstacles[{k}].velocity"), velocity)?;
+            if !turn_rate.is_finite() {
+                return Err(PlanError::invalid(
+                    &format!("obstacles[{k}].turn_rate"),
+                    "must be finite",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn validate_data(d: &ProblemData) -> Result<(), PlanError> {
+    finite3("start", d.start)?;
+    finite3("goal", d.goal)?;
+    for (i, w) in d.waypoints.iter().enumerate() {
+        finite3(&format!("waypoints[{i}]"), *w)?;
+    }
+    for (k, o) in d.obstacles.iter().enumerate() {
+        validate_obstacle(k, o)?;
+        let p = o.position_at_f64(d.t0);
+        let dist =
+            ((d.goal[0] - p[0]).powi(2) + (d.goal[1] - p[1]).powi(2) + (d.goal[2] - p[2]).powi(2))
+                .sqrt();
+        if dist < o.radius && matches!(o.prediction, crate::obstacle::Prediction::Static) {
+            return Err(PlanError::invalid(
+                "goal",
+                format!(
+                    "lies inside static obstacle {k} (distance {dist:.3} m < R = {} m)",
+                    o.radius
+                ),
+            ));
+        }
+    }
+    if !(d.delta.is_finite() && d.delta > 0.0) {
+        return Err(PlanError::invalid(
+            "transcription.delta",
+            format!("must be > 0, got {}", d.delta),
+        ));
+    }
+    Ok(())
+}

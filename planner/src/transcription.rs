@@ -1,0 +1,448 @@
+//! The Chebyshev pseudospectral transcription (Fahroo & Ross 2002; paper §II-C, DESIGN §2) of the
+//! minimum-time problem into an NLP of the `autodiff` crate.
+//!
+//! Variables, phase by phase (one phase per leg between waypoints):
+//! `x_0..x_N` (3 each), `u_0..u_N` (3 each), the phase duration `T_p` and its start time `S_p`.
+//! `S_0` is pinned to the solve's start time and `S_{p+1} = S_p + T_p` is a linear row; it lets a
+//! moving obstacle's prediction be evaluated at the right time in every phase with elements of a
+//! fixed size.
+//!
+//! Rows, phase by phase: collocation `Σ_j D_ij x_j − T K (u_i − x_i) = 0` per node and axis
+//! (linear part + a bilinear element), velocity bounds `v_L ≤ K (u_i − x_i) ≤ v_U` (linear), then
+//! per obstacle the segment constraints of every segment and the node constraints of every node
+//! (nonlinear elements), then the phase-chaining rows.
+
+use crate::cgl::Cgl;
+use crate::constraints::{
+    CollocationDynamics, NodeConstraint, SegmentConstraint, VelocityRegularization,
+};
+use crate::guess::{initial_guess, Sphere};
+use crate::obstacle::ObstacleModel;
+use crate::scenario::{ConstraintVariant, CostKind};
+use crate::PlanError;
+use autodiff::{GroupId, Nlp, NlpBuilder, Target};
+
+/// Shortest phase duration the NLP allows, seconds (T = 0 makes the collocation degenerate).
+pub const MIN_PHASE_DURATION: f64 = 1e-2;
+/// Longest phase duration the NLP allows, seconds.
+pub const MAX_PHASE_DURATION: f64 = 1e4;
+
+/// Everything one solve of the transcribed problem depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProblemData {
+    /// Measured UAV position at the solve's start (pinned, exempt from the position box).
+    pub start: [f64; 3],
+    /// Time of the solve's start, seconds (the obstacle predictions use the same clock).
+    pub t0: f64,
+    /// The goal.
+    pub goal: [f64; 3],
+    /// Waypoints visited in order before the goal (one phase per leg).
+    pub waypoints: Vec<[f64; 3]>,
+    /// Autopilot gains `K`.
+    pub gains: [f64; 3],
+    /// Position box.
+    pub position_box: ([f64; 3], [f64; 3]),
+    /// Control box.
+    pub control_box: ([f64; 3], [f64; 3]),
+    /// Velocity box.
+    pub velocity_box: ([f64; 3], [f64; 3]),
+    /// Optional per-axis bound on `|ẋ(t_0)|`.
+    pub initial_speed: Option<[f64; 3]>,
+    /// Obstacles with their predictions.
+    pub obstacles: Vec<ObstacleModel>,
+    /// Gate sharpness δ.
+    pub delta: f64,
+    /// Guard ε.
+    pub eps: f64,
+    /// Obstacle constraint formulation.
+    pub variant: ConstraintVariant,
+    /// Cost.
+    pub cost: CostKind,
+    /// Weight of the velocity regularization (with `CostKind::Regularized`).
+    pub regularization: f64,
+}
+
+impl ProblemData {
+    /// Number of phases (legs).
+    pub fn phases(&self) -> usize {
+        self.waypoints.len() + 1
+    }
+
+    /// Leg end points: start, waypoints…, goal.
+    pub fn leg_points(&self) -> Vec<[f64; 3]> {
+        let mut pts = Vec::with_capacity(self.waypoints.len() + 2);
+        pts.push(self.start);
+        pts.extend_from_slice(&self.waypoints);
+        pts.push(self.goal);
+        pts
+    }
+
+    /// The safety radius each obstacle gets in this solve: its own, unless the start already lies
+    /// inside it (a real UAV can be pushed in by noise or a late plan); then it is shrunk to 99 %
+    /// of the current separation so that the problem stays feasible and the plan leads out.
+    pub fn effective_radii(&self) -> Vec<f64> {
+        self.obstacles
+            .iter()
+            .map(|o| {
+                let p = o.position_at_f64(self.t0);
+                let d = dist(self.start, p);
+                if d < o.radius {
+                    0.99 * d
+                } else {
+                    o.radius
+                }
+            })
+            .collect()
+    }
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Where each variable of the NLP lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Nodes per phase (N + 1).
+    pub nodes: usize,
+    /// Number of phases.
+    pub phases: usize,
+}
+
+impl Layout {
+    /// Variables per phase.
+    pub fn phase_len(&self) -> usize {
+        6 * self.nodes + 2
+    }
+    /// Total number of variables.
+    pub fn num_variables(&self) -> usize {
+        self.phases * self.phase_len()
+    }
+    /// Index of axis `a` of the position at node `i` of phase `p`.
+    pub fn x(&self, p: usize, i: usize, a: usize) -> usize {
+        p * self.phase_len() + 3 * i + a
+    }
+    /// Index of axis `a` of the control at node `i` of phase `p`.
+    pub fn u(&self, p: usize, i: usize, a: usize) -> usize {
+        p * self.phase_len() + 3 * self.nodes + 3 * i + a
+    }
+    /// Index of the duration `T_p`.
+    pub fn t(&self, p: usize) -> usize {
+        p * self.phase_len() + 6 * self.nodes
+    }
+    /// Index of the start time `S_p`.
+    pub fn s(&self, p: usize) -> usize {
+        p * self.phase_len() + 6 * self.nodes + 1
+    }
+}
+
+/// The transcribed NLP, created once and updated in place between re-solves: its structure and
+/// sizes never change (the paper's point about the smooth constraint).
+#[derive(Debug)]
+pub struct Transcription {
+    /// Variable layout.
+    pub layout: Layout,
+    /// Nodes, differentiation matrix, quadrature.
+    pub cgl: Cgl,
+    nlp: Nlp,
+    segments: GroupId<SegmentConstraint, 8>,
+    nodes: GroupId<NodeConstraint, 5>,
+    /// Index of the obstacle each segment element belongs to (same order as the group).
+    segment_obstacle: Vec<usize>,
+    /// Index of the obstacle each node element belongs to.
+    node_obstacle: Vec<usize>,
+    /// Velocity rows of node 0 of phase 0 (the initial-speed bound tightens them).
+    first_velocity_rows: [usize; 3],
+    num_obstacles: usize,
+    variant: ConstraintVariant,
+}
+
+impl Transcription {
+    /// Transcribes `data` with `N = nodes − 1`.
+    pub fn new(cgl: Cgl, data: &ProblemData) -> Result<Self, PlanError> {
+        let layout = Layout {
+            nodes: cgl.degree() + 1,
+            phases: data.phases(),
+        };
+        let nn = layout.nodes;
+        let mut b = NlpBuilder::new(layout.num_variables());
+        let radii = data.effective_radii();
+        let mut segs = Vec::new();
+        let mut seg_obs = Vec::new();
+        let mut node_elems = Vec::new();
+        let mut node_obs = Vec::new();
+        let mut first_velocity_rows = [0; 3];
+        let mut collocation = Vec::new();
+        let mut regularization = Vec::new();
+        let quadrature = cgl.quadrature_weights().to_vec();
+
+        for p in 0..layout.phases {
+            // Collocation: Σ_j D_ij x_j − T K (u_i − x_i) = 0.
+            for i in 0..nn {
+                for a in 0..3 {
+                    let row = b.add_constraint(0.0, 0.0);
+                    for j in 0..nn {
+                        let d = cgl.d(i, j);
+                        if d != 0.0 {
+                            b.add_linear(Target::Constraint(row), layout.x(p, j, a), d);
+                        }
+                    }
+                    collocation.push((
+                        CollocationDynamics {
+                            gain: data.gains[a],
+                        },
+                        [layout.t(p), layout.u(p, i, a), layout.x(p, i, a)],
+                        Target::Constraint(row),
+                    ));
+                }
+            }
+            // Velocity box: v_L ≤ K (u_i − x_i) ≤ v_U.
+            for i in 0..nn {
+                for a in 0..3 {
+                    let row = b.add_constraint(data.velocity_box.0[a], data.velocity_box.1[a]);
+                    b.add_linear(Target::Constraint(row), layout.u(p, i, a), data.gains[a]);
+                    b.add_linear(Target::Constraint(row), layout.x(p, i, a), -data.gains[a]);
+                    if p == 0 && i == 0 {
+                        first_velocity_rows[a] = row;
+                    }
+                }
+            }
+            // Obstacles.
+            for (k, obstacle) in data.obstacles.iter().enumerate() {
+                for i in 0..nn - 1 {
+                    let row = b.add_constraint(f64::NEG_INFINITY, 0.0);
+                    let x = |n: usize, a: usize| layout.x(p, n, a);
+                    segs.push((
+                        SegmentConstraint {
+                            obstacle: obstacle.clone(),
+                            radius: radii[k],
+                            tau: [cgl.nodes()[i], cgl.nodes()[i + 1]],
+                            delta: data.delta,
+                            eps: data.eps,
+                            variant: data.variant,
+                        },
+                        [
+                            x(i, 0),
+                            x(i, 1),
+                            x(i, 2),
+                            x(i + 1, 0),
+                            x(i + 1, 1),
+                            x(i + 1, 2),
+                            layout.t(p),
+                            layout.s(p),
+                        ],
+                        Target::Constraint(row),
+                    ));
+                    seg_obs.push(k);
+                }
+                // The pinned start node is the measured state: a constraint on it could only be
+                // infeasible, never useful.
+                let first = usize::from(p == 0);
+                for i in first..nn {
+                    let row = b.add_constraint(f64::NEG_INFINITY, 0.0);
+                    node_elems.push((
+                        NodeConstraint {
+                            obstacle: obstacle.clone(),
+                            radius: radii[k],
+                            tau: cgl.nodes()[i],
+                        },
+                        [
+                            layout.x(p, i, 0),
+                            layout.x(p, i, 1),
+                            layout.x(p, i, 2),
+                            layout.t(p),
+                            layout.s(p),
+                        ],
+                        Target::Constraint(row),
+                    ));
+                    node_obs.push(k);
+                }
+            }
+            // Phase chaining: S_{p+1} − S_p − T_p = 0.
+            if p + 1 < layout.phases {
+                let row = b.add_constraint(0.0, 0.0);
+                b.add_linear(Target::Constraint(row), layout.s(p + 1), 1.0);
+                b.add_linear(Target::Constraint(row), layout.s(p), -1.0);
+                b.add_linear(Target::Constraint(row), layout.t(p), -1.0);
+            }
+            // Cost: Σ T_p (+ regularization).
+            b.add_linear(Target::Objective, layout.t(p), 1.0);
+            if data.cost == CostKind::Regularized && data.regularization > 0.0 {
+                for (i, q) in quadrature.iter().enumerate() {
+                    let idx = [
+                        layout.t(p),
+                        layout.u(p, i, 0),
+                        layout.u(p, i, 1),
+                        layout.u(p, i, 2),
+                        layout.x(p, i, 0),
+                        layout.x(p, i, 1),
+                        layout.x(p, i, 2),
+                    ];
+                    regularization.push((
+                        VelocityRegularization {
+                            weight: data.regularization * q,
+                            gains: data.gains,
+                        },
+                        idx,
+                        Target::Objective,
+                    ));
+                }
+            }
+        }
+        b.add_group(collocation);
+        if !regularization.is_empty() {
+            b.add_group(regularization);
+        }
+        let segments = b.add_group(segs);
+        let nodes = b.add_group(node_elems);
+        let nlp = b
+            .build()
+            .map_err(|e| PlanError::Internal(format!("NLP assembly failed: {e}")))?;
+        let mut t = Self {
+            layout,
+            cgl,
+            nlp,
+            segments,
+            nodes,
+            segment_obstacle: seg_obs,
+            node_obstacle: node_obs,
+            first_velocity_rows,
+            num_obstacles: data.obstacles.len(),
+            variant: data.variant,
+        };
+        t.update(data)?;
+        Ok(t)
+    }
+
+    /// Updates bounds and obstacle predictions for a new solve. The structure (phases, nodes,
+    /// number of obstacles, constraint variant) must be the one the transcription was built with.
+    pub fn update(&mut self, data: &ProblemData) -> Result<(), PlanError> {
+        if data.phases() != self.layout.phases || data.obstacles.len() != self.num_obstacles {
+            return Err(PlanError::StructureChanged(format!(
+                "built for {} phases and {} obstacles, got {} and {}",
+                self.layout.phases,
+                self.num_obstacles,
+                data.phases(),
+                data.obstacles.len()
+            )));
+        }
+        if data.variant != self.variant {
+            return Err(PlanError::StructureChanged(
+                "the constraint variant cannot change".into(),
+            ));
+        }
+        let l = self.layout;
+        let nn = l.nodes;
+        let legs = data.leg_points();
+        {
+            let (lo, hi) = self.nlp.variable_bounds_mut();
+            for p in 0..l.phases {
+                for i in 0..nn {
+                    for a in 0..3 {
+                        let (xi, ui) = (l.x(p, i, a), l.u(p, i, a));
+                        lo[xi] = data.position_box.0[a];
+                        hi[xi] = data.position_box.1[a];
+                        lo[ui] = data.control_box.0[a];
+                        hi[ui] = data.control_box.1[a];
+                    }
+                }
+                for a in 0..3 {
+                    // Leg end points are pinned (the start to the measured state, box or not).
+                    let (first, last) = (l.x(p, 0, a), l.x(p, nn - 1, a));
+                    lo[first] = legs[p][a];
+                    hi[first] = legs[p][a];
+                    lo[last] = legs[p + 1][a];
+                    hi[last] = legs[p + 1][a];
+                }
+                lo[l.t(p)] = MIN_PHASE_DURATION;
+                hi[l.t(p)] = MAX_PHASE_DURATION;
+                lo[l.s(p)] = if p == 0 { data.t0 } else { f64::NEG_INFINITY };
+                hi[l.s(p)] = if p == 0 { data.t0 } else { f64::INFINITY };
+            }
+        }
+        {
+            let (lo, hi) = self.nlp.constraint_bounds_mut();
+            for a in 0..3 {
+                let row = self.first_velocity_rows[a];
+                let (mut vl, mut vu) = (data.velocity_box.0[a], data.velocity_box.1[a]);
+                if let Some(s) = data.initial_speed {
+                    vl = vl.max(-s[a]);
+                    vu = vu.min(s[a]);
+                }
+                lo[row] = vl;
+                hi[row] = vu;
+            }
+        }
+        let radii = data.effective_radii();
+        for (e, &k) in self
+            .nlp
+            .group_mut(self.segments)
+            .iter_mut()
+            .zip(&self.segment_obstacle)
+        {
+            e.obstacle = data.obstacles[k].clone();
+            e.radius = radii[k];
+            e.delta = data.delta;
+            e.eps = data.eps;
+        }
+        for (e, &k) in self
+            .nlp
+            .group_mut(self.nodes)
+            .iter_mut()
+            .zip(&self.node_obstacle)
+        {
+            e.obstacle = data.obstacles[k].clone();
+            e.radius = radii[k];
+        }
+        Ok(())
+    }
+
+    /// A fresh initial guess (DESIGN §4) written into the NLP's starting point; returns it.
+    pub fn fresh_guess(&mut self, data: &ProblemData) -> Vec<f64> {
+        let l = self.layout;
+        let radii = data.effective_radii();
+        let spheres: Vec<Sphere> = data
+            .obstacles
+            .iter()
+            .zip(&radii)
+            .map(|(o, &r)| Sphere {
+                center: o.position_at_f64(data.t0),
+                radius: r,
+            })
+            .collect();
+        let v_max = [0, 1, 2].map(|a| {
+            data.velocity_box.0[a]
+                .abs()
+                .min(data.velocity_box.1[a].abs())
+                .max(1e-3)
+        });
+        let legs = data.leg_points();
+        let mut x = vec![0.0; l.num_variables()];
+        let mut s = data.t0;
+        for p in 0..l.phases {
+            let g = initial_guess(&self.cgl, legs[p], legs[p + 1], v_max, &spheres, 0.05);
+            for i in 0..l.nodes {
+                for a in 0..3 {
+                    x[l.x(p, i, a)] = g.x[i][a];
+                    x[l.u(p, i, a)] = g.u[i][a];
+                }
+            }
+            let t = g.t.clamp(MIN_PHASE_DURATION, MAX_PHASE_DURATION);
+            x[l.t(p)] = t;
+            x[l.s(p)] = s;
+            s += t;
+        }
+        self.nlp.initial_point_mut().copy_from_slice(&x);
+        x
+    }
+
+    /// The NLP, for solving.
+    pub fn nlp_mut(&mut self) -> &mut Nlp {
+        &mut self.nlp
+    }
+
+    /// The NLP.
+    pub fn nlp(&self) -> &Nlp {
+        &self.nlp
+    }
+}

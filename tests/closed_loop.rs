@@ -1,0 +1,128 @@
+//! End-to-end tests of the closed loop (issue: APF, background re-solves, the 150 s lab).
+
+use planner::closed_loop::{run, Clock, FaultInjection, LoopConfig};
+use planner::scenario::{LatencyModel, ObstacleMotion, PredictorKind, Scenario};
+use planner::PlanError;
+
+fn lab_config(s: &Scenario) -> LoopConfig {
+    LoopConfig::from_scenario(s)
+}
+
+#[test]
+fn the_150_s_lab_with_a_fixed_10_hz_optimizer_has_no_collision() {
+    let s = Scenario::lab();
+    let r = run(&s, &lab_config(&s), None).unwrap().summary;
+    assert_eq!(r.collisions, 0, "{r:#?}");
+    assert!(r.legs_completed >= 12, "{r:#?}");
+    assert_eq!(r.solve_failures, 0, "{r:#?}");
+    assert!(r.min_clearance_m >= 0.0, "{r:#?}");
+    assert!((r.optimizer_hz - 10.0).abs() < 0.5, "{}", r.optimizer_hz);
+    assert!((r.control_hz - 60.0).abs() < 1e-9, "{}", r.control_hz);
+}
+
+#[test]
+fn the_150_s_lab_with_measured_latency_has_no_collision() {
+    let mut s = Scenario::lab();
+    s.experiment.latency = LatencyModel::Measured;
+    let r = run(&s, &lab_config(&s), None).unwrap().summary;
+    assert_eq!(r.collisions, 0, "{r:#?}");
+    assert!(r.legs_completed >= 12, "{r:#?}");
+    assert_eq!(r.solve_failures, 0, "{r:#?}");
+    assert!(r.min_clearance_m >= 0.0, "{r:#?}");
+}
+
+#[test]
+fn eight_starting_phases_of_the_obstacle_give_no_collision() {
+    for k in 0..8 {
+        let mut s = Scenario::lab();
+        s.experiment.duration_s = 45.0;
+        if let ObstacleMotion::Circle { phase, .. } = &mut s.obstacles[0].motion {
+            *phase = k as f64 * std::f64::consts::FRAC_PI_4;
+        }
+        let r = run(&s, &lab_config(&s), None).unwrap().summary;
+        assert_eq!(r.collisions, 0, "phase {k}·π/4: {r:#?}");
+        assert!(r.legs_completed >= 3, "phase {k}·π/4: {r:#?}");
+    }
+}
+
+#[test]
+fn without_the_apf_the_collision_count_is_reported() {
+    let mut s = Scenario::lab();
+    s.experiment.apf = false;
+    s.experiment.predictor = PredictorKind::TurnRate;
+    let r = run(&s, &lab_config(&s), None).unwrap().summary;
+    assert!(!r.apf);
+    assert_eq!(r.apf_max_correction_m, 0.0);
+    assert!(r.legs_completed >= 10, "{r:#?}");
+    eprintln!(
+        "no APF, turn-rate predictor: {} collision steps in {} episodes, min clearance {:.4} m",
+        r.collisions, r.collision_episodes, r.min_clearance_m
+    );
+}
+
+#[test]
+fn the_same_run_twice_gives_the_same_summary() {
+    let mut s = Scenario::lab();
+    s.experiment.duration_s = 30.0;
+    s.experiment.position_noise_m = 0.005;
+    s.experiment.seed = 42;
+    let a = run(&s, &lab_config(&s), None).unwrap();
+    let b = run(&s, &lab_config(&s), None).unwrap();
+    let ja = serde_json::to_string(&a.summary.without_wall_clock()).unwrap();
+    let jb = serde_json::to_string(&b.summary.without_wall_clock()).unwrap();
+    assert_eq!(ja, jb);
+    assert_eq!(a.steps, b.steps);
+}
+
+#[test]
+fn failed_and_slow_solves_do_not_stall_the_control_loop() {
+    let s = Scenario::lab();
+    let mut c = lab_config(&s);
+    c.faults = FaultInjection {
+        fail_every: Some(5),
+        slow_every: Some(7),
+        slow_latency_s: 1.0,
+    };
+    let r = run(&s, &c, None).unwrap();
+    let sum = &r.summary;
+    assert_eq!(r.steps.len(), 9000, "the control loop must keep its rate");
+    assert_eq!(sum.collisions, 0, "{sum:#?}");
+    assert!(sum.solve_failures >= sum.solves / 5 - 1, "{sum:#?}");
+    assert_eq!(
+        sum.statuses.get("injected_failure").copied().unwrap_or(0),
+        sum.solves / 5
+    );
+    assert!(sum.legs_completed >= 10, "{sum:#?}");
+}
+
+#[test]
+fn in_real_time_the_rates_beat_the_paper() {
+    let mut s = Scenario::lab();
+    s.experiment.duration_s = 5.0;
+    s.experiment.control_rate_hz = 100.0;
+    let mut c = lab_config(&s);
+    c.clock = Clock::RealTime;
+    let r = run(&s, &c, None).unwrap().summary;
+    assert!(r.optimizer_hz > 10.0, "optimizer {} Hz", r.optimizer_hz);
+    assert!(r.control_hz > 60.0, "control {} Hz", r.control_hz);
+    assert_eq!(r.collisions, 0);
+}
+
+#[test]
+fn bad_experiment_values_give_named_errors() {
+    let mut s = Scenario::lab();
+    s.experiment.duration_s = -1.0;
+    match run(&s, &lab_config(&Scenario::lab()), None) {
+        Err(e) => assert!(e.to_string().contains("duration"), "{e}"),
+        Ok(_) => panic!("a negative duration was accepted"),
+    }
+    let s = Scenario::lab();
+    let mut c = lab_config(&s);
+    c.control_rate_hz = 0.0;
+    match run(&s, &c, None) {
+        Err(PlanError::InvalidInput { field, .. }) => {
+            assert_eq!(field, "experiment.control_rate_hz")
+        }
+        other => panic!("{other:?}"),
+    }
+}
