@@ -452,7 +452,10 @@ fn run_simulated(
             planner.set_goal(goal)?;
             planner.set_start(x_meas, t)?;
             planner.set_obstacles(obstacle_models(&est, config.predictor)?)?;
-            let injected_failure = config.faults.fail_every.is_some_and(|m| n % m == 0);
+            let injected_failure = config
+                .faults
+                .fail_every
+                .is_some_and(|m| n.is_multiple_of(m));
             let (plan, record) = if injected_failure {
                 (
                     None,
@@ -485,7 +488,10 @@ fn run_simulated(
                 };
                 (Some(plan), rec)
             };
-            let slow = config.faults.slow_every.is_some_and(|m| n % m == 0);
+            let slow = config
+                .faults
+                .slow_every
+                .is_some_and(|m| n.is_multiple_of(m));
             let latency = if slow {
                 config.faults.slow_latency_s
             } else {

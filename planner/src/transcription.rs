@@ -198,13 +198,14 @@ impl Transcription {
             }
             // Velocity box: v_L ≤ K (u_i − x_i) ≤ v_U.
             for i in 0..nn {
-                for a in 0..3 {
+                let rows = [0, 1, 2].map(|a| {
                     let row = b.add_constraint(data.velocity_box.0[a], data.velocity_box.1[a]);
                     b.add_linear(Target::Constraint(row), layout.u(p, i, a), data.gains[a]);
                     b.add_linear(Target::Constraint(row), layout.x(p, i, a), -data.gains[a]);
-                    if p == 0 && i == 0 {
-                        first_velocity_rows[a] = row;
-                    }
+                    row
+                });
+                if p == 0 && i == 0 {
+                    first_velocity_rows = rows;
                 }
             }
             // Obstacles.
@@ -214,7 +215,7 @@ impl Transcription {
                     let x = |n: usize, a: usize| layout.x(p, n, a);
                     segs.push((
                         SegmentConstraint {
-                            obstacle: obstacle.clone(),
+                            obstacle: *obstacle,
                             radius: radii[k],
                             tau: [cgl.nodes()[i], cgl.nodes()[i + 1]],
                             delta: data.delta,
@@ -242,7 +243,7 @@ impl Transcription {
                     let row = b.add_constraint(f64::NEG_INFINITY, 0.0);
                     node_elems.push((
                         NodeConstraint {
-                            obstacle: obstacle.clone(),
+                            obstacle: *obstacle,
                             radius: radii[k],
                             tau: cgl.nodes()[i],
                         },
@@ -346,13 +347,13 @@ impl Transcription {
                         hi[ui] = data.control_box.1[a];
                     }
                 }
-                for a in 0..3 {
-                    // Leg end points are pinned (the start to the measured state, box or not).
+                // Leg end points are pinned (the start to the measured state, box or not).
+                for (a, (&from, &to)) in legs[p].iter().zip(&legs[p + 1]).enumerate() {
                     let (first, last) = (l.x(p, 0, a), l.x(p, nn - 1, a));
-                    lo[first] = legs[p][a];
-                    hi[first] = legs[p][a];
-                    lo[last] = legs[p + 1][a];
-                    hi[last] = legs[p + 1][a];
+                    lo[first] = from;
+                    hi[first] = from;
+                    lo[last] = to;
+                    hi[last] = to;
                 }
                 lo[l.t(p)] = MIN_PHASE_DURATION;
                 hi[l.t(p)] = MAX_PHASE_DURATION;
@@ -362,8 +363,7 @@ impl Transcription {
         }
         {
             let (lo, hi) = self.nlp.constraint_bounds_mut();
-            for a in 0..3 {
-                let row = self.first_velocity_rows[a];
+            for (a, &row) in self.first_velocity_rows.iter().enumerate() {
                 let (mut vl, mut vu) = (data.velocity_box.0[a], data.velocity_box.1[a]);
                 if let Some(s) = data.initial_speed {
                     vl = vl.max(-s[a]);
@@ -380,7 +380,7 @@ impl Transcription {
             .iter_mut()
             .zip(&self.segment_obstacle)
         {
-            e.obstacle = data.obstacles[k].clone();
+            e.obstacle = data.obstacles[k];
             e.radius = radii[k];
             e.delta = data.delta;
             e.eps = data.eps;
@@ -391,7 +391,7 @@ impl Transcription {
             .iter_mut()
             .zip(&self.node_obstacle)
         {
-            e.obstacle = data.obstacles[k].clone();
+            e.obstacle = data.obstacles[k];
             e.radius = radii[k];
         }
         Ok(())

@@ -148,8 +148,8 @@ mod tests {
             w.step(u, 0.01);
         }
         let expected = [0, 1, 2].map(|a| u[a] + (x0[a] - u[a]) * (-s.uav.gains[a] * 1.0f64).exp());
-        for a in 0..3 {
-            assert!((w.position[a] - expected[a]).abs() < 1e-12);
+        for (got, want) in w.position.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-12);
         }
         assert!((w.time - 1.0).abs() < 1e-12);
     }

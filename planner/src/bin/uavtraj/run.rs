@@ -119,7 +119,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "uavtraj run: {name} ({:?} clock, {} s)",
             s.clock, s.sim_time_s
         );
-        println!("  {:<22} {:>12}   {}", "metric", "value", "paper / target");
+        println!("  {:<22} {:>12}   paper / target", "metric", "value");
         println!(
             "  {:<22} {:>12}   0 ({})",
             "collisions",
