@@ -18,6 +18,8 @@
 #![warn(missing_docs)]
 
 pub mod apf;
+pub mod batch;
+pub mod bench;
 pub mod cgl;
 pub mod closed_loop;
 pub mod constraints;

@@ -26,6 +26,10 @@ pub struct SolverConfig {
     pub warm_max_iterations: i32,
     /// CPU-time cap of every solve, seconds (`max_cpu_time`).
     pub max_time_s: f64,
+    /// Raw Ipopt options merged last into every solve (advanced; names and types are checked).
+    pub extra_options: Options,
+    /// Raw Ipopt options merged into warm solves only, over [`ipopt::default_warm_options`].
+    pub warm_options: Options,
 }
 
 /// How a solve should start.
@@ -131,8 +135,8 @@ impl Plan {
     }
 }
 
-/// The paper's planner as a re-solvable object.
-#[derive(Debug)]
+/// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
+#[derive(Debug, Clone)]
 pub struct Planner {
     data: ProblemData,
     transcription: Transcription,
@@ -159,10 +163,12 @@ impl Planner {
                 .with("max_iter", max_iter)
                 .with("max_cpu_time", config.max_time_s);
             o.merge(&hessian_options(mode));
+            o.merge(&config.extra_options);
             o
         };
         let cold = Solver::new(base(config.max_iterations))?;
-        let warm = Solver::new(base(config.warm_max_iterations))?;
+        let warm = Solver::new(base(config.warm_max_iterations))?
+            .with_warm_options(config.warm_options.clone())?;
         Ok(Self {
             data,
             transcription,
@@ -406,6 +412,17 @@ fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     }
 }
 
+/// Warm-start options of the planner, over [`ipopt::default_warm_options`]: the barrier starts
+/// at `μ = 1e-9` (the previous solve ended near there) and warm solves stop at `tol = 1e-7`.
+///
+/// Measured on the lab receding-horizon sequence (20 re-solves after 0.1 s each, N = 16, `cargo
+/// run --release -p planner --example receding`): mean warm iterations 20.8 with Ipopt's
+/// `mu_init = 1e-4` warm default, 12.9 with 1e-6, 8.6 with 1e-8, 5.0 with 1e-9 + `tol 1e-7`;
+/// `mu_strategy adaptive` reached 6.2 but costs more per iteration.
+pub fn default_planner_warm_options() -> Options {
+    Options::new().with("mu_init", 1e-9).with("tol", 1e-7)
+}
+
 /// The solver settings of a scenario.
 pub fn solver_config(scenario: &Scenario) -> SolverConfig {
     let s = &scenario.solver;
@@ -415,6 +432,8 @@ pub fn solver_config(scenario: &Scenario) -> SolverConfig {
         max_iterations: i32::try_from(s.max_iterations).unwrap_or(i32::MAX),
         warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
         max_time_s: s.max_time_s,
+        extra_options: Options::new(),
+        warm_options: default_planner_warm_options(),
     }
 }
 

@@ -138,7 +138,7 @@ impl Layout {
 
 /// The transcribed NLP, created once and updated in place between re-solves: its structure and
 /// sizes never change (the paper's point about the smooth constraint).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Transcription {
     /// Variable layout.
     pub layout: Layout,
@@ -155,6 +155,8 @@ pub struct Transcription {
     first_velocity_rows: [usize; 3],
     num_obstacles: usize,
     variant: ConstraintVariant,
+    /// Start cold solves from `u = x + ẋ/K` instead of the paper's `u = x`.
+    pub consistent_controls: bool,
 }
 
 impl Transcription {
@@ -310,6 +312,7 @@ impl Transcription {
             first_velocity_rows,
             num_obstacles: data.obstacles.len(),
             variant: data.variant,
+            consistent_controls: true,
         };
         t.update(data)?;
         Ok(t)
@@ -421,13 +424,22 @@ impl Transcription {
         let mut s = data.t0;
         for p in 0..l.phases {
             let g = initial_guess(&self.cgl, legs[p], legs[p + 1], v_max, &spheres, 0.05);
-            for i in 0..l.nodes {
-                for a in 0..3 {
-                    x[l.x(p, i, a)] = g.x[i][a];
-                    x[l.u(p, i, a)] = g.u[i][a];
+            let t = g.t.clamp(MIN_PHASE_DURATION, MAX_PHASE_DURATION);
+            for a in 0..3 {
+                let xa: Vec<f64> = g.x.iter().map(|p| p[a]).collect();
+                // u = x + ẋ/K with ẋ = D x / T: the guess then satisfies the collocation rows
+                // (DESIGN §4 starts from u = x; this consistent u saves Ipopt a dozen iterations).
+                let dx = self.cgl.derivative_values(&xa);
+                for i in 0..l.nodes {
+                    x[l.x(p, i, a)] = xa[i];
+                    let u = xa[i] + dx[i] / (t * data.gains[a]);
+                    x[l.u(p, i, a)] = if self.consistent_controls {
+                        u.clamp(data.control_box.0[a], data.control_box.1[a])
+                    } else {
+                        g.u[i][a]
+                    };
                 }
             }
-            let t = g.t.clamp(MIN_PHASE_DURATION, MAX_PHASE_DURATION);
             x[l.t(p)] = t;
             x[l.s(p)] = s;
             s += t;

@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod bench;
 mod common;
 mod run;
 mod solve;
@@ -25,6 +26,8 @@ enum Command {
     Solve(solve::SolveArgs),
     /// Run the closed loop (by default the paper's 150 s lab experiment in simulated time).
     Run(run::RunArgs),
+    /// Measure solve times and rates against the paper's 10 Hz / 60 Hz.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +35,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Solve(args) => solve::run(args),
         Command::Run(args) => run::run(args),
+        Command::Bench(args) => bench::run(args),
     };
     match result {
         Ok(code) => code,
