@@ -1,0 +1,678 @@
+//! A thread-safe sparse symmetric-indefinite solver behind HSL MA27's Fortran interface.
+//!
+//! Ipopt's HSL loader (`linear_solver ma27` in a build without HSL compiled in) `dlopen`s
+//! `libhsl.so` and looks up `ma27id_`, `ma27ad_`, `ma27bd_` and `ma27cd_`. This crate builds
+//! such a library (`libhsl.so`, SONAME `libhsl.so`) with its own algorithms, written in Rust:
+//!
+//! * [`ma27ad_`] — analysis: a minimum-degree fill-reducing order of the symmetric pattern, the
+//!   elimination tree and the exact storage the unpivoted factors need (`INFO(5)`, `INFO(6)`).
+//! * [`ma27bd_`] — factorization: a simplicial LDLᵀ in the analysed order without pivoting; if a
+//!   pivot is zero, tiny or not finite, or an entry of `L` exceeds `1/u` (MA27's threshold
+//!   test, `u = max(CNTL(1), 1e-6)`), a dense Bunch–Kaufman factorization with 1×1/2×2 pivots takes over. `INFO(15)` is the
+//!   exact number of negative eigenvalues. A matrix singular to working accuracy gives
+//!   `INFO(1) = -5`, which Ipopt answers with regularization: the solver never perturbs the
+//!   matrix itself.
+//! * [`ma27cd_`] — solve with the factors.
+//! * [`ma27id_`] — default controls.
+//!
+//! Ipopt's loader tolerates missing symbols of the other HSL codes (MA57, MA77, MA86, MA97, MC19,
+//! MC68: their `LSL_isXXavailable` just return false), so nothing else is exported. MC19 scaling
+//! (`linear_system_scaling mc19`) is therefore unavailable and must stay off: Ipopt would abort
+//! the process when it tries to call it (the `ipopt` crate sets `linear_system_scaling none`).
+//!
+//! # State and threads
+//! All the state of a factorization lives in the caller's arrays `A`, `IW`, `IKEEP` (layouts
+//! below); the library has no global or static data, allocates only scratch space freed before
+//! each call returns, and can run on any number of threads at once. Every entry point catches
+//! panics: nothing unwinds into the caller (`INFO(1) = -99`, or a NaN solution from `ma27cd_`).
+//!
+//! # `INFO(1)` values
+//! | value | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | (`ma27ad_`) entries with an index outside `1..=N` were ignored; `INFO(2)` counts them |
+//! | -1 | `N < 1` |
+//! | -2 | `NZ < 0` |
+//! | -3 | `LIW` too small; `INFO(2)` = the size needed |
+//! | -4 | `LA` too small; `INFO(2)` = the size needed |
+//! | -5 | the matrix is singular (to working accuracy); `INFO(2)` = pivots found before |
+//! | -7 | `IKEEP` does not hold a valid pivot order (call `ma27ad_` first) |
+//! | -99 | internal error (a caught panic) |
+//!
+//! After `-3`/`-4` the caller grows the array and calls `ma27bd_` again with the matrix values
+//! refilled in `A(1..NZ)` (they may have been overwritten), as Ipopt does.
+//!
+//! # Storage after `ma27bd_`
+//! `IW(1)` = layout tag (1 sparse, 2 dense, 0 invalid), `IW(2)` = `N`, `IW(3)` = nonzeros of `L`,
+//! then the pivot order (`N`, 0-based original index of each position). Sparse: `IW` continues
+//! with the column pointers (`N + 1`) and row indices of `L`; `A` holds `D` (`N`) then `L`.
+//! Dense: `IW` continues with the Bunch–Kaufman interchanges (`N`); `A` holds the `N × N`
+//! column-major factors. `MAXFRT` is set to `N` (Ipopt sizes `W` of `ma27cd_` by it).
+
+#![warn(missing_docs)]
+
+pub mod dense;
+pub mod ordering;
+pub mod sparse;
+
+use sparse::UpperCsc;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// Length of MA27's `ICNTL`.
+pub const ICNTL_LEN: usize = 30;
+/// Length of MA27's `CNTL`.
+pub const CNTL_LEN: usize = 5;
+/// Length of MA27's `INFO`.
+pub const INFO_LEN: usize = 20;
+
+const TAG_INVALID: i32 = 0;
+const TAG_SPARSE: i32 = 1;
+const TAG_DENSE: i32 = 2;
+const HEADER: usize = 3;
+
+/// Smallest pivot threshold `u` the unpivoted path accepts (`|L| ≤ 1/u`), whatever `CNTL(1)`.
+pub const MIN_PIVOT_THRESHOLD: f64 = 1e-6;
+
+/// Error codes in `INFO(1)` (see the crate docs).
+pub mod flag {
+    /// Success.
+    pub const OK: i32 = 0;
+    /// Out-of-range entries ignored (analysis warning).
+    pub const OUT_OF_RANGE: i32 = 1;
+    /// `N < 1`.
+    pub const BAD_N: i32 = -1;
+    /// `NZ < 0`.
+    pub const BAD_NZ: i32 = -2;
+    /// `LIW` too small.
+    pub const LIW_TOO_SMALL: i32 = -3;
+    /// `LA` too small.
+    pub const LA_TOO_SMALL: i32 = -4;
+    /// Singular matrix.
+    pub const SINGULAR: i32 = -5;
+    /// Invalid pivot order in `IKEEP`.
+    pub const BAD_IKEEP: i32 = -7;
+    /// Internal error.
+    pub const INTERNAL: i32 = -99;
+}
+
+/// Default controls (MA27's documented defaults; this solver reads `CNTL(1)`, the pivot
+/// threshold `u`, and `CNTL(3)`, the absolute zero-pivot tolerance).
+pub fn default_controls(icntl: &mut [i32], cntl: &mut [f64]) {
+    icntl.fill(0);
+    if icntl.len() >= 3 {
+        icntl[0] = 6;
+        icntl[1] = 6;
+        icntl[2] = 0;
+    }
+    cntl.fill(0.0);
+    if cntl.len() >= 3 {
+        cntl[0] = 0.1;
+        cntl[1] = 1.0;
+        cntl[2] = 0.0;
+    }
+}
+
+/// Result of [`analyse`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Analysis {
+    /// Storage `LA` the factorization needs without pivoting (`INFO(5)`).
+    pub la: usize,
+    /// Storage `LIW` the factorization needs without pivoting (`INFO(6)`).
+    pub liw: usize,
+    /// Nonzeros of `L`.
+    pub nnz_l: usize,
+    /// Flop estimate.
+    pub ops: f64,
+}
+
+/// The triplets with both indices in `1..=n`, 0-based, with their positions in the input.
+fn valid_entries(n: usize, irn: &[i32], icn: &[i32]) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let mut rows = Vec::with_capacity(irn.len());
+    let mut cols = Vec::with_capacity(irn.len());
+    let mut keep = Vec::with_capacity(irn.len());
+    for (k, (&r, &c)) in irn.iter().zip(icn).enumerate() {
+        if r >= 1 && c >= 1 && (r as usize) <= n && (c as usize) <= n {
+            rows.push(r as usize - 1);
+            cols.push(c as usize - 1);
+            keep.push(k);
+        }
+    }
+    (rows, cols, keep)
+}
+
+/// Reads the pivot order `IKEEP(1..N)` (position of each index, 1-based) as `iperm` (0-based).
+fn read_iperm(n: usize, ikeep: &[i32]) -> Option<Vec<usize>> {
+    let mut seen = vec![false; n];
+    let mut iperm = Vec::with_capacity(n);
+    for &p in ikeep.get(..n)? {
+        if p < 1 || p as usize > n || std::mem::replace(&mut seen[p as usize - 1], true) {
+            return None;
+        }
+        iperm.push(p as usize - 1);
+    }
+    Some(iperm)
+}
+
+/// MA27AD in safe Rust: computes a minimum-degree pivot order into `ikeep[..n]` (or checks and
+/// keeps the caller's when `use_given`), and the storage the factorization needs.
+pub fn analyse(
+    n: usize,
+    irn: &[i32],
+    icn: &[i32],
+    ikeep: &mut [i32],
+    use_given: bool,
+) -> Result<(Analysis, usize), i32> {
+    let (rows, cols, _) = valid_entries(n, irn, icn);
+    let ignored = irn.len() - rows.len();
+    let iperm = match use_given.then(|| read_iperm(n, ikeep)).flatten() {
+        Some(p) => p,
+        None => {
+            let mut adj = vec![Vec::new(); n];
+            for (&r, &c) in rows.iter().zip(&cols) {
+                if r != c {
+                    adj[r.min(c)].push(r.max(c));
+                }
+            }
+            let order = ordering::minimum_degree(&adj);
+            let mut iperm = vec![0; n];
+            for (pos, &i) in order.iter().enumerate() {
+                iperm[i] = pos;
+            }
+            iperm
+        }
+    };
+    let pattern = UpperCsc::from_triplets(n, &iperm, &rows, &cols, None);
+    let sym = sparse::symbolic(&pattern);
+    for (k, &p) in ikeep.iter_mut().zip(&iperm) {
+        *k = p as i32 + 1;
+    }
+    // The rest of IKEEP: the elimination tree and column counts (informative only).
+    for (k, &p) in ikeep.iter_mut().skip(n).zip(&sym.parent) {
+        *k = if p == sparse::NONE { 0 } else { p as i32 + 1 };
+    }
+    for (k, &c) in ikeep.iter_mut().skip(2 * n).zip(&sym.counts) {
+        *k = c as i32;
+    }
+    let ops = sym.counts.iter().map(|&c| (c * c) as f64).sum::<f64>() + sym.nnz as f64;
+    let analysis = Analysis {
+        la: (n + sym.nnz).max(irn.len()),
+        liw: sparse_liw(n, sym.nnz),
+        nnz_l: sym.nnz,
+        ops,
+    };
+    Ok((analysis, ignored))
+}
+
+fn sparse_liw(n: usize, nnz_l: usize) -> usize {
+    HEADER + n + (n + 1) + nnz_l
+}
+
+fn dense_liw(n: usize) -> usize {
+    HEADER + 2 * n
+}
+
+/// What [`factorize`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Factorization {
+    /// Negative eigenvalues (`INFO(15)`).
+    pub negative: usize,
+    /// 2×2 pivots (`INFO(14)`).
+    pub two_by_two: usize,
+    /// True if the dense pivoted fallback was used.
+    pub pivoted: bool,
+    /// Real storage used (`INFO(9)`).
+    pub la_used: usize,
+    /// Integer storage used (`INFO(10)`).
+    pub liw_used: usize,
+}
+
+/// Failure of [`factorize`]: an `INFO(1)` code and its `INFO(2)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Failure {
+    /// `INFO(1)`.
+    pub flag: i32,
+    /// `INFO(2)`.
+    pub detail: i64,
+}
+
+fn fail(flag: i32, detail: usize) -> Failure {
+    Failure {
+        flag,
+        detail: detail as i64,
+    }
+}
+
+/// MA27BD in safe Rust: factorizes the matrix whose entries are `a[..nz]` at `(irn, icn)` in the
+/// pivot order `ikeep[..n]`; the factors go into `a` and `iw`. `u` is the pivot threshold
+/// (`CNTL(1)`), `zero` the absolute zero-pivot tolerance (`CNTL(3)`).
+pub fn factorize(
+    n: usize,
+    irn: &[i32],
+    icn: &[i32],
+    a: &mut [f64],
+    iw: &mut [i32],
+    ikeep: &[i32],
+    u: f64,
+    zero: f64,
+) -> Result<Factorization, Failure> {
+    let nz = irn.len();
+    if let Some(h) = iw.first_mut() {
+        *h = TAG_INVALID;
+    }
+    if a.len() < nz {
+        return Err(fail(flag::LA_TOO_SMALL, nz));
+    }
+    let iperm = read_iperm(n, ikeep).ok_or(fail(flag::BAD_IKEEP, 0))?;
+    let (rows, cols, keep) = valid_entries(n, irn, icn);
+    let values: Vec<f64> = keep.iter().map(|&k| a[k]).collect();
+    let mat = UpperCsc::from_triplets(n, &iperm, &rows, &cols, Some(&values));
+    let sym = sparse::symbolic(&mat);
+    let amax = mat.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !amax.is_finite() {
+        // NaN or Inf in the matrix: nothing can be factorized.
+        return Err(fail(flag::SINGULAR, 0));
+    }
+    let tol = zero.max(64.0 * f64::EPSILON * amax);
+    let max_l = if u > 0.0 {
+        1.0 / u.min(0.5)
+    } else {
+        f64::INFINITY
+    };
+
+    let mut perm = vec![0usize; n];
+    for (i, &p) in iperm.iter().enumerate() {
+        perm[p] = i;
+    }
+    let la_sparse = (n + sym.nnz).max(nz);
+    let liw_sparse = sparse_liw(n, sym.nnz);
+    if iw.len() < liw_sparse {
+        return Err(fail(flag::LIW_TOO_SMALL, liw_sparse));
+    }
+    if a.len() < la_sparse {
+        return Err(fail(flag::LA_TOO_SMALL, la_sparse));
+    }
+    {
+        let (head, rest) = iw.split_at_mut(HEADER + n);
+        let (colptr, rest) = rest.split_at_mut(n + 1);
+        let li = &mut rest[..sym.nnz];
+        let (d, rest) = a.split_at_mut(n);
+        let lx = &mut rest[..sym.nnz];
+        if let Ok(negative) = sparse::factor(&mat, &sym, tol, max_l, d, colptr, li, lx) {
+            head[0] = TAG_SPARSE;
+            head[1] = n as i32;
+            head[2] = sym.nnz as i32;
+            for (h, &p) in head[HEADER..].iter_mut().zip(&perm) {
+                *h = p as i32;
+            }
+            return Ok(Factorization {
+                negative,
+                two_by_two: 0,
+                pivoted: false,
+                la_used: n + sym.nnz,
+                liw_used: liw_sparse,
+            });
+        }
+    }
+
+    // Dense Bunch–Kaufman in the analysed order.
+    let la_dense = (n * n).max(nz);
+    let liw_dense = dense_liw(n);
+    if iw.len() < liw_dense {
+        return Err(fail(flag::LIW_TOO_SMALL, liw_dense));
+    }
+    if a.len() < la_dense {
+        return Err(fail(flag::LA_TOO_SMALL, la_dense));
+    }
+    let dense = &mut a[..n * n];
+    dense.fill(0.0);
+    for k in 0..n {
+        for p in mat.colptr[k]..mat.colptr[k + 1] {
+            // Upper (row ≤ k) entry → lower-triangle position (k, row).
+            dense[k + mat.rows[p] * n] += mat.values[p];
+        }
+    }
+    let (head, rest) = iw.split_at_mut(HEADER + n);
+    let ipiv = &mut rest[..n];
+    match dense::factor(n, dense, ipiv, tol) {
+        Ok(inertia) => {
+            head[0] = TAG_DENSE;
+            head[1] = n as i32;
+            head[2] = 0;
+            for (h, &p) in head[HEADER..].iter_mut().zip(&perm) {
+                *h = p as i32;
+            }
+            Ok(Factorization {
+                negative: inertia.negative,
+                two_by_two: inertia.two_by_two,
+                pivoted: true,
+                la_used: n * n,
+                liw_used: liw_dense,
+            })
+        }
+        Err(rank) => Err(fail(flag::SINGULAR, rank)),
+    }
+}
+
+/// MA27CD in safe Rust: solves with the factors in `a`/`iw` in place of `rhs`. Returns false
+/// (and fills `rhs` with NaN) if `iw` holds no valid factorization of order `rhs.len()`.
+pub fn solve(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
+    let ok = solve_checked(a, iw, rhs, work);
+    if !ok {
+        rhs.fill(f64::NAN);
+    }
+    ok
+}
+
+fn solve_checked(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
+    let n = rhs.len();
+    if iw.len() < HEADER || iw[1] as usize != n || work.len() < n || iw[1] < 0 {
+        return false;
+    }
+    let nnz = iw[2].max(0) as usize;
+    let (liw, la) = match iw[0] {
+        TAG_SPARSE => (sparse_liw(n, nnz), n + nnz),
+        TAG_DENSE => (dense_liw(n), n * n),
+        _ => return false,
+    };
+    if iw.len() < liw || a.len() < la {
+        return false;
+    }
+    let perm = &iw[HEADER..HEADER + n];
+    if perm.iter().any(|&p| p < 0 || p as usize >= n) {
+        return false;
+    }
+    let w = &mut work[..n];
+    for (wk, &p) in w.iter_mut().zip(perm) {
+        *wk = rhs[p as usize];
+    }
+    let rest = &iw[HEADER + n..];
+    if iw[0] == TAG_SPARSE {
+        let colptr = &rest[..n + 1];
+        let li = &rest[n + 1..n + 1 + nnz];
+        if colptr[n] as usize != nnz || li.iter().any(|&r| r < 0 || r as usize >= n) {
+            return false;
+        }
+        sparse::solve(&a[..n], colptr, li, &a[n..n + nnz], w);
+    } else {
+        let ipiv = &rest[..n];
+        if ipiv
+            .iter()
+            .any(|&p| p == 0 || p.unsigned_abs() as usize > n)
+        {
+            return false;
+        }
+        dense::solve(n, &a[..n * n], ipiv, w);
+    }
+    for (wk, &p) in w.iter().zip(perm) {
+        rhs[p as usize] = *wk;
+    }
+    true
+}
+
+// ---------------------------------------------------------------------------------------------
+// The Fortran entry points.
+
+/// A slice over a Fortran array, empty when the length is not positive or the pointer is null.
+///
+/// # Safety
+/// `p` must point to at least `len` valid elements when `len > 0` and `p` is not null.
+unsafe fn slice<'a, T>(p: *const T, len: i64) -> &'a [T] {
+    if p.is_null() || len <= 0 {
+        &[]
+    } else {
+        // SAFETY: the caller guarantees `len` readable elements at `p`.
+        unsafe { std::slice::from_raw_parts(p, len as usize) }
+    }
+}
+
+/// Mutable counterpart of [`slice`].
+///
+/// # Safety
+/// `p` must point to at least `len` valid, unaliased elements when `len > 0` and `p` is not null.
+unsafe fn slice_mut<'a, T>(p: *mut T, len: i64) -> &'a mut [T] {
+    if p.is_null() || len <= 0 {
+        &mut []
+    } else {
+        // SAFETY: the caller guarantees `len` writable, unaliased elements at `p`.
+        unsafe { std::slice::from_raw_parts_mut(p, len as usize) }
+    }
+}
+
+/// Reads a Fortran scalar (0 for a null pointer).
+///
+/// # Safety
+/// `p` must be null or point to a readable `i32`.
+unsafe fn scalar(p: *const i32) -> i32 {
+    if p.is_null() {
+        0
+    } else {
+        // SAFETY: non-null, readable by the caller's contract.
+        unsafe { *p }
+    }
+}
+
+/// `MA27ID(ICNTL, CNTL)`: sets the default controls.
+///
+/// # Safety
+/// `icntl` must point to 30 writable integers and `cntl` to 5 writable doubles (or be null).
+#[no_mangle]
+pub unsafe extern "C" fn ma27id_(icntl: *mut i32, cntl: *mut f64) {
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: the array lengths of MA27's interface, by the caller's contract.
+        let (icntl, cntl) = unsafe {
+            (
+                slice_mut(icntl, ICNTL_LEN as i64),
+                slice_mut(cntl, CNTL_LEN as i64),
+            )
+        };
+        default_controls(icntl, cntl);
+    }));
+}
+
+/// `MA27AD(N, NZ, IRN, ICN, IW, LIW, IKEEP, IW1, NSTEPS, IFLAG, ICNTL, CNTL, INFO, OPS)`:
+/// analysis. `IFLAG = 1` on entry uses the pivot order given in `IKEEP(1..N)` if it is a valid
+/// permutation. On exit `IKEEP(1..N)` is the pivot order, `NSTEPS = N`, `INFO(5)`/`INFO(6)` the
+/// `LA`/`LIW` the factorization needs without pivoting, `OPS` a flop estimate. `IW` and `IW1` are
+/// not used.
+///
+/// # Safety
+/// The arrays must have MA27's lengths: `IRN`, `ICN` `NZ`; `IKEEP` `3 N`; `INFO` 20; `ICNTL` 30;
+/// `CNTL` 5; scalars must be valid pointers.
+#[no_mangle]
+pub unsafe extern "C" fn ma27ad_(
+    n: *const i32,
+    nz: *const i32,
+    irn: *const i32,
+    icn: *const i32,
+    _iw: *mut i32,
+    _liw: *const i32,
+    ikeep: *mut i32,
+    _iw1: *mut i32,
+    nsteps: *mut i32,
+    iflag: *const i32,
+    _icntl: *const i32,
+    _cntl: *const f64,
+    info: *mut i32,
+    ops: *mut f64,
+) {
+    // SAFETY: INFO has 20 entries by the caller's contract.
+    let info = unsafe { slice_mut(info, INFO_LEN as i64) };
+    info.fill(0);
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: scalars are valid pointers by the caller's contract.
+        let (n, nz, given) = unsafe { (scalar(n), scalar(nz), scalar(iflag)) };
+        if n < 1 {
+            return Err(flag::BAD_N);
+        }
+        if nz < 0 {
+            return Err(flag::BAD_NZ);
+        }
+        // SAFETY: lengths from MA27's interface, by the caller's contract.
+        let (irn, icn, ikeep) = unsafe {
+            (
+                slice(irn, nz as i64),
+                slice(icn, nz as i64),
+                slice_mut(ikeep, 3 * n as i64),
+            )
+        };
+        if irn.len() != nz as usize || icn.len() != nz as usize || ikeep.len() != 3 * n as usize {
+            return Err(flag::INTERNAL);
+        }
+        analyse(n as usize, irn, icn, ikeep, given == 1).map(|r| (r, n))
+    }));
+    let clamp = |v: usize| v.min(i32::MAX as usize) as i32;
+    match result {
+        Ok(Ok(((an, ignored), n))) => {
+            info[0] = if ignored > 0 {
+                flag::OUT_OF_RANGE
+            } else {
+                flag::OK
+            };
+            info[1] = clamp(ignored);
+            for (i, v) in [
+                (2, an.la),
+                (3, an.liw),
+                (4, an.la),
+                (5, an.liw),
+                (6, an.la),
+                (7, an.liw),
+            ] {
+                info[i] = clamp(v);
+            }
+            // SAFETY: valid scalar pointers by the caller's contract.
+            unsafe {
+                if !nsteps.is_null() {
+                    *nsteps = n;
+                }
+                if !ops.is_null() {
+                    *ops = an.ops;
+                }
+            }
+        }
+        Ok(Err(code)) => info[0] = code,
+        Err(_) => info[0] = flag::INTERNAL,
+    }
+}
+
+/// `MA27BD(N, NZ, IRN, ICN, A, LA, IW, LIW, IKEEP, NSTEPS, MAXFRT, IW1, ICNTL, CNTL, INFO)`:
+/// factorization of the matrix with values `A(1..NZ)`. `INFO(1)` as in the crate docs;
+/// `INFO(2)` the size needed after `-3`/`-4`; `INFO(14)` 2×2 pivots; `INFO(15)` negative
+/// eigenvalues; `MAXFRT = N`.
+///
+/// # Safety
+/// MA27's lengths: `IRN`, `ICN` `NZ`; `A` `LA`; `IW` `LIW`; `IKEEP` `3 N`; `ICNTL` 30; `CNTL` 5;
+/// `INFO` 20; scalars must be valid pointers.
+#[no_mangle]
+pub unsafe extern "C" fn ma27bd_(
+    n: *const i32,
+    nz: *const i32,
+    irn: *const i32,
+    icn: *const i32,
+    a: *mut f64,
+    la: *const i32,
+    iw: *mut i32,
+    liw: *const i32,
+    ikeep: *const i32,
+    _nsteps: *const i32,
+    maxfrt: *mut i32,
+    _iw1: *mut i32,
+    _icntl: *const i32,
+    cntl: *const f64,
+    info: *mut i32,
+) {
+    // SAFETY: INFO has 20 entries by the caller's contract.
+    let info = unsafe { slice_mut(info, INFO_LEN as i64) };
+    info.fill(0);
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: scalars are valid pointers by the caller's contract.
+        let (n, nz, la, liw) = unsafe { (scalar(n), scalar(nz), scalar(la), scalar(liw)) };
+        if n < 1 {
+            return Err(fail(flag::BAD_N, 0));
+        }
+        if nz < 0 {
+            return Err(fail(flag::BAD_NZ, 0));
+        }
+        // SAFETY: lengths from MA27's interface, by the caller's contract.
+        let (irn, icn, a, iw, ikeep, cntl) = unsafe {
+            (
+                slice(irn, nz as i64),
+                slice(icn, nz as i64),
+                slice_mut(a, la as i64),
+                slice_mut(iw, liw as i64),
+                slice(ikeep, 3 * n as i64),
+                slice(cntl, CNTL_LEN as i64),
+            )
+        };
+        if irn.len() != nz as usize || icn.len() != nz as usize {
+            return Err(fail(flag::BAD_NZ, 0));
+        }
+        let u = cntl.first().copied().unwrap_or(0.1);
+        let zero = cntl.get(2).copied().unwrap_or(0.0).max(0.0);
+        if !maxfrt.is_null() {
+            // SAFETY: valid scalar pointer by the caller's contract.
+            unsafe { *maxfrt = n };
+        }
+        factorize(n as usize, irn, icn, a, iw, ikeep, u, zero)
+    }));
+    let clamp = |v: usize| v.min(i32::MAX as usize) as i32;
+    match result {
+        Ok(Ok(f)) => {
+            info[0] = flag::OK;
+            info[8] = clamp(f.la_used);
+            info[9] = clamp(f.liw_used);
+            info[13] = clamp(f.two_by_two);
+            info[14] = clamp(f.negative);
+        }
+        Ok(Err(e)) => {
+            info[0] = e.flag;
+            info[1] = e.detail.clamp(0, i32::MAX as i64) as i32;
+        }
+        Err(_) => info[0] = flag::INTERNAL,
+    }
+}
+
+/// `MA27CD(N, A, LA, IW, LIW, W, MAXFRT, RHS, IW1, NSTEPS, ICNTL, CNTL)`: solves with the
+/// factors of [`ma27bd_`], overwriting `RHS(1..N)` with the solution. `W` (length `MAXFRT`) is
+/// used as workspace when `MAXFRT ≥ N`. Without a valid factorization the solution is NaN.
+///
+/// # Safety
+/// MA27's lengths: `A` `LA`; `IW` `LIW`; `W` `MAXFRT`; `RHS` `N`; scalars valid pointers.
+#[no_mangle]
+pub unsafe extern "C" fn ma27cd_(
+    n: *const i32,
+    a: *const f64,
+    la: *const i32,
+    iw: *const i32,
+    liw: *const i32,
+    w: *mut f64,
+    maxfrt: *const i32,
+    rhs: *mut f64,
+    _iw1: *mut i32,
+    _nsteps: *const i32,
+    _icntl: *const i32,
+    _cntl: *const f64,
+) {
+    // SAFETY: scalars are valid pointers by the caller's contract.
+    let (n, la, liw, maxfrt) = unsafe { (scalar(n), scalar(la), scalar(liw), scalar(maxfrt)) };
+    // SAFETY: RHS has N entries by the caller's contract.
+    let rhs = unsafe { slice_mut(rhs, n as i64) };
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: lengths from MA27's interface, by the caller's contract.
+        let (a, iw) = unsafe { (slice(a, la as i64), slice(iw, liw as i64)) };
+        let given: &mut [f64] = if maxfrt >= n {
+            // SAFETY: W has MAXFRT entries by the caller's contract.
+            unsafe { slice_mut(w, maxfrt as i64) }
+        } else {
+            &mut []
+        };
+        if given.len() >= rhs.len() {
+            solve(a, iw, rhs, given)
+        } else {
+            let mut own = vec![0.0; rhs.len()];
+            solve(a, iw, rhs, &mut own)
+        }
+    }));
+    if result.is_err() {
+        rhs.fill(f64::NAN);
+    }
+}

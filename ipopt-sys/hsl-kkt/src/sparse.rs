@@ -1,0 +1,217 @@
+//! Simplicial up-looking LDLᵀ without pivoting, in a fixed (analysed) order.
+//!
+//! The matrix comes as the upper triangle of the *permuted* matrix in compressed columns (column
+//! `k` holds rows `i ≤ k`; duplicates are summed). Row `k` of `L` is found from the elimination
+//! tree (the nonzero pattern of row `k` is the union of the tree paths from the entries of column
+//! `k` up to `k`), then computed by a sparse triangular solve. `L` is stored by columns.
+
+/// "No parent" in the elimination tree.
+pub const NONE: usize = usize::MAX;
+
+/// The upper triangle of the permuted matrix, by columns.
+#[derive(Debug, Clone, Default)]
+pub struct UpperCsc {
+    /// Order.
+    pub n: usize,
+    /// Column pointers (`n + 1`).
+    pub colptr: Vec<usize>,
+    /// Row indices (each `≤` its column).
+    pub rows: Vec<usize>,
+    /// Values (summed when an entry appears twice).
+    pub values: Vec<f64>,
+}
+
+impl UpperCsc {
+    /// Builds the permuted upper triangle from 0-based triplets. `iperm[i]` is the position of
+    /// original index `i`; entries with an index `≥ n` must have been filtered out.
+    pub fn from_triplets(
+        n: usize,
+        iperm: &[usize],
+        rows: &[usize],
+        cols: &[usize],
+        values: Option<&[f64]>,
+    ) -> Self {
+        let mut colptr = vec![0usize; n + 1];
+        for (&r, &c) in rows.iter().zip(cols) {
+            let (pr, pc) = (iperm[r], iperm[c]);
+            colptr[pr.max(pc) + 1] += 1;
+        }
+        for k in 0..n {
+            colptr[k + 1] += colptr[k];
+        }
+        let nnz = colptr[n];
+        let mut next = colptr.clone();
+        let mut out_rows = vec![0usize; nnz];
+        let mut out_values = if values.is_some() {
+            vec![0.0; nnz]
+        } else {
+            Vec::new()
+        };
+        for (k, (&r, &c)) in rows.iter().zip(cols).enumerate() {
+            let (pr, pc) = (iperm[r], iperm[c]);
+            let col = pr.max(pc);
+            let at = next[col];
+            next[col] += 1;
+            out_rows[at] = pr.min(pc);
+            if let Some(v) = values {
+                out_values[at] = v[k];
+            }
+        }
+        Self {
+            n,
+            colptr,
+            rows: out_rows,
+            values: out_values,
+        }
+    }
+}
+
+/// The elimination tree and the column counts of `L` (strictly below the diagonal).
+#[derive(Debug, Clone)]
+pub struct Symbolic {
+    /// `parent[k]`, or [`NONE`] for a root.
+    pub parent: Vec<usize>,
+    /// Nonzeros of each column of `L`.
+    pub counts: Vec<usize>,
+    /// Total nonzeros of `L` (without the unit diagonal).
+    pub nnz: usize,
+}
+
+/// Elimination tree and column counts of the pattern of `a`.
+pub fn symbolic(a: &UpperCsc) -> Symbolic {
+    let n = a.n;
+    let mut parent = vec![NONE; n];
+    let mut flag = vec![NONE; n];
+    let mut counts = vec![0usize; n];
+    for k in 0..n {
+        flag[k] = k;
+        for &row in &a.rows[a.colptr[k]..a.colptr[k + 1]] {
+            let mut i = row;
+            if i < k {
+                while flag[i] != k {
+                    if parent[i] == NONE {
+                        parent[i] = k;
+                    }
+                    counts[i] += 1;
+                    flag[i] = k;
+                    i = parent[i];
+                }
+            }
+        }
+    }
+    let nnz = counts.iter().sum();
+    Symbolic {
+        parent,
+        counts,
+        nnz,
+    }
+}
+
+/// Why the unpivoted factorization gave up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Breakdown {
+    /// Pivot `k` is zero, tiny (`|d| ≤ tol`) or not finite.
+    Pivot(usize),
+    /// An entry of `L` exceeds the growth bound `1/u` (the threshold test of MA27's `CNTL(1)`).
+    Growth(usize),
+}
+
+/// Numeric factorization into caller storage: `d` (n pivots), `colptr` (n + 1 column pointers
+/// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each).
+/// Returns the number of negative pivots.
+#[allow(clippy::too_many_arguments)]
+pub fn factor(
+    a: &UpperCsc,
+    sym: &Symbolic,
+    tol: f64,
+    max_l: f64,
+    d: &mut [f64],
+    colptr: &mut [i32],
+    li: &mut [i32],
+    lx: &mut [f64],
+) -> Result<usize, Breakdown> {
+    let n = a.n;
+    let mut start = vec![0usize; n + 1];
+    for k in 0..n {
+        start[k + 1] = start[k] + sym.counts[k];
+    }
+    for (c, &s) in colptr.iter_mut().zip(&start) {
+        *c = s as i32;
+    }
+    let mut y = vec![0.0f64; n];
+    let mut pattern = vec![0usize; n];
+    let mut flag = vec![NONE; n];
+    let mut fill = vec![0usize; n];
+    let mut negative = 0;
+    for k in 0..n {
+        let mut top = n;
+        flag[k] = k;
+        for p in a.colptr[k]..a.colptr[k + 1] {
+            let mut i = a.rows[p];
+            y[i] += a.values[p];
+            let mut len = 0;
+            while flag[i] != k {
+                pattern[len] = i;
+                len += 1;
+                flag[i] = k;
+                i = sym.parent[i];
+            }
+            while len > 0 {
+                top -= 1;
+                len -= 1;
+                pattern[top] = pattern[len];
+            }
+        }
+        let mut dk = y[k];
+        y[k] = 0.0;
+        for &i in &pattern[top..n] {
+            let yi = y[i];
+            y[i] = 0.0;
+            let (s, e) = (start[i], start[i] + fill[i]);
+            for (&r, &v) in li[s..e].iter().zip(&lx[s..e]) {
+                y[r as usize] -= v * yi;
+            }
+            let l = yi / d[i];
+            if l.abs() > max_l || !l.is_finite() {
+                return Err(Breakdown::Growth(k));
+            }
+            dk -= l * yi;
+            li[e] = k as i32;
+            lx[e] = l;
+            fill[i] += 1;
+        }
+        if !dk.is_finite() || dk.abs() <= tol {
+            return Err(Breakdown::Pivot(k));
+        }
+        if dk < 0.0 {
+            negative += 1;
+        }
+        d[k] = dk;
+    }
+    Ok(negative)
+}
+
+/// Solves `L D Lᵀ x = b` in place (`x` is in the permuted order).
+pub fn solve(d: &[f64], colptr: &[i32], li: &[i32], lx: &[f64], x: &mut [f64]) {
+    let n = d.len();
+    for j in 0..n {
+        let xj = x[j];
+        if xj != 0.0 {
+            let (s, e) = (colptr[j] as usize, colptr[j + 1] as usize);
+            for (&r, &v) in li[s..e].iter().zip(&lx[s..e]) {
+                x[r as usize] -= v * xj;
+            }
+        }
+    }
+    for (xj, &dj) in x.iter_mut().zip(d) {
+        *xj /= dj;
+    }
+    for j in (0..n).rev() {
+        let (s, e) = (colptr[j] as usize, colptr[j + 1] as usize);
+        let mut acc = x[j];
+        for (&r, &v) in li[s..e].iter().zip(&lx[s..e]) {
+            acc -= v * x[r as usize];
+        }
+        x[j] = acc;
+    }
+}

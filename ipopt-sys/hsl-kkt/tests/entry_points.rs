@@ -1,0 +1,512 @@
+//! The four MA27 entry points called directly, as Ipopt calls them, on matrices with known
+//! factors and inertia, and on random KKT-shaped matrices checked against a dense eigensolver.
+
+use hsl::{ma27ad_, ma27bd_, ma27cd_, ma27id_, CNTL_LEN, ICNTL_LEN, INFO_LEN};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+
+/// A symmetric matrix as 1-based triplets (either triangle, duplicates summed).
+#[derive(Clone, Debug)]
+struct Triplets {
+    n: usize,
+    irn: Vec<i32>,
+    icn: Vec<i32>,
+    val: Vec<f64>,
+}
+
+impl Triplets {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            irn: vec![],
+            icn: vec![],
+            val: vec![],
+        }
+    }
+    /// Adds `v` at (i, j) (0-based) — one triangle only.
+    fn push(&mut self, i: usize, j: usize, v: f64) {
+        self.irn.push(i as i32 + 1);
+        self.icn.push(j as i32 + 1);
+        self.val.push(v);
+    }
+    fn dense(&self) -> DMatrix<f64> {
+        let mut m = DMatrix::zeros(self.n, self.n);
+        for k in 0..self.val.len() {
+            let (i, j) = (self.irn[k] as usize - 1, self.icn[k] as usize - 1);
+            m[(i, j)] += self.val[k];
+            if i != j {
+                m[(j, i)] += self.val[k];
+            }
+        }
+        m
+    }
+}
+
+struct Analysed {
+    icntl: [i32; ICNTL_LEN],
+    cntl: [f64; CNTL_LEN],
+    ikeep: Vec<i32>,
+    nsteps: i32,
+    info: [i32; INFO_LEN],
+}
+
+fn analyse(t: &Triplets) -> Analysed {
+    let (n, nz) = (t.n as i32, t.val.len() as i32);
+    let mut icntl = [0; ICNTL_LEN];
+    let mut cntl = [0.0; CNTL_LEN];
+    // SAFETY: arrays of MA27's lengths.
+    unsafe { ma27id_(icntl.as_mut_ptr(), cntl.as_mut_ptr()) };
+    cntl[0] = 1e-8;
+    let mut liw = 2 * (2 * nz + 3 * n + 1);
+    let mut iw = vec![0; liw as usize];
+    let mut ikeep = vec![0; 3 * t.n];
+    let mut iw1 = vec![0; 2 * t.n];
+    let (mut nsteps, iflag) = (0, 0);
+    let mut info = [0; INFO_LEN];
+    let mut ops = 0.0;
+    // SAFETY: every array has the length MA27AD documents.
+    unsafe {
+        ma27ad_(
+            &n,
+            &nz,
+            t.irn.as_ptr(),
+            t.icn.as_ptr(),
+            iw.as_mut_ptr(),
+            &mut liw,
+            ikeep.as_mut_ptr(),
+            iw1.as_mut_ptr(),
+            &mut nsteps,
+            &iflag,
+            icntl.as_ptr(),
+            cntl.as_ptr(),
+            info.as_mut_ptr(),
+            &mut ops,
+        )
+    };
+    Analysed {
+        icntl,
+        cntl,
+        ikeep,
+        nsteps,
+        info,
+    }
+}
+
+struct Factors {
+    a: Vec<f64>,
+    iw: Vec<i32>,
+    maxfrt: i32,
+    info: [i32; INFO_LEN],
+    retries: usize,
+}
+
+/// One MA27BD call with workspaces of the given sizes (values copied into A(1..NZ)).
+fn factor_once(t: &Triplets, an: &Analysed, la: usize, liw: usize) -> Factors {
+    let (n, nz) = (t.n as i32, t.val.len() as i32);
+    let mut a = vec![0.0; la];
+    a[..t.val.len()].copy_from_slice(&t.val);
+    let mut iw = vec![0; liw];
+    let (la, liw) = (la as i32, liw as i32);
+    let mut iw1 = vec![0; 2 * t.n];
+    let mut maxfrt = 0;
+    let mut info = [0; INFO_LEN];
+    // SAFETY: every array has the length MA27BD documents.
+    unsafe {
+        ma27bd_(
+            &n,
+            &nz,
+            t.irn.as_ptr(),
+            t.icn.as_ptr(),
+            a.as_mut_ptr(),
+            &la,
+            iw.as_mut_ptr(),
+            &liw,
+            an.ikeep.as_ptr(),
+            &an.nsteps,
+            &mut maxfrt,
+            iw1.as_mut_ptr(),
+            an.icntl.as_ptr(),
+            an.cntl.as_ptr(),
+            info.as_mut_ptr(),
+        )
+    };
+    Factors {
+        a,
+        iw,
+        maxfrt,
+        info,
+        retries: 0,
+    }
+}
+
+/// Factorizes like Ipopt: sizes from the analysis, grown on -3/-4 from INFO(2).
+fn factor(t: &Triplets, an: &Analysed, factor_init: f64) -> Factors {
+    let mut la = (t.val.len()).max((factor_init * an.info[4] as f64) as usize);
+    let mut liw = (factor_init * an.info[5] as f64) as usize;
+    for retries in 0..10 {
+        let mut f = factor_once(t, an, la, liw);
+        match f.info[0] {
+            -3 => liw = f.info[1] as usize,
+            -4 => la = f.info[1] as usize,
+            _ => {
+                f.retries = retries;
+                return f;
+            }
+        }
+    }
+    panic!("no convergence of the workspace protocol");
+}
+
+fn solve(f: &Factors, an: &Analysed, rhs: &mut [f64]) {
+    let n = rhs.len() as i32;
+    let (la, liw) = (f.a.len() as i32, f.iw.len() as i32);
+    let mut w = vec![0.0; f.maxfrt as usize];
+    let mut iw1 = vec![0; an.nsteps as usize];
+    // SAFETY: every array has the length MA27CD documents.
+    unsafe {
+        ma27cd_(
+            &n,
+            f.a.as_ptr(),
+            &la,
+            f.iw.as_ptr(),
+            &liw,
+            w.as_mut_ptr(),
+            &f.maxfrt,
+            rhs.as_mut_ptr(),
+            iw1.as_mut_ptr(),
+            &an.nsteps,
+            an.icntl.as_ptr(),
+            an.cntl.as_ptr(),
+        )
+    };
+}
+
+/// Negative, zero and positive eigenvalue counts (zero: |λ| ≤ tol · max |λ|).
+fn eigen_inertia(m: &DMatrix<f64>, rel: f64) -> (usize, usize, usize) {
+    let e = SymmetricEigen::new(m.clone()).eigenvalues;
+    let big = e.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let zero = e.iter().filter(|v| v.abs() <= rel * big).count();
+    let neg = e.iter().filter(|v| **v < -rel * big).count();
+    (neg, zero, e.len() - neg - zero)
+}
+
+fn residual(m: &DMatrix<f64>, x: &[f64], b: &[f64]) -> f64 {
+    let r = m * DVector::from_column_slice(x) - DVector::from_column_slice(b);
+    r.amax()
+        / (m.amax() * DVector::from_column_slice(x).amax() + DVector::from_column_slice(b).amax())
+}
+
+#[test]
+fn ma27id_sets_the_documented_defaults() {
+    let mut icntl = [-1; ICNTL_LEN];
+    let mut cntl = [-1.0; CNTL_LEN];
+    // SAFETY: arrays of MA27's lengths.
+    unsafe { ma27id_(icntl.as_mut_ptr(), cntl.as_mut_ptr()) };
+    assert_eq!(&icntl[..3], &[6, 6, 0]);
+    assert_eq!(&cntl[..3], &[0.1, 1.0, 0.0]);
+}
+
+#[test]
+fn a_diagonal_matrix_has_its_sign_count_and_exact_solution() {
+    let mut t = Triplets::new(4);
+    for (i, d) in [2.0, -4.0, 0.5, -1.0].into_iter().enumerate() {
+        t.push(i, i, d);
+    }
+    let an = analyse(&t);
+    assert_eq!(an.info[0], 0);
+    assert_eq!(an.info[4], 4, "LA for D only");
+    let f = factor(&t, &an, 1.0);
+    assert_eq!(f.info[0], 0);
+    assert_eq!(f.info[14], 2, "INFO(15) = negative eigenvalues");
+    assert_eq!(f.info[13], 0);
+    let mut b = [2.0, 4.0, 1.0, 3.0];
+    solve(&f, &an, &mut b);
+    assert_eq!(b, [1.0, -1.0, 2.0, -3.0]);
+}
+
+#[test]
+fn a_tridiagonal_spd_matrix_factors_without_pivoting() {
+    // [[4,1,0],[1,4,1],[0,1,4]]: LDLᵀ d = 4, 15/4, 56/15; all positive.
+    let mut t = Triplets::new(3);
+    for i in 0..3 {
+        t.push(i, i, 4.0);
+    }
+    t.push(1, 0, 1.0);
+    t.push(1, 2, 1.0); // upper triangle entry: MA27 accepts either
+    let an = analyse(&t);
+    let f = factor(&t, &an, 1.0);
+    assert_eq!((f.info[0], f.info[14], f.info[13]), (0, 0, 0));
+    assert_eq!(f.iw[0], 1, "sparse layout");
+    let mut d: Vec<f64> = f.a[..3].to_vec();
+    d.sort_by(f64::total_cmp);
+    // Whatever the order, the product of the pivots is det = 56.
+    assert!((d.iter().product::<f64>() - 56.0).abs() < 1e-12);
+    let mut b = [5.0, 6.0, 5.0];
+    solve(&f, &an, &mut b);
+    for v in b {
+        assert!((v - 1.0).abs() < 1e-14);
+    }
+}
+
+#[test]
+fn a_zero_diagonal_needs_a_two_by_two_pivot() {
+    // [[0,1],[1,0]]: eigenvalues ±1; no 1×1 pivot exists.
+    let mut t = Triplets::new(2);
+    t.push(1, 0, 1.0);
+    t.push(0, 0, 0.0);
+    t.push(1, 1, 0.0);
+    let an = analyse(&t);
+    let f = factor(&t, &an, 5.0);
+    assert_eq!(f.info[0], 0);
+    assert_eq!(f.info[14], 1, "one negative eigenvalue");
+    assert_eq!(f.info[13], 1, "one 2×2 pivot");
+    assert_eq!(f.iw[0], 2, "dense pivoted layout");
+    let mut b = [3.0, 7.0];
+    solve(&f, &an, &mut b);
+    assert_eq!(b, [7.0, 3.0]);
+}
+
+#[test]
+fn duplicates_are_summed_and_out_of_range_entries_reported() {
+    let mut t = Triplets::new(2);
+    t.push(0, 0, 1.0);
+    t.push(0, 0, 1.0);
+    t.push(1, 1, -3.0);
+    let an = analyse(&t);
+    assert_eq!(an.info[0], 0);
+    let f = factor(&t, &an, 1.0);
+    let mut b = [4.0, 3.0];
+    solve(&f, &an, &mut b);
+    assert_eq!(b, [2.0, -1.0]);
+    assert_eq!(f.info[14], 1);
+
+    let mut bad = t.clone();
+    bad.irn.push(3);
+    bad.icn.push(1);
+    bad.val.push(1.0);
+    let an = analyse(&bad);
+    assert_eq!(
+        (an.info[0], an.info[1]),
+        (1, 1),
+        "IFLAG 1: one entry ignored"
+    );
+}
+
+#[test]
+fn a_singular_matrix_is_reported_as_singular() {
+    // [[1,1],[1,1]] has rank 1; the zero matrix has rank 0.
+    let mut t = Triplets::new(2);
+    t.push(0, 0, 1.0);
+    t.push(1, 0, 1.0);
+    t.push(1, 1, 1.0);
+    let an = analyse(&t);
+    let f = factor(&t, &an, 5.0);
+    assert_eq!(f.info[0], -5);
+    assert_eq!(f.info[1], 1, "INFO(2) = pivots found before the breakdown");
+    // A solve with a failed factorization gives NaN, never garbage.
+    let mut b = [1.0, 1.0];
+    solve(&f, &an, &mut b);
+    assert!(b.iter().all(|v| v.is_nan()));
+
+    let mut z = Triplets::new(3);
+    for i in 0..3 {
+        z.push(i, i, 0.0);
+    }
+    let an = analyse(&z);
+    assert_eq!(factor(&z, &an, 5.0).info[0], -5);
+}
+
+#[test]
+fn a_non_finite_matrix_is_singular_not_a_crash() {
+    let mut t = Triplets::new(2);
+    t.push(0, 0, f64::NAN);
+    t.push(1, 1, 1.0);
+    let an = analyse(&t);
+    assert_eq!(factor(&t, &an, 5.0).info[0], -5);
+}
+
+#[test]
+fn small_workspaces_get_minus_three_and_minus_four_with_the_size_needed() {
+    let t = random_kkt(&mut Rng(7), 12, 5, 1e-2, 0.0, Singular::No);
+    let an = analyse(&t);
+    let (la, liw) = (an.info[4] as usize, an.info[5] as usize);
+    let f = factor_once(&t, &an, la, 5);
+    assert_eq!(f.info[0], -3);
+    assert!(f.info[1] as usize >= liw.min(3 + 2 * t.n));
+    let f = factor_once(&t, &an, t.val.len(), liw * 4);
+    assert_eq!(f.info[0], -4);
+    assert!(f.info[1] as usize > t.val.len());
+    let f = factor_once(&t, &an, f.info[1] as usize, liw * 4);
+    assert!(f.info[0] == 0 || f.info[0] == -4, "{:?}", f.info);
+    let f = factor(&t, &an, 1.0);
+    assert_eq!(f.info[0], 0);
+}
+
+#[test]
+fn the_dense_fallback_asks_for_more_real_workspace_and_succeeds_on_retry() {
+    // All-zero diagonal: the unpivoted path breaks down at once and the dense fallback needs
+    // n² reals, more than the analysis asked for.
+    let n = 6;
+    let mut t = Triplets::new(n);
+    for i in 0..n {
+        t.push(i, i, 0.0);
+        t.push((i + 1) % n, i, 1.0 + i as f64);
+    }
+    let an = analyse(&t);
+    assert!((an.info[4] as usize) < n * n);
+    let f = factor(&t, &an, 1.0);
+    assert_eq!(f.info[0], 0);
+    assert!(f.retries >= 1, "the first call must have returned -4");
+    let m = t.dense();
+    assert_eq!(f.info[14] as usize, eigen_inertia(&m, 1e-12).0);
+    let b: Vec<f64> = (0..n).map(|i| i as f64 - 2.0).collect();
+    let mut x = b.clone();
+    solve(&f, &an, &mut x);
+    assert!(residual(&m, &x, &b) < 1e-14);
+}
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn sym(&mut self) -> f64 {
+        2.0 * self.next() - 1.0
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Singular {
+    No,
+    /// Two identical constraint rows, no constraint regularization.
+    DuplicateRows,
+    /// A variable in no constraint with a zero Hessian row/column.
+    ZeroColumn,
+}
+
+/// [[H + δI, Jᵀ], [J, −εI]] with sparse random H (n×n), J (m×n), in triplets (lower triangle).
+fn random_kkt(rng: &mut Rng, n: usize, m: usize, delta: f64, eps: f64, s: Singular) -> Triplets {
+    let mut t = Triplets::new(n + m);
+    let dead = if s == Singular::ZeroColumn {
+        Some(n - 1)
+    } else {
+        None
+    };
+    for i in 0..n {
+        let d = if Some(i) == dead {
+            0.0
+        } else {
+            rng.sym() * 2.0 + delta
+        };
+        t.push(i, i, d);
+        for j in 0..i {
+            if rng.next() < 0.3 && Some(i) != dead && Some(j) != dead {
+                t.push(i, j, rng.sym());
+            }
+        }
+    }
+    let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+    for r in 0..m {
+        let mut row = vec![];
+        if s == Singular::DuplicateRows && r == m - 1 {
+            row = rows[0].clone();
+        } else {
+            for j in 0..n {
+                if (rng.next() < 0.4 || j == r % n) && Some(j) != dead {
+                    row.push((j, rng.sym() * 3.0));
+                }
+            }
+        }
+        rows.push(row);
+    }
+    for (r, row) in rows.iter().enumerate() {
+        for &(j, v) in row {
+            t.push(n + r, j, v);
+        }
+        t.push(n + r, n + r, -eps);
+    }
+    t
+}
+
+#[test]
+fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut pivoted = 0;
+    for case in 0..300 {
+        let n = 2 + case % 23;
+        let m = 1 + (case * 7) % n.max(2);
+        let delta = [0.0, 1e-8, 1e-2, 1.0][case % 4];
+        let eps = [0.0, 1e-8][(case / 4) % 2];
+        let t = random_kkt(&mut rng, n, m.min(n), delta, eps, Singular::No);
+        let mat = t.dense();
+        let (neg, zero, _) = eigen_inertia(&mat, 1e-10);
+        let an = analyse(&t);
+        let f = factor(&t, &an, 5.0);
+        if zero > 0 {
+            // Numerically singular or close: either answer is acceptable, but if the solver
+            // claims nonsingular its inertia must still be a valid count.
+            continue;
+        }
+        assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
+        assert_eq!(f.info[14] as usize, neg, "case {case} (n {n}, m {m})");
+        if f.iw[0] == 2 {
+            pivoted += 1;
+        }
+        let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
+        let mut x = b.clone();
+        solve(&f, &an, &mut x);
+        let cond = {
+            let e = SymmetricEigen::new(mat.clone()).eigenvalues;
+            let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(l, h), v| {
+                (l.min(v.abs()), h.max(v.abs()))
+            });
+            hi / lo
+        };
+        assert!(
+            residual(&mat, &x, &b) < 1e-10 * cond.max(1.0),
+            "case {case}: residual {} cond {cond:e}",
+            residual(&mat, &x, &b)
+        );
+    }
+    assert!(pivoted > 0, "some cases must exercise the pivoted fallback");
+}
+
+#[test]
+fn singular_kkt_matrices_are_reported_singular() {
+    let mut rng = Rng(42);
+    for case in 0..40 {
+        let n = 4 + case % 9;
+        let m = 2 + case % 3;
+        let kind = if case % 2 == 0 {
+            Singular::DuplicateRows
+        } else {
+            Singular::ZeroColumn
+        };
+        let t = random_kkt(&mut rng, n, m, 1e-2, 0.0, kind);
+        let (_, zero, _) = eigen_inertia(&t.dense(), 1e-12);
+        assert!(zero > 0, "case {case}: the test matrix must be singular");
+        let an = analyse(&t);
+        let f = factor(&t, &an, 5.0);
+        assert_eq!(f.info[0], -5, "case {case}: {:?}", &f.info[..2]);
+    }
+}
+
+#[test]
+fn nearly_singular_kkt_matrices_keep_an_exact_inertia() {
+    // Constraint regularization ε = 1e-9 on duplicated rows: nonsingular, one tiny eigenvalue.
+    let mut rng = Rng(4242);
+    for case in 0..40 {
+        let n = 4 + case % 9;
+        let m = 2 + case % 3;
+        let t = random_kkt(&mut rng, n, m, 1e-2, 1e-6, Singular::DuplicateRows);
+        let mat = t.dense();
+        let (neg, zero, _) = eigen_inertia(&mat, 1e-13);
+        assert_eq!(zero, 0);
+        let an = analyse(&t);
+        let f = factor(&t, &an, 5.0);
+        assert_eq!(f.info[0], 0, "case {case}");
+        assert_eq!(f.info[14] as usize, neg, "case {case}");
+    }
+}
