@@ -2,10 +2,12 @@
 //!
 //! * `uavtraj solve [SCENARIO]` — one solve of a scenario (the lab by default), a readable summary,
 //!   `--json`, `--out DIR` (trajectory CSV and SVG top view), `--check-derivatives`.
+//! * `uavtraj batch SPEC --out DIR` — sweeps and Monte Carlo batches in worker processes.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod batch;
 mod bench;
 mod common;
 mod run;
@@ -28,6 +30,9 @@ enum Command {
     Run(run::RunArgs),
     /// Measure solve times and rates against the paper's 10 Hz / 60 Hz.
     Bench(bench::BenchArgs),
+    /// Sweeps and Monte Carlo batches in parallel worker processes, resumable and shardable
+    /// (`batch SPEC.toml --out DIR`, `batch merge DIR... --out DIR`).
+    Batch(batch::BatchArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +40,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Solve(args) => solve::run(args),
         Command::Run(args) => run::run(args),
+        Command::Batch(args) => batch::run(args),
         Command::Bench(args) => bench::run(args),
     };
     match result {

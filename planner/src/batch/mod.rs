@@ -1,0 +1,115 @@
+//! Headless batch experiments: parameter sweeps and Monte Carlo draws over scenarios, run in
+//! simulated time so that results repeat.
+//!
+//! A batch SPEC (TOML, see `scenarios/*.batch.toml`) names a base scenario, the kind of run
+//! (`closed-loop` or `solve`), overrides applied to every run, sweeps (a cartesian grid over
+//! scenario fields named by path, e.g. `obstacles[0].angular_speed`) and Monte Carlo draws.
+//! This module holds everything but the process orchestration (which lives in the `uavtraj`
+//! binary, `uavtraj batch`):
+//!
+//! * [`spec`]: parsing and checking a SPEC ([`BatchSpec`]), expanding it into runs ([`Job`]),
+//!   stable run ids, deterministic per-run draws, sharding ([`Shard`]);
+//! * [`record`]: executing one run ([`execute`]) and the line of `results.ndjson` it becomes
+//!   ([`RunRecord`]), reading such a file back (a torn last line is ignored);
+//! * [`aggregate`]: per-group statistics (`summary.json`, `summary.csv`) and SVG plots.
+//!
+//! Runs are numbered `0..run_count` with the first sweep varying slowest and the Monte Carlo
+//! replicate fastest. Draws come from a generator seeded with `(seed, run index, parameter)`, so
+//! neither the number of worker processes nor sharding changes them.
+
+pub mod aggregate;
+pub mod record;
+pub mod spec;
+
+pub use aggregate::{aggregate, dedup, write_outputs, BatchSummary, GroupSummary};
+pub use record::{execute, read_results, Metrics, Outcome, ResultsFile, RunRecord, Timing};
+pub use spec::{
+    BatchMeta, BatchSpec, Distribution, Job, McParam, MonteCarlo, RunKind, Shard, Sweep,
+};
+
+use thiserror::Error;
+
+/// Errors of batch specs, result files and batch outputs.
+#[derive(Debug, Error)]
+pub enum BatchError {
+    /// A SPEC field is missing, malformed or out of range.
+    #[error("invalid batch spec field `{field}`: {reason}")]
+    Spec {
+        /// Path of the field in the SPEC, e.g. `sweep[1].range.count` or `sweep[0].path`.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The SPEC does not parse as TOML or does not match the SPEC schema.
+    #[error("cannot parse batch spec {path}: {source}")]
+    Parse {
+        /// The SPEC file.
+        path: String,
+        /// toml's message (with line and column).
+        #[source]
+        source: toml::de::Error,
+    },
+    /// The base scenario is invalid.
+    #[error("invalid base scenario: {0}")]
+    Base(#[from] crate::scenario::ScenarioError),
+    /// A `--shard` argument is malformed.
+    #[error("invalid shard `{0}`: expected I/N with 1 ≤ I ≤ N")]
+    Shard(String),
+    /// A line of a results file is not a run record.
+    #[error("{path}:{line}: not a batch result record: {reason}")]
+    Record {
+        /// The results file.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// The JSON error.
+        reason: String,
+    },
+    /// Files to be combined or resumed come from different SPECs.
+    #[error("{0}")]
+    Mismatch(String),
+    /// File system error.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// JSON encoding error.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A plot could not be drawn.
+    #[error(transparent)]
+    Report(#[from] crate::report::ReportError),
+}
+
+impl BatchError {
+    /// A [`BatchError::Spec`] for `field`.
+    pub fn spec(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Spec {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A [`BatchError::Io`] for `path`.
+    pub fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}
+
+/// 64-bit FNV-1a, the hash behind run ids and spec fingerprints (stable across platforms and
+/// releases, unlike `std`'s hasher).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}

@@ -1,0 +1,541 @@
+//! `uavtraj batch`: sweeps and Monte Carlo batches in worker processes (Ipopt is not
+//! thread-safe, so each worker is a separate `uavtraj batch worker` process exchanging JSON lines
+//! over stdin/stdout), resumable and shardable; `uavtraj batch merge` combines shards.
+
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::batch::{
+    aggregate, dedup, execute, read_results, write_outputs, BatchError, BatchMeta, BatchSpec, Job,
+    Outcome, RunKind, RunRecord, Shard,
+};
+use planner::scenario::Scenario;
+use serde::{Deserialize, Serialize};
+use std::collections::{HashSet, VecDeque};
+use std::io::{BufRead, BufReader, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, ExitCode, Stdio};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::Instant;
+
+type BoxError = Box<dyn std::error::Error>;
+
+/// Marks the worker's answer lines (anything else on its stdout is ignored).
+const MARK: &str = "@@uavtraj-batch ";
+
+/// Arguments of `uavtraj batch`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct BatchArgs {
+    #[command(subcommand)]
+    pub command: Option<BatchCommand>,
+    /// The batch SPEC (TOML; see scenarios/*.batch.toml).
+    #[arg(required = true)]
+    pub spec: Option<PathBuf>,
+    /// Output folder: results.ndjson, batch.json, summary.json, summary.csv, plots.
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
+    /// Worker processes (default: the number of cores).
+    #[arg(long, short)]
+    pub jobs: Option<usize>,
+    /// Run only the runs with index % N == I − 1.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Continue the batch in --out: run only the runs missing from its results.ndjson.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Subcommands of `uavtraj batch`.
+#[derive(Debug, Subcommand)]
+pub enum BatchCommand {
+    /// Combine the results of shards (deduplicated by run id) and recompute the summaries.
+    Merge {
+        /// Shard output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Internal: a worker process reading runs on stdin and answering on stdout.
+    #[command(hide = true)]
+    Worker,
+}
+
+/// A run sent to a worker.
+#[derive(Serialize, Deserialize)]
+struct Request {
+    index: usize,
+    kind: RunKind,
+    scenario: String,
+}
+
+/// A worker's answer.
+#[derive(Serialize, Deserialize)]
+struct Answer {
+    index: usize,
+    outcome: Outcome,
+}
+
+pub fn run(args: BatchArgs) -> Result<ExitCode, BoxError> {
+    match args.command {
+        Some(BatchCommand::Worker) => worker(),
+        Some(BatchCommand::Merge { dirs, out }) => merge(&dirs, &out),
+        None => {
+            let (Some(spec), Some(out)) = (args.spec.clone(), args.out.clone()) else {
+                return Err("a SPEC and --out DIR are required".into());
+            };
+            batch(&spec, &out, &args)
+        }
+    }
+}
+
+fn worker() -> Result<ExitCode, BoxError> {
+    let stdin = std::io::stdin();
+    let mut stdout = std::io::stdout();
+    for line in stdin.lock().lines() {
+        let line = line?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let req: Request = serde_json::from_str(&line)?;
+        let outcome = match Scenario::from_toml_str(&req.scenario) {
+            Ok(s) => execute(req.kind, &s),
+            Err(e) => Outcome::failed(e.to_string()),
+        };
+        let answer = serde_json::to_string(&Answer {
+            index: req.index,
+            outcome,
+        })?;
+        stdout.write_all(format!("{MARK}{answer}\n").as_bytes())?;
+        stdout.flush()?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> BatchError + '_ {
+    move |e| BatchError::io(path, e)
+}
+
+fn read_meta(dir: &Path) -> Result<Option<BatchMeta>, BoxError> {
+    let p = dir.join("batch.json");
+    match std::fs::read_to_string(&p) {
+        Ok(t) => Ok(Some(
+            serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))?,
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(BatchError::io(&p, e).into()),
+    }
+}
+
+fn write_meta(dir: &Path, meta: &BatchMeta) -> Result<(), BoxError> {
+    let p = dir.join("batch.json");
+    std::fs::write(&p, serde_json::to_string_pretty(meta)? + "\n").map_err(io(&p))?;
+    Ok(())
+}
+
+/// Appends whole lines to results.ndjson: one write call per line, then flush.
+struct Appender {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl Appender {
+    fn append(&mut self, r: &RunRecord) -> Result<(), BoxError> {
+        let line = r.to_line()?;
+        self.file
+            .write_all(line.as_bytes())
+            .map_err(io(&self.path))?;
+        self.file.flush().map_err(io(&self.path))?;
+        Ok(())
+    }
+}
+
+fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, BoxError> {
+    // Every check of the SPEC happens before anything is written.
+    let spec = BatchSpec::from_file(spec_path)?;
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::ALL,
+    };
+    let jobs_n = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let meta = spec.meta();
+    let results_path = out.join("results.ndjson");
+
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let existing = read_results(&results_path)?;
+    if let Some(old) = read_meta(out)? {
+        if old.fingerprint != meta.fingerprint && (args.resume || !existing.records.is_empty()) {
+            return Err(BatchError::Mismatch(format!(
+                "{} holds results of a different batch (`{}`, fingerprint {}; this SPEC has {})",
+                out.display(),
+                old.name,
+                old.fingerprint,
+                meta.fingerprint
+            ))
+            .into());
+        }
+    }
+    if !args.resume && (!existing.records.is_empty() || existing.torn_tail) {
+        return Err(format!(
+            "{} already holds {} runs: pass --resume to continue that batch, or choose another --out",
+            results_path.display(),
+            existing.records.len()
+        )
+        .into());
+    }
+    write_meta(out, &meta)?;
+    // Drop a torn last line so that appended lines start on a line of their own.
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&results_path)
+        .map_err(io(&results_path))?;
+    if existing.torn_tail {
+        file.set_len(existing.valid_len)
+            .map_err(io(&results_path))?;
+    }
+    let mut appender = Appender {
+        file,
+        path: results_path.clone(),
+    };
+
+    let done: HashSet<&str> = existing.records.iter().map(|r| r.id.as_str()).collect();
+    let selected = spec.indices(shard);
+    let todo: Vec<Job> = selected
+        .iter()
+        .map(|&i| spec.job(i))
+        .filter(|j| !done.contains(j.id.as_str()))
+        .collect();
+    let already = selected.len() - todo.len();
+    eprintln!(
+        "batch {}: {} runs ({} {}), shard {shard}: {} selected, {} already done, {} to run on {} worker(s)",
+        spec.name,
+        spec.run_count(),
+        match spec.kind {
+            RunKind::ClosedLoop => "closed-loop",
+            RunKind::Solve => "solve",
+        },
+        spec.grid_size(),
+        selected.len(),
+        already,
+        todo.len(),
+        jobs_n.min(todo.len().max(1)),
+    );
+
+    let progress = Reporter::new(todo.len() as u64);
+    let mut failed = 0usize;
+    // Runs whose scenario is invalid fail here, without a worker.
+    let mut queue = VecDeque::new();
+    let mut by_index = std::collections::HashMap::new();
+    for job in todo {
+        match &job.scenario {
+            Err(reason) => {
+                let r = RunRecord::new(&job, Outcome::failed(reason.clone()));
+                appender.append(&r)?;
+                failed += 1;
+                progress.finished(&r);
+            }
+            Ok(s) => {
+                queue.push_back(Request {
+                    index: job.index,
+                    kind: spec.kind,
+                    scenario: s.to_toml_string()?,
+                });
+                by_index.insert(job.index, job);
+            }
+        }
+    }
+    let n_workers = jobs_n.min(queue.len());
+    let queue = Arc::new(Mutex::new(queue));
+    let (tx, rx) = mpsc::channel::<Answer>();
+    let exe = std::env::current_exe()?;
+    let mut handles = Vec::new();
+    for _ in 0..n_workers {
+        let (queue, tx, exe) = (queue.clone(), tx.clone(), exe.clone());
+        handles.push(std::thread::spawn(move || drive_worker(&exe, &queue, &tx)));
+    }
+    drop(tx);
+    for answer in rx {
+        let Some(job) = by_index.remove(&answer.index) else {
+            continue;
+        };
+        let r = RunRecord::new(&job, answer.outcome);
+        appender.append(&r)?;
+        if !r.outcome.ok {
+            failed += 1;
+        }
+        progress.finished(&r);
+    }
+    for h in handles {
+        if let Err(e) = h.join().map_err(|_| "worker thread panicked")? {
+            eprintln!("uavtraj batch: worker: {e}");
+        }
+    }
+    progress.done();
+
+    let records = dedup(read_results(&results_path)?.records);
+    let summary = aggregate(&meta, &records);
+    let written = write_outputs(out, &summary, &records)?;
+    print_table(&summary);
+    println!(
+        "  {} failed in this invocation; wrote {}/{{results.ndjson, batch.json, {}}}",
+        failed,
+        out.display(),
+        written.join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+struct WorkerProc {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+fn spawn(exe: &Path) -> std::io::Result<WorkerProc> {
+    let mut child = Command::new(exe)
+        .args(["batch", "worker"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()?;
+    let stdin = child
+        .stdin
+        .take()
+        .ok_or_else(|| std::io::Error::other("no stdin"))?;
+    let stdout = BufReader::new(
+        child
+            .stdout
+            .take()
+            .ok_or_else(|| std::io::Error::other("no stdout"))?,
+    );
+    Ok(WorkerProc {
+        child,
+        stdin,
+        stdout,
+    })
+}
+
+/// Sends one request and waits for its answer; `None` if the worker died.
+fn exchange(w: &mut WorkerProc, req: &Request) -> Option<Answer> {
+    let line = serde_json::to_string(req).ok()? + "\n";
+    w.stdin.write_all(line.as_bytes()).ok()?;
+    w.stdin.flush().ok()?;
+    let mut buf = String::new();
+    loop {
+        buf.clear();
+        if w.stdout.read_line(&mut buf).ok()? == 0 {
+            return None;
+        }
+        if let Some(json) = buf.trim_end().strip_prefix(MARK) {
+            let a: Answer = serde_json::from_str(json).ok()?;
+            return (a.index == req.index).then_some(a);
+        }
+    }
+}
+
+/// One worker slot: takes runs from the queue until it is empty; a worker that dies is replaced
+/// and its run retried once, then recorded as failed.
+fn drive_worker(
+    exe: &Path,
+    queue: &Mutex<VecDeque<Request>>,
+    tx: &mpsc::Sender<Answer>,
+) -> Result<(), String> {
+    let mut proc: Option<WorkerProc> = None;
+    loop {
+        let Some(req) = queue.lock().map_err(|e| e.to_string())?.pop_front() else {
+            break;
+        };
+        let mut attempts = 0;
+        let answer = loop {
+            attempts += 1;
+            if proc.is_none() {
+                proc =
+                    Some(spawn(exe).map_err(|e| format!("cannot start {}: {e}", exe.display()))?);
+            }
+            let w = proc.as_mut().ok_or("no worker")?;
+            match exchange(w, &req) {
+                Some(a) => break a,
+                None => {
+                    let status = w
+                        .child
+                        .wait()
+                        .map(|s| s.to_string())
+                        .unwrap_or_else(|e| e.to_string());
+                    proc = None;
+                    if attempts >= 2 {
+                        break Answer {
+                            index: req.index,
+                            outcome: Outcome::failed(format!(
+                                "worker process died twice on this run ({status})"
+                            )),
+                        };
+                    }
+                }
+            }
+        };
+        if tx.send(answer).is_err() {
+            break;
+        }
+    }
+    if let Some(mut w) = proc {
+        drop(w.stdin);
+        let _ = w.child.wait();
+    }
+    Ok(())
+}
+
+/// A progress bar on a terminal, plain lines otherwise.
+struct Reporter {
+    bar: Option<ProgressBar>,
+    total: u64,
+    count: std::cell::Cell<u64>,
+    failed: std::cell::Cell<u64>,
+    start: Instant,
+}
+
+impl Reporter {
+    fn new(total: u64) -> Reporter {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} runs  {per_sec}  ETA {eta}  {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            b
+        });
+        Reporter {
+            bar,
+            total,
+            count: 0.into(),
+            failed: 0.into(),
+            start: Instant::now(),
+        }
+    }
+
+    fn finished(&self, r: &RunRecord) {
+        self.count.set(self.count.get() + 1);
+        if !r.outcome.ok {
+            self.failed.set(self.failed.get() + 1);
+        }
+        let n = self.count.get();
+        match &self.bar {
+            Some(b) => {
+                b.set_message(format!("{} failed", self.failed.get()));
+                b.inc(1);
+            }
+            None => {
+                let t = self.start.elapsed().as_secs_f64();
+                let rate = n as f64 / t.max(1e-9);
+                let eta = (self.total - n) as f64 / rate.max(1e-9);
+                eprintln!(
+                    "batch: {n}/{} runs ({} failed), {rate:.2} runs/s, ETA {eta:.0} s; run {} [{}] {}",
+                    self.total,
+                    self.failed.get(),
+                    r.index,
+                    r.group,
+                    if r.outcome.ok { "ok" } else { "FAILED" }
+                );
+            }
+        }
+    }
+
+    fn done(&self) {
+        if let Some(b) = &self.bar {
+            b.finish();
+        }
+    }
+}
+
+fn print_table(s: &planner::batch::BatchSummary) {
+    let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
+    println!(
+        "uavtraj batch: {} ({} of {} runs recorded)",
+        s.meta.name, s.recorded_runs, s.meta.total_runs
+    );
+    println!(
+        "  {:<44} {:>5} {:>7} {:>7} {:>9} {:>9} {:>9}",
+        "group", "runs", "ok", "coll", "clr min", "clr p5", "solve ms"
+    );
+    let shown = s.groups.len().min(40);
+    for g in s
+        .groups
+        .iter()
+        .take(shown)
+        .chain(std::iter::once(&s.overall))
+    {
+        let mut name = g.group.clone();
+        if name.chars().count() > 44 {
+            name = name.chars().take(43).collect::<String>() + "…";
+        }
+        println!(
+            "  {:<44} {:>5} {:>6.0}% {:>6}% {:>9} {:>9} {:>9}",
+            name,
+            g.runs,
+            g.success_rate * 100.0,
+            g.collision_rate
+                .map_or("-".into(), |c| format!("{:.0}", c * 100.0)),
+            f(g.clearance_min_m, 3),
+            f(g.clearance_p5_m, 3),
+            f(g.solve_ms_median, 1),
+        );
+    }
+    if s.groups.len() > shown {
+        println!("  … {} more groups in summary.csv", s.groups.len() - shown);
+    }
+}
+
+fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
+    let mut meta: Option<BatchMeta> = None;
+    let mut records = Vec::new();
+    for d in dirs {
+        let m = read_meta(d)?
+            .ok_or_else(|| format!("{}: no batch.json (not a batch output folder)", d.display()))?;
+        if let Some(first) = &meta {
+            if first.fingerprint != m.fingerprint {
+                return Err(BatchError::Mismatch(format!(
+                    "{} comes from a different batch (`{}`, fingerprint {}) than {} (`{}`, {})",
+                    d.display(),
+                    m.name,
+                    m.fingerprint,
+                    dirs[0].display(),
+                    first.name,
+                    first.fingerprint
+                ))
+                .into());
+            }
+        } else {
+            meta = Some(m);
+        }
+        records.extend(read_results(&d.join("results.ndjson"))?.records);
+    }
+    let meta = meta.ok_or("no folders to merge")?;
+    let records = dedup(records);
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    write_meta(out, &meta)?;
+    let mut text = String::new();
+    for r in &records {
+        text.push_str(&r.to_line()?);
+    }
+    let p = out.join("results.ndjson");
+    std::fs::write(&p, text).map_err(io(&p))?;
+    let summary = aggregate(&meta, &records);
+    let written = write_outputs(out, &summary, &records)?;
+    print_table(&summary);
+    println!(
+        "  merged {} folders: {} distinct runs ({} missing); wrote {}/{{results.ndjson, batch.json, {}}}",
+        dirs.len(),
+        records.len(),
+        summary.missing_runs,
+        out.display(),
+        written.join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}
