@@ -70,6 +70,9 @@ pub struct LoopConfig {
     pub faults: FaultInjection,
     /// Keep every adopted plan for plotting (memory grows with the run).
     pub record_plans: bool,
+    /// Keep every control step and solve record in the result (default). Off, a run keeps only
+    /// its summary statistics and holds constant memory however long it flies.
+    pub record: bool,
     /// Which clock.
     pub clock: Clock,
 }
@@ -91,6 +94,7 @@ impl LoopConfig {
             estimator_window_s: e.estimator_window_s,
             faults: FaultInjection::default(),
             record_plans: false,
+            record: true,
             clock: Clock::Simulated,
         }
     }
@@ -285,12 +289,82 @@ impl<F: FnMut(f64, f64, usize, usize)> Progress for F {
     }
 }
 
+/// Collects what a run produces. Statistics are kept online, so that a long run with
+/// `record = false` holds constant memory apart from two `f32` per solve for the percentiles.
+#[derive(Default)]
 struct Recorder {
+    record: bool,
     steps: Vec<Step>,
     solves: Vec<SolveRecord>,
     goal_times: Vec<f64>,
     apf_max: f64,
+    step_count: usize,
+    collisions: usize,
+    episodes: usize,
+    inside: bool,
+    min_clearance: f64,
+    solve_count: usize,
+    failures: usize,
+    dropped: usize,
+    warm: usize,
+    cold_retries: usize,
+    statuses: BTreeMap<String, usize>,
+    times_ms: Vec<f32>,
+    iterations: Vec<f32>,
 }
+
+impl Recorder {
+    fn new(record: bool) -> Self {
+        Self {
+            record,
+            min_clearance: f64::INFINITY,
+            ..Self::default()
+        }
+    }
+
+    fn step(&mut self, step: Step, correction: [f64; 3]) {
+        let c = correction;
+        self.apf_max = self
+            .apf_max
+            .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
+        self.step_count += 1;
+        let colliding = step.clearance < 0.0;
+        if colliding {
+            self.collisions += 1;
+            if !self.inside {
+                self.episodes += 1;
+            }
+        }
+        self.inside = colliding;
+        self.min_clearance = self.min_clearance.min(step.clearance);
+        if self.record {
+            self.steps.push(step);
+        }
+    }
+
+    /// A finished optimizer slot.
+    fn solve(&mut self, r: SolveRecord) {
+        self.solve_count += 1;
+        if r.dropped {
+            self.dropped += 1;
+        } else if !r.converged {
+            self.failures += 1;
+        }
+        self.warm += usize::from(r.warm);
+        self.cold_retries += usize::from(r.retried_cold);
+        *self.statuses.entry(r.status.clone()).or_insert(0) += 1;
+        if r.status != INJECTED {
+            self.times_ms.push(r.solve_time_ms as f32);
+            self.iterations.push(r.iterations as f32);
+        }
+        if self.record {
+            self.solves.push(r);
+        }
+    }
+}
+
+/// Status of a slot whose failure was injected.
+const INJECTED: &str = "injected_failure";
 
 /// The current target and the next one.
 struct Targets {
@@ -412,17 +486,11 @@ fn run_simulated(
     };
     let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
-    let mut rec = Recorder {
-        steps: Vec::with_capacity(steps),
-        solves: Vec::new(),
-        goal_times: Vec::new(),
-        apf_max: 0.0,
-    };
+    let mut rec = Recorder::new(config.record);
     let mut current: Option<Arc<Plan>> = None;
-    // A solve in flight: its record index, when it becomes available, its plan, and the goal it was made for.
-    let mut in_flight: Option<(usize, f64, Option<Plan>, [f64; 3])> = None;
+    // A solve in flight: its record, when it becomes available, its plan, and the goal it was made for.
+    let mut in_flight: Option<(SolveRecord, f64, Option<Plan>, [f64; 3])> = None;
     let mut next_progress = 0.0;
-
     for k in 0..steps {
         let t = k as f64 * dt;
         for (i, e) in est.iter_mut().enumerate() {
@@ -432,8 +500,7 @@ fn run_simulated(
 
         // Adopt a solve whose latency has elapsed.
         if in_flight.as_ref().is_some_and(|f| f.1 <= t + 1e-9) {
-            if let Some((idx, _, plan, goal)) = in_flight.take() {
-                let r = &mut rec.solves[idx];
+            if let Some((mut r, _, plan, goal)) = in_flight.take() {
                 if goal != targets.current() {
                     r.dropped = true;
                 } else if let Some(plan) = plan.filter(|p| p.converged()) {
@@ -443,11 +510,12 @@ fn run_simulated(
                     }
                     current = Some(plan);
                 }
+                rec.solve(r);
             }
         }
         // Start the next solve from the newest state as soon as the previous one is done.
         if in_flight.is_none() && !targets.done {
-            let n = rec.solves.len() + 1;
+            let n = rec.solve_count + 1;
             let goal = targets.current();
             planner.set_goal(goal)?;
             planner.set_start(x_meas, t)?;
@@ -462,7 +530,7 @@ fn run_simulated(
                     SolveRecord {
                         started_at: t,
                         available_at: t,
-                        status: "injected_failure".into(),
+                        status: INJECTED.into(),
                         converged: false,
                         warm: false,
                         retried_cold: false,
@@ -504,17 +572,16 @@ fn run_simulated(
             let available = if k == 0 { t } else { t + latency };
             let mut record = record;
             record.available_at = available;
-            rec.solves.push(record);
-            in_flight = Some((rec.solves.len() - 1, available, plan, goal));
             if k == 0 {
-                if let Some((idx, _, plan, _)) = in_flight.take() {
-                    if let Some(plan) = plan.filter(|p| p.converged()) {
-                        if config.record_plans {
-                            rec.solves[idx].plan = Some(Arc::new(plan.trajectory.clone()));
-                        }
-                        current = Some(Arc::new(plan));
+                if let Some(plan) = plan.filter(|p| p.converged()) {
+                    if config.record_plans {
+                        record.plan = Some(Arc::new(plan.trajectory.clone()));
                     }
+                    current = Some(Arc::new(plan));
                 }
+                rec.solve(record);
+            } else {
+                in_flight = Some((record, available, plan, goal));
             }
         }
 
@@ -527,21 +594,19 @@ fn run_simulated(
             .map(|i| (world.obstacle_position(i), radii[i]))
             .collect();
         let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
-        rec.apf_max = rec
-            .apf_max
-            .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
         let clearance = observed
             .iter()
             .map(|(p, r)| dist(world.position, *p) - r)
             .fold(f64::INFINITY, f64::min);
-        rec.steps.push(Step {
+        let step = Step {
             t,
             position: world.position,
             u_opt,
             u_cmd,
             obstacles: observed.iter().map(|o| o.0).collect(),
             clearance,
-        });
+        };
+        rec.step(step, c);
         world.step(u_cmd, dt);
 
         if !targets.done && dist(world.position, targets.current()) < config.goal_tolerance_m {
@@ -552,11 +617,13 @@ fn run_simulated(
         }
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
-                let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
-                p.update(t, config.duration_s, rec.goal_times.len(), collisions);
+                p.update(t, config.duration_s, rec.goal_times.len(), rec.collisions);
                 next_progress += 1.0;
             }
         }
+    }
+    if let Some((record, ..)) = in_flight.take() {
+        rec.solve(record);
     }
     let summary = summarize(scenario, config, &rec, config.duration_s, wall.elapsed());
     Ok(RunResult {
@@ -592,15 +659,11 @@ fn run_realtime(
     let optimizer = BackgroundOptimizer::start(planner, budget);
     let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
-    let mut rec = Recorder {
-        steps: Vec::new(),
-        solves: Vec::new(),
-        goal_times: Vec::new(),
-        apf_max: 0.0,
-    };
+    let mut rec = Recorder::new(config.record);
     let mut current: Option<Arc<Plan>> = first.converged().then(|| Arc::new(first));
     let start = Instant::now();
     let mut next_progress = 0.0;
+    let mut last_u_cmd = scenario.uav.start;
     let mut k: u64 = 0;
     loop {
         // Sleep to the next tick of the wall clock.
@@ -616,8 +679,7 @@ fn run_realtime(
         let step_dt = (t - world.time).max(0.0);
         if step_dt > 0.0 && k > 0 {
             // The world advances with the wall clock (the last command held over the gap).
-            let u = rec.steps.last().map_or(world.position, |s| s.u_cmd);
-            world.step(u, step_dt);
+            world.step(last_u_cmd, step_dt);
         }
         world.time = t;
         for (i, e) in est.iter_mut().enumerate() {
@@ -649,32 +711,32 @@ fn run_realtime(
             .map(|i| (world.obstacle_position(i), radii[i]))
             .collect();
         let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
-        rec.apf_max = rec
-            .apf_max
-            .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
         let clearance = observed
             .iter()
             .map(|(p, r)| dist(world.position, *p) - r)
             .fold(f64::INFINITY, f64::min);
-        rec.steps.push(Step {
+        let step = Step {
             t,
             position: world.position,
             u_opt,
             u_cmd,
             obstacles: observed.iter().map(|o| o.0).collect(),
             clearance,
-        });
+        };
+        rec.step(step, c);
+        last_u_cmd = u_cmd;
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
-                let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
-                p.update(t, config.duration_s, rec.goal_times.len(), collisions);
+                p.update(t, config.duration_s, rec.goal_times.len(), rec.collisions);
                 next_progress += 1.0;
             }
         }
         k += 1;
     }
     let elapsed = start.elapsed();
-    rec.solves = optimizer.stop();
+    for record in optimizer.stop() {
+        rec.solve(record);
+    }
     let summary = summarize(scenario, config, &rec, elapsed.as_secs_f64(), elapsed);
     Ok(RunResult {
         summary,
@@ -691,21 +753,6 @@ fn summarize(
     run_time: f64,
     wall: Duration,
 ) -> Summary {
-    let collisions = rec.steps.iter().filter(|s| s.clearance < 0.0).count();
-    let mut episodes = 0;
-    let mut inside = false;
-    for s in &rec.steps {
-        let c = s.clearance < 0.0;
-        if c && !inside {
-            episodes += 1;
-        }
-        inside = c;
-    }
-    let min_clearance = rec
-        .steps
-        .iter()
-        .map(|s| s.clearance)
-        .fold(f64::INFINITY, f64::min);
     let mut leg_times = Vec::new();
     let mut last = 0.0;
     for &g in &rec.goal_times {
@@ -717,44 +764,26 @@ fn summarize(
     } else {
         leg_times.iter().sum::<f64>() / leg_times.len() as f64
     };
-    let mut statuses = BTreeMap::new();
-    for s in &rec.solves {
-        *statuses.entry(s.status.clone()).or_insert(0) += 1;
-    }
-    let times: Vec<f64> = rec
-        .solves
-        .iter()
-        .filter(|s| s.status != "injected_failure")
-        .map(|s| s.solve_time_ms)
-        .collect();
-    let iters: Vec<f64> = rec
-        .solves
-        .iter()
-        .filter(|s| s.status != "injected_failure")
-        .map(|s| s.iterations as f64)
-        .collect();
+    let times: Vec<f64> = rec.times_ms.iter().map(|&v| f64::from(v)).collect();
+    let iters: Vec<f64> = rec.iterations.iter().map(|&v| f64::from(v)).collect();
     let tr = &scenario.transcription;
     Summary {
         scenario: scenario.name.clone(),
-        collisions,
-        collision_episodes: episodes,
-        min_clearance_m: min_clearance,
+        collisions: rec.collisions,
+        collision_episodes: rec.episodes,
+        min_clearance_m: rec.min_clearance,
         legs_completed: rec.goal_times.len(),
         mean_leg_time_s: mean_leg,
-        solves: rec.solves.len(),
-        solve_failures: rec
-            .solves
-            .iter()
-            .filter(|s| !s.converged && !s.dropped)
-            .count(),
-        solves_dropped: rec.solves.iter().filter(|s| s.dropped).count(),
-        warm_solves: rec.solves.iter().filter(|s| s.warm).count(),
-        cold_retries: rec.solves.iter().filter(|s| s.retried_cold).count(),
-        statuses,
+        solves: rec.solve_count,
+        solve_failures: rec.failures,
+        solves_dropped: rec.dropped,
+        warm_solves: rec.warm,
+        cold_retries: rec.cold_retries,
+        statuses: rec.statuses.clone(),
         solve_time_ms: Percentiles::of(&times),
         iterations: Percentiles::of(&iters),
-        optimizer_hz: rec.solves.len() as f64 / run_time,
-        control_hz: rec.steps.len() as f64 / run_time,
+        optimizer_hz: rec.solve_count as f64 / run_time,
+        control_hz: rec.step_count as f64 / run_time,
         sim_time_s: run_time,
         wall_time_s: wall.as_secs_f64(),
         apf_max_correction_m: rec.apf_max,

@@ -41,6 +41,9 @@ pub struct RunArgs {
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Keep only the summary (no trajectory.csv, no plots): constant memory for long runs.
+    #[arg(long)]
+    pub summary_only: bool,
 }
 
 fn parse_predictor(s: &str) -> Result<PredictorKind, String> {
@@ -82,7 +85,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     } else {
         Clock::Simulated
     };
-    config.record_plans = true;
+    config.record_plans = !args.summary_only;
+    config.record = !args.summary_only;
 
     let name = args.scenario.name(&scenario);
     let out = args
@@ -108,8 +112,10 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         out.join("summary.json"),
         serde_json::to_string_pretty(s)? + "\n",
     )?;
-    write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
-    plots(&out, &scenario, &result)?;
+    if !args.summary_only {
+        write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
+        plots(&out, &scenario, &result)?;
+    }
 
     if args.json {
         println!("{}", serde_json::to_string_pretty(s)?);
