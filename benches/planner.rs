@@ -8,7 +8,7 @@ use ipopt::Problem;
 use planner::apf::{correction, ApfSettings};
 use planner::bench::lab_with_obstacles;
 use planner::closed_loop::{run, LoopConfig};
-use planner::scenario::{CostKind, HessianKind, Scenario};
+use planner::scenario::{ConstraintVariant, CostKind, HessianKind, Scenario};
 use planner::{Budget, Planner, SolveMode};
 use std::time::Duration;
 
@@ -88,6 +88,54 @@ fn cold_and_warm(c: &mut Criterion) {
         }
     }
     warm.finish();
+}
+
+fn constraint_variants(c: &mut Criterion) {
+    let mut g = c.benchmark_group("variants");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    for variant in [
+        ConstraintVariant::Paper,
+        ConstraintVariant::PaperSquared,
+        ConstraintVariant::Segment,
+    ] {
+        for n in [8, 16, 32, 64] {
+            let mut s = scenario(n, 1);
+            s.transcription.constraint = variant;
+            let name = format!("{}/N{n}", variant.as_str());
+            let base = Planner::from_scenario(&s).expect("planner");
+            let cold = base
+                .clone()
+                .solve(SolveMode::Cold, &Budget::default())
+                .expect("cold");
+            let ready = warm_ready(&s);
+            let warm = ready
+                .clone()
+                .solve(SolveMode::Warm, &Budget::default())
+                .expect("warm");
+            eprintln!(
+                "{name}: cold {} iterations ({}), warm {} iterations ({})",
+                cold.iterations(),
+                cold.status,
+                warm.total_iterations(),
+                warm.status
+            );
+            g.bench_function(BenchmarkId::new("cold", &name), |b| {
+                b.iter_batched(
+                    || base.clone(),
+                    |mut p| p.solve(SolveMode::Cold, &Budget::default()),
+                    BatchSize::LargeInput,
+                )
+            });
+            g.bench_function(BenchmarkId::new("warm", &name), |b| {
+                b.iter_batched(
+                    || ready.clone(),
+                    |mut p| p.solve(SolveMode::Warm, &Budget::default()),
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+    }
+    g.finish();
 }
 
 fn receding_sequence(c: &mut Criterion) {
@@ -256,6 +304,7 @@ fn hessian_and_cost(c: &mut Criterion) {
 criterion_group!(
     benches,
     cold_and_warm,
+    constraint_variants,
     receding_sequence,
     derivatives,
     apf_step,
