@@ -264,3 +264,24 @@ fn failed_runs_are_recorded_and_the_batch_goes_on() {
     assert_eq!(summary["overall"]["succeeded"], 1);
     assert_eq!(summary["overall"]["runs"], 4);
 }
+
+#[test]
+fn example_specs_load() {
+    for (name, runs) in [
+        ("smoke", 8),
+        ("lab-phases", 100),
+        ("speed-sweep", 40),
+        ("latency-sweep", 50),
+    ] {
+        let p = scenarios().join(format!("{name}.batch.toml"));
+        let spec =
+            planner::batch::BatchSpec::from_file(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(spec.run_count(), runs, "{name}");
+        assert_eq!(spec.name, name);
+        for i in [0, runs - 1] {
+            spec.job(i)
+                .scenario
+                .unwrap_or_else(|e| panic!("{name} run {i}: {e}"));
+        }
+    }
+}
