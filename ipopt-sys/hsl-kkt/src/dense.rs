@@ -20,8 +20,14 @@ pub struct Inertia {
 
 /// Factorizes the `n × n` symmetric matrix whose lower triangle is in `a` (column-major). Fails
 /// with the number of pivots found (the numerical rank so far) when every remaining entry of the
-/// pivot column is `≤ tol` in magnitude: the matrix is singular to working accuracy.
-pub fn factor(n: usize, a: &mut [f64], ipiv: &mut [i32], tol: f64) -> Result<Inertia, usize> {
+/// pivot column is `≤ tol[k]` in magnitude: the matrix is singular to working accuracy. `tol`
+/// holds a zero tolerance per index and is permuted along with the interchanges.
+pub fn factor(
+    n: usize,
+    a: &mut [f64],
+    ipiv: &mut [i32],
+    tol: &mut [f64],
+) -> Result<Inertia, usize> {
     let at = |i: usize, j: usize| i + j * n;
     let mut inertia = Inertia {
         negative: 0,
@@ -41,7 +47,7 @@ pub fn factor(n: usize, a: &mut [f64], ipiv: &mut [i32], tol: f64) -> Result<Ine
         if absakk.is_nan() || colmax.is_nan() {
             return Err(k);
         }
-        if absakk.max(colmax) <= tol {
+        if absakk.max(colmax) <= tol[k] {
             return Err(k);
         }
         let (kp, kstep) = if absakk >= ALPHA * colmax {
@@ -73,6 +79,7 @@ pub fn factor(n: usize, a: &mut [f64], ipiv: &mut [i32], tol: f64) -> Result<Ine
                 a.swap(at(j, kk), at(kp, j));
             }
             a.swap(at(kk, kk), at(kp, kp));
+            tol.swap(kk, kp);
             if kstep == 2 {
                 a.swap(at(k + 1, k), at(kp, k));
             }

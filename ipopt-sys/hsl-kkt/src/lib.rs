@@ -70,6 +70,10 @@ const TAG_SPARSE: i32 = 1;
 const TAG_DENSE: i32 = 2;
 const HEADER: usize = 3;
 
+/// A pivot is zero when `|d| ≤ ZERO_PIVOT_RELATIVE · max_j |a_kj|` (its row in the original
+/// matrix), or `≤ CNTL(3)`.
+pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
+
 /// Smallest pivot threshold `u` the unpivoted path accepts (`|L| ≤ 1/u`), whatever `CNTL(1)`.
 pub const MIN_PIVOT_THRESHOLD: f64 = 1e-6;
 
@@ -245,6 +249,7 @@ fn fail(flag: i32, detail: usize) -> Failure {
 /// MA27BD in safe Rust: factorizes the matrix whose entries are `a[..nz]` at `(irn, icn)` in the
 /// pivot order `ikeep[..n]`; the factors go into `a` and `iw`. `u` is the pivot threshold
 /// (`CNTL(1)`), `zero` the absolute zero-pivot tolerance (`CNTL(3)`).
+#[allow(clippy::too_many_arguments)] // MA27BD's own argument list
 pub fn factorize(
     n: usize,
     irn: &[i32],
@@ -267,12 +272,25 @@ pub fn factorize(
     let values: Vec<f64> = keep.iter().map(|&k| a[k]).collect();
     let mat = UpperCsc::from_triplets(n, &iperm, &rows, &cols, Some(&values));
     let sym = sparse::symbolic(&mat);
-    let amax = mat.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if !amax.is_finite() {
+    if mat.values.iter().any(|v| !v.is_finite()) {
         // NaN or Inf in the matrix: nothing can be factorized.
         return Err(fail(flag::SINGULAR, 0));
     }
-    let tol = zero.max(64.0 * f64::EPSILON * amax);
+    // Zero-pivot tolerance of each (permuted) index, relative to the largest entry of its own row
+    // of the original matrix: KKT matrices near a solution mix barrier terms of 1e12 and more
+    // with O(1) rows, and a tolerance relative to the largest entry overall would call perfectly
+    // good pivots of the small rows zero.
+    let mut tol = vec![0.0f64; n];
+    for k in 0..n {
+        for p in mat.colptr[k]..mat.colptr[k + 1] {
+            let (r, v) = (mat.rows[p], mat.values[p].abs());
+            tol[k] = tol[k].max(v);
+            tol[r] = tol[r].max(v);
+        }
+    }
+    for t in &mut tol {
+        *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
+    }
     let max_l = if u > 0.0 {
         1.0 / u.min(0.5)
     } else {
@@ -297,7 +315,7 @@ pub fn factorize(
         let li = &mut rest[..sym.nnz];
         let (d, rest) = a.split_at_mut(n);
         let lx = &mut rest[..sym.nnz];
-        if let Ok(negative) = sparse::factor(&mat, &sym, tol, max_l, d, colptr, li, lx) {
+        if let Ok(negative) = sparse::factor(&mat, &sym, &tol, max_l, d, colptr, li, lx) {
             head[0] = TAG_SPARSE;
             head[1] = n as i32;
             head[2] = sym.nnz as i32;
@@ -333,7 +351,7 @@ pub fn factorize(
     }
     let (head, rest) = iw.split_at_mut(HEADER + n);
     let ipiv = &mut rest[..n];
-    match dense::factor(n, dense, ipiv, tol) {
+    match dense::factor(n, dense, ipiv, &mut tol) {
         Ok(inertia) => {
             head[0] = TAG_DENSE;
             head[1] = n as i32;
@@ -675,4 +693,13 @@ pub unsafe extern "C" fn ma27cd_(
     if result.is_err() {
         rhs.fill(f64::NAN);
     }
+}
+
+/// Marker that tells this library from a real HSL `libhsl.so`: returns a NUL-terminated
+/// identification string (`"uavtraj-kkt <version>"`), valid for the life of the process.
+#[no_mangle]
+pub extern "C" fn uavtraj_kkt_version() -> *const std::ffi::c_char {
+    concat!("uavtraj-kkt ", env!("CARGO_PKG_VERSION"), "\0")
+        .as_ptr()
+        .cast()
 }

@@ -110,20 +110,21 @@ pub fn symbolic(a: &UpperCsc) -> Symbolic {
 /// Why the unpivoted factorization gave up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Breakdown {
-    /// Pivot `k` is zero, tiny (`|d| ≤ tol`) or not finite.
+    /// Pivot `k` is zero, tiny (`|d| ≤ tol[k]`) or not finite.
     Pivot(usize),
     /// An entry of `L` exceeds the growth bound `1/u` (the threshold test of MA27's `CNTL(1)`).
     Growth(usize),
 }
 
 /// Numeric factorization into caller storage: `d` (n pivots), `colptr` (n + 1 column pointers
-/// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each).
+/// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each). `tol[k]`
+/// is the zero-pivot tolerance of pivot `k`, `max_l` the bound on `|L|`.
 /// Returns the number of negative pivots.
 #[allow(clippy::too_many_arguments)]
 pub fn factor(
     a: &UpperCsc,
     sym: &Symbolic,
-    tol: f64,
+    tol: &[f64],
     max_l: f64,
     d: &mut [f64],
     colptr: &mut [i32],
@@ -180,7 +181,7 @@ pub fn factor(
             lx[e] = l;
             fill[i] += 1;
         }
-        if !dk.is_finite() || dk.abs() <= tol {
+        if !dk.is_finite() || dk.abs() <= tol[k] {
             return Err(Breakdown::Pivot(k));
         }
         if dk < 0.0 {

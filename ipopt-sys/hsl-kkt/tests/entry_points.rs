@@ -56,7 +56,7 @@ fn analyse(t: &Triplets) -> Analysed {
     // SAFETY: arrays of MA27's lengths.
     unsafe { ma27id_(icntl.as_mut_ptr(), cntl.as_mut_ptr()) };
     cntl[0] = 1e-8;
-    let mut liw = 2 * (2 * nz + 3 * n + 1);
+    let liw = 2 * (2 * nz + 3 * n + 1);
     let mut iw = vec![0; liw as usize];
     let mut ikeep = vec![0; 3 * t.n];
     let mut iw1 = vec![0; 2 * t.n];
@@ -71,7 +71,7 @@ fn analyse(t: &Triplets) -> Analysed {
             t.irn.as_ptr(),
             t.icn.as_ptr(),
             iw.as_mut_ptr(),
-            &mut liw,
+            &liw,
             ikeep.as_mut_ptr(),
             iw1.as_mut_ptr(),
             &mut nsteps,

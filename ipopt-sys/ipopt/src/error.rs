@@ -72,6 +72,9 @@ pub enum SolveError {
         /// The solve's state when it stopped.
         partial: Box<Solution>,
     },
+    /// The requested [`crate::LinearSolver`] cannot be used (library missing or rejected).
+    #[error("linear solver unavailable: {0}")]
+    LinearSolverUnavailable(String),
     /// Ipopt refused to create the problem.
     #[error("Ipopt could not create the problem (CreateIpoptProblem returned null)")]
     CreateFailed,

@@ -12,6 +12,9 @@
 //! * MUMPS, Ipopt's only linear solver on Debian, is not thread-safe: two solves at once abort the
 //!   process inside Fortran. Every create → solve → free sequence holds one process-wide lock, so
 //!   any number of threads may call [`Solver::solve`] at once; they are served one at a time.
+//!   With [`LinearSolver::Builtin`] (the `uavtraj-kkt` crate's solver behind Ipopt's MA27
+//!   interface, chosen by [`Solver::with_linear_solver`] or [`Options::with_linear_solver`])
+//!   solves need no lock and run in parallel.
 //! * A panic inside a [`Problem`] method or an [`Observer`] is caught at the C boundary and the solve
 //!   ends with [`SolveError::CallbackPanicked`]; nothing unwinds through Ipopt.
 //! * A non-finite value written by a callback ends the solve with [`SolveError::Evaluation`], naming
@@ -22,6 +25,7 @@
 
 mod callbacks;
 mod error;
+mod linear_solver;
 mod options;
 mod problem;
 mod registry;
@@ -31,6 +35,9 @@ pub mod test_problems;
 
 pub use callbacks::EvalCounts;
 pub use error::{EvalError, SolveError};
+pub use linear_solver::{
+    builtin_library_path, LinearSolver, BUILTIN_LIBRARY_ENV, BUILTIN_LIBRARY_NAME,
+};
 pub use options::{OptionValue, Options};
 pub use problem::{Index, Problem};
 pub use solver::{

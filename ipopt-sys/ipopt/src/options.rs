@@ -1,3 +1,4 @@
+use crate::linear_solver::LinearSolver;
 use std::path::PathBuf;
 
 /// The value of an Ipopt option, with Ipopt's own three types.
@@ -62,6 +63,7 @@ impl std::fmt::Display for OptionValue {
 pub struct Options {
     entries: Vec<(String, OptionValue)>,
     option_file: Option<PathBuf>,
+    linear_solver: Option<LinearSolver>,
 }
 
 impl Options {
@@ -117,6 +119,21 @@ impl Options {
         self.option_file.as_deref()
     }
 
+    /// Selects the linear solver ([`LinearSolver::Mumps`] unless set). This is the way to use
+    /// the built-in thread-safe solver or a real HSL library: it loads the library once per
+    /// process and sets `linear_solver` (and, for [`LinearSolver::Builtin`],
+    /// `linear_system_scaling none`). Setting Ipopt's `linear_solver` option by hand instead
+    /// bypasses the loading and is not supported.
+    pub fn with_linear_solver(mut self, solver: LinearSolver) -> Self {
+        self.linear_solver = Some(solver);
+        self
+    }
+
+    /// The linear solver chosen by [`Options::with_linear_solver`], if any.
+    pub fn linear_solver(&self) -> Option<&LinearSolver> {
+        self.linear_solver.as_ref()
+    }
+
     /// Adds every option of `other` (later wins).
     pub fn merge(&mut self, other: &Options) -> &mut Self {
         for (n, v) in other.iter() {
@@ -124,6 +141,9 @@ impl Options {
         }
         if other.option_file.is_some() {
             self.option_file.clone_from(&other.option_file);
+        }
+        if other.linear_solver.is_some() {
+            self.linear_solver.clone_from(&other.linear_solver);
         }
         self
     }

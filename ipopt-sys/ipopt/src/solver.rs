@@ -1,4 +1,5 @@
 use crate::callbacks::{self, Context, EvalCounts, Failure};
+use crate::linear_solver::LinearSolver;
 use crate::options::{OptionValue, Options};
 use crate::problem::{Index, Problem};
 use crate::registry;
@@ -148,23 +149,77 @@ pub fn default_warm_options() -> Options {
         .with("mu_init", 1e-4)
 }
 
+/// Runs `f` under the process-wide lock if `locked`, else directly (zero wait).
+fn maybe_locked<R>(locked: bool, f: impl FnOnce() -> R) -> (R, Duration) {
+    if locked {
+        with_ipopt_lock(f)
+    } else {
+        (f(), Duration::ZERO)
+    }
+}
+
 /// An Ipopt solver with validated options; create it once and solve as often as you like.
 #[derive(Debug, Clone)]
 pub struct Solver {
     options: Options,
     warm_options: Options,
+    /// Ipopt options selecting the linear solver (empty: Ipopt's default, MUMPS).
+    linear_options: Vec<(&'static str, &'static str)>,
+    /// Whether solves take the process-wide lock.
+    locked: bool,
 }
 
 impl Solver {
     /// A solver with these options. Every option is checked against this Ipopt's registry: an
     /// unknown name, a wrong type or a value Ipopt rejects is an error naming the option.
+    ///
+    /// A linear solver chosen with [`Options::with_linear_solver`] is loaded here (once per
+    /// process), so a missing library is reported now, not at the first solve.
     pub fn new(options: Options) -> Result<Self, SolveError> {
         registry::validate(&options)?;
         let warm_options = default_warm_options();
-        Ok(Self {
+        let mut solver = Self {
             options,
             warm_options,
-        })
+            linear_options: Vec::new(),
+            locked: true,
+        };
+        if let Some(linear) = solver.options.linear_solver().cloned() {
+            solver = solver.with_linear_solver(linear)?;
+        }
+        Ok(solver)
+    }
+
+    /// Uses this linear solver for every solve (see [`LinearSolver`]); the default is MUMPS.
+    ///
+    /// `Solver::new(options)?.with_linear_solver(LinearSolver::Builtin)?` selects the built-in
+    /// thread-safe solver: its library is loaded now, and solves then run without the
+    /// process-wide lock. Errors if the library cannot be found or loaded, or if the options
+    /// already set `linear_solver`/`linear_system_scaling` in a way that contradicts the choice.
+    pub fn with_linear_solver(mut self, linear: LinearSolver) -> Result<Self, SolveError> {
+        let selected = linear.prepare()?;
+        for (name, value) in &selected {
+            match self.options.get(name) {
+                Some(OptionValue::Str(v)) if v != value => {
+                    return Err(SolveError::InvalidOption {
+                        name: (*name).to_owned(),
+                        reason: format!(
+                            "set to `{v}`, but the linear solver {linear:?} needs `{value}`"
+                        ),
+                    })
+                }
+                _ => {}
+            }
+        }
+        self.locked = linear.needs_lock();
+        self.options = self.options.clone().with_linear_solver(linear);
+        self.linear_options = selected;
+        Ok(self)
+    }
+
+    /// The linear solver of this solver's solves.
+    pub fn linear_solver(&self) -> LinearSolver {
+        self.options.linear_solver().cloned().unwrap_or_default()
     }
 
     /// Replaces options used on warm starts only (merged over [`default_warm_options`]).
@@ -253,6 +308,9 @@ impl Solver {
             .unwrap_or_default();
         options.set("option_file_name", file);
         options.merge(&self.options);
+        for (name, value) in &self.linear_options {
+            options.set(name, *value);
+        }
         match start {
             Start::Warm(_) => {
                 options.merge(&self.warm_options);
@@ -280,7 +338,7 @@ impl Solver {
             last: None,
         };
 
-        let (outcome, lock_wait) = with_ipopt_lock(|| {
+        let (outcome, lock_wait) = maybe_locked(self.locked, || {
             let started = Instant::now();
             // SAFETY: all arrays have the lengths passed alongside them; Ipopt copies the bounds.
             let raw = unsafe {

@@ -1,0 +1,221 @@
+//! Choosing Ipopt's linear solver: MUMPS (Debian's build), the built-in thread-safe KKT solver
+//! of the `uavtraj-kkt` crate, or a real HSL library.
+//!
+//! Debian's Ipopt 3.11 has MUMPS compiled in and reaches the HSL codes only through its *HSL
+//! loader*: with `linear_solver ma27` it `dlopen`s `libhsl.so` and looks up `ma27id_`…`ma27cd_`.
+//! [`LinearSolver::Builtin`] and [`LinearSolver::Hsl`] load such a library once per process, by
+//! absolute path with `RTLD_NOW | RTLD_GLOBAL`, and register it with Ipopt's loader
+//! (`LSL_loadHSL`), so no `LD_LIBRARY_PATH` is needed. One HSL library per process: asking for
+//! another one after the first has been loaded is an error.
+
+use crate::SolveError;
+use libloading::os::unix::{Library, RTLD_GLOBAL, RTLD_NOW};
+use std::ffi::{c_char, c_int, CStr, CString};
+use std::os::unix::ffi::OsStrExt;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+/// Environment variable naming the built-in solver's library (`libhsl.so` of `uavtraj-kkt`).
+pub const BUILTIN_LIBRARY_ENV: &str = "UAVTRAJ_HSL_LIB";
+
+/// File name of the built-in solver's library.
+pub const BUILTIN_LIBRARY_NAME: &str = "libhsl.so";
+
+/// The sparse symmetric-indefinite solver behind Ipopt's Newton steps.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum LinearSolver {
+    /// MUMPS 5.5, compiled into Debian's Ipopt (the default). Not thread-safe: solves are
+    /// serialized by a process-wide lock.
+    #[default]
+    Mumps,
+    /// The built-in solver of the `uavtraj-kkt` crate behind Ipopt's MA27 interface: a sparse
+    /// LDLᵀ without global state, so solves using it run in parallel without the lock.
+    ///
+    /// Its library is found through [`BUILTIN_LIBRARY_ENV`], else as [`BUILTIN_LIBRARY_NAME`]
+    /// next to the current executable or in one of its three parent directories (cargo puts it
+    /// in `target/<profile>/`, test binaries in `target/<profile>/deps/`; build it with
+    /// `cargo build -p uavtraj-kkt`). It has no MC19, so `linear_system_scaling` is set to `none`
+    /// (asking for `mc19` with it is an error).
+    Builtin,
+    /// A real HSL library (e.g. a `libcoinhsl.so` or `libhsl.so` the user has), used through
+    /// `linear_solver ma27`. Solves keep the process-wide lock (MA27 has Fortran COMMON blocks).
+    Hsl(PathBuf),
+}
+
+impl LinearSolver {
+    /// True if solves with this solver need Ipopt's process-wide lock.
+    pub fn needs_lock(&self) -> bool {
+        !matches!(self, Self::Builtin)
+    }
+
+    /// Loads the solver's library if it has one (once per process) and returns the Ipopt options
+    /// that select it.
+    pub(crate) fn prepare(&self) -> Result<Vec<(&'static str, &'static str)>, SolveError> {
+        match self {
+            Self::Mumps => Ok(vec![("linear_solver", "mumps")]),
+            Self::Builtin => {
+                let path = builtin_library_path()?;
+                ensure_loaded(&path, true)?;
+                Ok(vec![
+                    ("linear_solver", "ma27"),
+                    ("linear_system_scaling", "none"),
+                ])
+            }
+            Self::Hsl(path) => {
+                ensure_loaded(path, false)?;
+                Ok(vec![("linear_solver", "ma27")])
+            }
+        }
+    }
+}
+
+fn unavailable(message: String) -> SolveError {
+    SolveError::LinearSolverUnavailable(message)
+}
+
+/// Where the built-in solver's library is: [`BUILTIN_LIBRARY_ENV`] if set, else the first
+/// [`BUILTIN_LIBRARY_NAME`] found next to the current executable or up to three directories up.
+pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
+    if let Some(p) = std::env::var_os(BUILTIN_LIBRARY_ENV) {
+        let p = PathBuf::from(p);
+        return if p.is_file() {
+            Ok(p)
+        } else {
+            Err(unavailable(format!(
+                "{BUILTIN_LIBRARY_ENV}={} is not a file",
+                p.display()
+            )))
+        };
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| unavailable(format!("cannot locate the current executable: {e}")))?;
+    let searched: Vec<PathBuf> = exe
+        .parent()
+        .into_iter()
+        .flat_map(Path::ancestors)
+        .take(4)
+        .map(|d| d.join(BUILTIN_LIBRARY_NAME))
+        .collect();
+    searched.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
+        unavailable(format!(
+            "the built-in KKT solver library {BUILTIN_LIBRARY_NAME} was not found (looked in {}); \
+             build it with `cargo build -p uavtraj-kkt` (same profile) or set {BUILTIN_LIBRARY_ENV}",
+            searched
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })
+}
+
+/// The HSL library this process has loaded.
+#[derive(Debug)]
+struct Loaded {
+    path: PathBuf,
+    /// Kept open for the life of the process (Ipopt holds pointers into it).
+    _library: Library,
+}
+
+static LOADED: OnceLock<Loaded> = OnceLock::new();
+static LOADING: Mutex<()> = Mutex::new(());
+
+type LoadHsl = unsafe extern "C" fn(*const c_char, *mut c_char, c_int) -> c_int;
+type IsAvailable = unsafe extern "C" fn() -> c_int;
+type Version = unsafe extern "C" fn() -> *const c_char;
+
+fn check_same(loaded: &Loaded, path: &Path) -> Result<(), SolveError> {
+    if loaded.path == path {
+        Ok(())
+    } else {
+        Err(unavailable(format!(
+            "this process already uses the HSL library {}; cannot switch to {} \
+             (Ipopt's loader holds one library per process)",
+            loaded.path.display(),
+            path.display()
+        )))
+    }
+}
+
+/// Loads `path` (once) and registers it with Ipopt's HSL loader.
+fn ensure_loaded(path: &Path, builtin: bool) -> Result<(), SolveError> {
+    let path = path
+        .canonicalize()
+        .map_err(|e| unavailable(format!("HSL library {}: {e}", path.display())))?;
+    if let Some(l) = LOADED.get() {
+        return check_same(l, &path);
+    }
+    let _guard = LOADING.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(l) = LOADED.get() {
+        return check_same(l, &path);
+    }
+    let loaded = load(&path, builtin)?;
+    check_same(LOADED.get_or_init(|| loaded), &path)
+}
+
+fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
+    let shown = path.display();
+    // SAFETY: loading runs the library's initializers; an HSL library (ours is plain Rust
+    // without constructors, HSL's are Fortran) has no initializer with preconditions.
+    let library = unsafe { Library::open(Some(path), RTLD_NOW | RTLD_GLOBAL) }
+        .map_err(|e| unavailable(format!("cannot load {shown}: {e}")))?;
+    for sym in ["ma27id_", "ma27ad_", "ma27bd_", "ma27cd_"] {
+        let name = CString::new(sym).expect("no NUL");
+        // SAFETY: only the symbol's address is looked up; it is not called here.
+        if unsafe { library.get::<unsafe extern "C" fn()>(name.as_bytes_with_nul()) }.is_err() {
+            return Err(unavailable(format!(
+                "{shown} has no {sym}: not an MA27 library"
+            )));
+        }
+    }
+    if builtin {
+        // SAFETY: `uavtraj_kkt_version` has this signature in uavtraj-kkt.
+        let version =
+            unsafe { library.get::<Version>(b"uavtraj_kkt_version\0") }.map_err(|_| {
+                unavailable(format!(
+                    "{shown} is not the built-in solver (no uavtraj_kkt_version); \
+                 use LinearSolver::Hsl for a real HSL library"
+                ))
+            })?;
+        // SAFETY: returns a pointer to a static NUL-terminated string.
+        let v = unsafe { CStr::from_ptr(version()) };
+        if !v.to_bytes().starts_with(b"uavtraj-kkt") {
+            return Err(unavailable(format!(
+                "{shown}: unexpected identification {v:?}"
+            )));
+        }
+    }
+    // Register it with Ipopt's HSL loader now, once, so that no solve ever runs the loader
+    // (which writes process-wide function pointers) concurrently with another.
+    let this = Library::this();
+    // SAFETY: LSL_loadHSL has this signature in Ipopt 3.11's HSLLoader.
+    let load_hsl = unsafe { this.get::<LoadHsl>(b"LSL_loadHSL\0") }.map_err(|_| {
+        unavailable("this Ipopt has no HSL loader (LSL_loadHSL): it cannot use MA27".into())
+    })?;
+    let cpath = CString::new(path.as_os_str().as_bytes())
+        .map_err(|_| unavailable(format!("{shown}: path contains a NUL byte")))?;
+    let mut msg = [0 as c_char; 512];
+    // SAFETY: a NUL-terminated path and a message buffer of the length passed.
+    let rc = unsafe { load_hsl(cpath.as_ptr(), msg.as_mut_ptr(), msg.len() as c_int) };
+    if rc != 0 {
+        msg[msg.len() - 1] = 0;
+        // SAFETY: the buffer is NUL-terminated (last byte forced above).
+        let m = unsafe { CStr::from_ptr(msg.as_ptr()) }.to_string_lossy();
+        return Err(unavailable(format!(
+            "Ipopt's HSL loader rejected {shown}: {m}"
+        )));
+    }
+    // SAFETY: LSL_isMA27available has this signature where it exists (3.11.x loaders).
+    if let Ok(avail) = unsafe { this.get::<IsAvailable>(b"LSL_isMA27available\0") } {
+        // SAFETY: a plain query of the loader's state.
+        if unsafe { avail() } == 0 {
+            return Err(unavailable(format!(
+                "Ipopt's HSL loader found no MA27 in {shown}"
+            )));
+        }
+    }
+    Ok(Loaded {
+        path: path.to_path_buf(),
+        _library: library,
+    })
+}

@@ -1,0 +1,428 @@
+//! Ipopt with the built-in KKT solver (`uavtraj-kkt` behind the MA27 interface) against MUMPS:
+//! classic test problems, the lab problem of the planner, parallel solves without the lock, and
+//! the workspace-growing protocol.
+//!
+//! The built-in solver's library (`target/<profile>/libhsl.so`) is built by `cargo test` of the
+//! workspace (the `uavtraj-kkt` crate is a default member); on its own, build it first with
+//! `cargo build -p uavtraj-kkt`, or set `UAVTRAJ_HSL_LIB`.
+
+use ipopt::test_problems::Hs071;
+use ipopt::{EvalError, Index, LinearSolver, Options, Problem, Solution, Solver, Start, Status};
+use planner::scenario::Scenario;
+use planner::{Budget, Planner, SolveMode};
+
+fn solve_with(linear: LinearSolver, options: Options, problem: &mut dyn Problem) -> Solution {
+    let solver = Solver::new(options.with("tol", 1e-10))
+        .and_then(|s| s.with_linear_solver(linear))
+        .expect("solver");
+    solver.solve(problem, Start::Cold, None).expect("solve")
+}
+
+/// Solves with MUMPS and with the built-in solver; both must succeed with the same objective.
+fn same_answer(
+    name: &str,
+    make: &dyn Fn() -> Box<dyn Problem>,
+    options: Options,
+) -> (Solution, Solution) {
+    let mumps = solve_with(LinearSolver::Mumps, options.clone(), &mut *make());
+    let builtin = solve_with(LinearSolver::Builtin, options, &mut *make());
+    assert_eq!(builtin.status, mumps.status, "{name}: status");
+    assert!(
+        mumps.status.is_success(),
+        "{name}: MUMPS status {:?}",
+        mumps.status
+    );
+    let (a, b) = (mumps.stats.objective, builtin.stats.objective);
+    assert!(
+        (a - b).abs() <= 1e-8 * a.abs().max(1.0),
+        "{name}: objective MUMPS {a} vs built-in {b}"
+    );
+    for (x, y) in mumps.iterate.x.iter().zip(&builtin.iterate.x) {
+        assert!(
+            (x - y).abs() <= 1e-6 * x.abs().max(1.0),
+            "{name}: x {x} vs {y}"
+        );
+    }
+    assert_eq!(builtin.stats.lock_wait, std::time::Duration::ZERO);
+    (mumps, builtin)
+}
+
+/// Rosenbrock in 2-D with the box `x₁ ≤ 0.5`: optimum on the bound, `(0.5, 0.25)`, `f = 0.25`.
+struct Rosenbrock;
+
+impl Problem for Rosenbrock {
+    fn num_variables(&self) -> usize {
+        2
+    }
+    fn num_constraints(&self) -> usize {
+        0
+    }
+    fn bounds(&self, xl: &mut [f64], xu: &mut [f64], _: &mut [f64], _: &mut [f64]) {
+        xl.copy_from_slice(&[-2.0, -2.0]);
+        xu.copy_from_slice(&[0.5, 2.0]);
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        x.copy_from_slice(&[-1.2, 1.0]);
+    }
+    fn objective(&mut self, x: &[f64], _: bool) -> Result<f64, EvalError> {
+        Ok(100.0 * (x[1] - x[0] * x[0]).powi(2) + (1.0 - x[0]).powi(2))
+    }
+    fn objective_gradient(&mut self, x: &[f64], _: bool, g: &mut [f64]) -> Result<(), EvalError> {
+        g[0] = -400.0 * x[0] * (x[1] - x[0] * x[0]) - 2.0 * (1.0 - x[0]);
+        g[1] = 200.0 * (x[1] - x[0] * x[0]);
+        Ok(())
+    }
+    fn constraints(&mut self, _: &[f64], _: bool, _: &mut [f64]) -> Result<(), EvalError> {
+        Ok(())
+    }
+    fn jacobian_nonzeros(&self) -> usize {
+        0
+    }
+    fn jacobian_structure(&self, _: &mut [Index], _: &mut [Index]) {}
+    fn jacobian_values(&mut self, _: &[f64], _: bool, _: &mut [f64]) -> Result<(), EvalError> {
+        Ok(())
+    }
+    fn hessian_nonzeros(&self) -> usize {
+        3
+    }
+    fn hessian_structure(&self, r: &mut [Index], c: &mut [Index]) {
+        r.copy_from_slice(&[0, 1, 1]);
+        c.copy_from_slice(&[0, 0, 1]);
+    }
+    fn hessian_values(
+        &mut self,
+        x: &[f64],
+        _: bool,
+        s: f64,
+        _: &[f64],
+        _: bool,
+        v: &mut [f64],
+    ) -> Result<(), EvalError> {
+        v[0] = s * (1200.0 * x[0] * x[0] - 400.0 * x[1] + 2.0);
+        v[1] = s * (-400.0 * x[0]);
+        v[2] = s * 200.0;
+        Ok(())
+    }
+}
+
+/// An equality-constrained convex QP: `min ½ Σ (i+1) xᵢ² − Σ xᵢ` s.t. `A x = b` (two rows),
+/// free variables. Its KKT matrix has an unregularized zero block.
+struct EqualityQp {
+    n: usize,
+    /// If true, the second constraint is a multiple of the first (rank-deficient Jacobian: the
+    /// KKT matrix is singular until Ipopt regularizes it).
+    redundant: bool,
+}
+
+impl EqualityQp {
+    fn rows(&self) -> [Vec<f64>; 2] {
+        let a: Vec<f64> = (0..self.n).map(|i| 1.0 + (i % 3) as f64).collect();
+        let b: Vec<f64> = if self.redundant {
+            a.iter().map(|v| 2.0 * v).collect()
+        } else {
+            (0..self.n)
+                .map(|i| if i % 2 == 0 { 1.0 } else { -1.0 })
+                .collect()
+        };
+        [a, b]
+    }
+    fn rhs(&self) -> [f64; 2] {
+        if self.redundant {
+            [3.0, 6.0]
+        } else {
+            [3.0, 0.5]
+        }
+    }
+}
+
+impl Problem for EqualityQp {
+    fn num_variables(&self) -> usize {
+        self.n
+    }
+    fn num_constraints(&self) -> usize {
+        2
+    }
+    fn bounds(&self, xl: &mut [f64], xu: &mut [f64], gl: &mut [f64], gu: &mut [f64]) {
+        xl.fill(-1e20);
+        xu.fill(1e20);
+        gl.copy_from_slice(&self.rhs());
+        gu.copy_from_slice(&self.rhs());
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        x.fill(0.0);
+    }
+    fn objective(&mut self, x: &[f64], _: bool) -> Result<f64, EvalError> {
+        Ok(x.iter()
+            .enumerate()
+            .map(|(i, v)| 0.5 * (i + 1) as f64 * v * v - v)
+            .sum())
+    }
+    fn objective_gradient(&mut self, x: &[f64], _: bool, g: &mut [f64]) -> Result<(), EvalError> {
+        for (i, (gi, v)) in g.iter_mut().zip(x).enumerate() {
+            *gi = (i + 1) as f64 * v - 1.0;
+        }
+        Ok(())
+    }
+    fn constraints(&mut self, x: &[f64], _: bool, g: &mut [f64]) -> Result<(), EvalError> {
+        for (gk, row) in g.iter_mut().zip(self.rows()) {
+            *gk = row.iter().zip(x).map(|(a, v)| a * v).sum();
+        }
+        Ok(())
+    }
+    fn jacobian_nonzeros(&self) -> usize {
+        2 * self.n
+    }
+    fn jacobian_structure(&self, r: &mut [Index], c: &mut [Index]) {
+        for k in 0..2 * self.n {
+            r[k] = (k / self.n) as Index;
+            c[k] = (k % self.n) as Index;
+        }
+    }
+    fn jacobian_values(&mut self, _: &[f64], _: bool, v: &mut [f64]) -> Result<(), EvalError> {
+        let [a, b] = self.rows();
+        v[..self.n].copy_from_slice(&a);
+        v[self.n..].copy_from_slice(&b);
+        Ok(())
+    }
+    fn hessian_nonzeros(&self) -> usize {
+        self.n
+    }
+    fn hessian_structure(&self, r: &mut [Index], c: &mut [Index]) {
+        for i in 0..self.n {
+            r[i] = i as Index;
+            c[i] = i as Index;
+        }
+    }
+    fn hessian_values(
+        &mut self,
+        _: &[f64],
+        _: bool,
+        s: f64,
+        _: &[f64],
+        _: bool,
+        v: &mut [f64],
+    ) -> Result<(), EvalError> {
+        for (i, vi) in v.iter_mut().enumerate() {
+            *vi = s * (i + 1) as f64;
+        }
+        Ok(())
+    }
+}
+
+/// `min x₀ + x₁` s.t. `x₀ − x₁ = 0`, `x₀ + x₁ = 2`, free variables: a linear problem whose KKT
+/// matrix has an all-zero diagonal, so no 1×1 pivot exists and the dense pivoted factorization
+/// (which needs more workspace than the analysis asked for) must take over.
+struct ZeroDiagonal;
+
+impl Problem for ZeroDiagonal {
+    fn num_variables(&self) -> usize {
+        2
+    }
+    fn num_constraints(&self) -> usize {
+        2
+    }
+    fn bounds(&self, xl: &mut [f64], xu: &mut [f64], gl: &mut [f64], gu: &mut [f64]) {
+        xl.fill(-1e20);
+        xu.fill(1e20);
+        gl.copy_from_slice(&[0.0, 2.0]);
+        gu.copy_from_slice(&[0.0, 2.0]);
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        x.copy_from_slice(&[3.0, -1.0]);
+    }
+    fn objective(&mut self, x: &[f64], _: bool) -> Result<f64, EvalError> {
+        Ok(x[0] + x[1])
+    }
+    fn objective_gradient(&mut self, _: &[f64], _: bool, g: &mut [f64]) -> Result<(), EvalError> {
+        g.fill(1.0);
+        Ok(())
+    }
+    fn constraints(&mut self, x: &[f64], _: bool, g: &mut [f64]) -> Result<(), EvalError> {
+        g[0] = x[0] - x[1];
+        g[1] = x[0] + x[1];
+        Ok(())
+    }
+    fn jacobian_nonzeros(&self) -> usize {
+        4
+    }
+    fn jacobian_structure(&self, r: &mut [Index], c: &mut [Index]) {
+        r.copy_from_slice(&[0, 0, 1, 1]);
+        c.copy_from_slice(&[0, 1, 0, 1]);
+    }
+    fn jacobian_values(&mut self, _: &[f64], _: bool, v: &mut [f64]) -> Result<(), EvalError> {
+        v.copy_from_slice(&[1.0, -1.0, 1.0, 1.0]);
+        Ok(())
+    }
+    fn hessian_nonzeros(&self) -> usize {
+        0
+    }
+    fn hessian_values(
+        &mut self,
+        _: &[f64],
+        _: bool,
+        _: f64,
+        _: &[f64],
+        _: bool,
+        _: &mut [f64],
+    ) -> Result<(), EvalError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn hs071_matches_mumps() {
+    let (_, b) = same_answer("HS071", &|| Box::new(Hs071), Options::new());
+    assert!((b.stats.objective - Hs071::OPTIMUM).abs() < 1e-6);
+}
+
+#[test]
+fn bounded_rosenbrock_matches_mumps() {
+    let (_, b) = same_answer("Rosenbrock", &|| Box::new(Rosenbrock), Options::new());
+    assert!(
+        (b.stats.objective - 0.25).abs() < 1e-7,
+        "{}",
+        b.stats.objective
+    );
+}
+
+#[test]
+fn an_equality_constrained_qp_matches_mumps() {
+    same_answer(
+        "equality QP",
+        &|| {
+            Box::new(EqualityQp {
+                n: 30,
+                redundant: false,
+            })
+        },
+        Options::new(),
+    );
+}
+
+#[test]
+fn a_rank_deficient_jacobian_is_regularized_by_ipopt_and_matches_mumps() {
+    same_answer(
+        "redundant QP",
+        &|| {
+            Box::new(EqualityQp {
+                n: 12,
+                redundant: true,
+            })
+        },
+        Options::new(),
+    );
+}
+
+#[test]
+fn a_zero_diagonal_kkt_matrix_matches_mumps() {
+    let (_, b) = same_answer("zero diagonal", &|| Box::new(ZeroDiagonal), Options::new());
+    assert!((b.stats.objective - 2.0).abs() < 1e-9);
+}
+
+#[test]
+fn tiny_initial_workspaces_are_grown_by_ipopt_and_the_solve_succeeds() {
+    // The smallest factors Ipopt allows (1.0): the analysis's sizes exactly, so the dense
+    // fallback of ZeroDiagonal answers -4 and Ipopt must grow LA and call again.
+    let tiny = Options::new()
+        .with("ma27_liw_init_factor", 1.0)
+        .with("ma27_la_init_factor", 1.0)
+        .with("ma27_meminc_factor", 1.5);
+    let (_, b) = same_answer(
+        "zero diagonal, tiny workspace",
+        &|| Box::new(ZeroDiagonal),
+        tiny.clone(),
+    );
+    assert!((b.stats.objective - 2.0).abs() < 1e-9);
+    same_answer("HS071, tiny workspace", &|| Box::new(Hs071), tiny.clone());
+    same_answer(
+        "redundant QP, tiny workspace",
+        &|| {
+            Box::new(EqualityQp {
+                n: 12,
+                redundant: true,
+            })
+        },
+        tiny,
+    );
+}
+
+#[test]
+fn eight_threads_solve_hs071_at_once_without_the_lock() {
+    let solver = Solver::new(Options::new().with("tol", 1e-10))
+        .unwrap()
+        .with_linear_solver(LinearSolver::Builtin)
+        .unwrap();
+    let reference = solve_with(LinearSolver::Mumps, Options::new(), &mut Hs071);
+    let start = std::sync::Barrier::new(8);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..8)
+            .map(|_| {
+                s.spawn(|| {
+                    start.wait();
+                    (0..20)
+                        .map(|_| solver.solve(&mut Hs071, Start::Cold, None).unwrap())
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            for sol in h.join().unwrap() {
+                assert_eq!(sol.status, Status::SolveSucceeded);
+                assert_eq!(sol.stats.lock_wait, std::time::Duration::ZERO);
+                assert!(
+                    (sol.stats.objective - reference.stats.objective).abs()
+                        <= 1e-8 * reference.stats.objective
+                );
+                assert_eq!(sol.stats.iterations, reference.stats.iterations);
+            }
+        }
+    });
+}
+
+#[test]
+fn the_builtin_solver_is_not_the_default_and_contradictions_are_rejected() {
+    let s = Solver::new(Options::new()).unwrap();
+    assert_eq!(s.linear_solver(), LinearSolver::Mumps);
+    let err = Solver::new(Options::new().with("linear_system_scaling", "mc19"))
+        .unwrap()
+        .with_linear_solver(LinearSolver::Builtin)
+        .unwrap_err();
+    assert!(err.to_string().contains("linear_system_scaling"), "{err}");
+    let err = Solver::new(Options::new())
+        .unwrap()
+        .with_linear_solver(LinearSolver::Hsl("/nonexistent/libhsl.so".into()))
+        .unwrap_err();
+    assert!(
+        matches!(err, ipopt::SolveError::LinearSolverUnavailable(_)),
+        "{err}"
+    );
+}
+
+fn lab_planner(nodes: usize, linear: LinearSolver) -> Planner {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = nodes;
+    let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
+    let mut config = planner::planner::solver_config(&s);
+    config.extra_options = Options::new().with_linear_solver(linear);
+    Planner::new(nodes + 1, data, &config).expect("planner")
+}
+
+#[test]
+fn the_lab_problem_converges_to_the_mumps_answer() {
+    for nodes in [16, 32] {
+        let mut plans = [LinearSolver::Mumps, LinearSolver::Builtin].map(|l| {
+            let mut p = lab_planner(nodes, l);
+            p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
+        });
+        let [m, b] = &mut plans;
+        assert!(m.converged(), "N = {nodes}: MUMPS {:?}", m.status);
+        assert_eq!(b.status, m.status, "N = {nodes}");
+        assert!(
+            (m.objective - b.objective).abs() <= 1e-8 * m.objective.abs().max(1.0),
+            "N = {nodes}: objective MUMPS {} vs built-in {}",
+            m.objective,
+            b.objective
+        );
+        assert!((m.duration() - b.duration()).abs() < 1e-6 * m.duration());
+    }
+}
