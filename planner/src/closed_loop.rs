@@ -477,7 +477,15 @@ fn run_simulated(
     let steps = (config.duration_s * config.control_rate_hz).round() as usize;
     let mut world = World::new(scenario);
     let mut est = estimators(scenario, config, &world, dt);
-    let mut planner = Planner::from_scenario(scenario)?;
+    // With a fixed latency the solve's duration does not matter to the simulation, and a CPU-time
+    // cap would make the result depend on how busy the machine is: cap by iterations only.
+    let mut planner = if config.latency == LatencyModel::Fixed {
+        let mut unbounded = scenario.clone();
+        unbounded.solver.max_time_s = 1e6;
+        Planner::from_scenario(&unbounded)?
+    } else {
+        Planner::from_scenario(scenario)?
+    };
     let mut targets = Targets {
         list: [scenario.uav.goal, scenario.uav.start],
         index: 0,
