@@ -172,6 +172,11 @@ impl BackgroundOptimizer {
         self.shared.lock().records.len()
     }
 
+    /// The record of the newest finished slot.
+    pub fn last_record(&self) -> Option<SolveRecord> {
+        self.shared.lock().records.last().cloned()
+    }
+
     /// Whether the optimizer thread is running.
     pub fn is_running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())

@@ -1,0 +1,390 @@
+//! The closed loop for real-time use: a background optimizer thread re-planning from the newest
+//! pushed observation, and a command function for the caller's control loop.
+
+use crate::error::{guard, CapiError, UavtrajStatus};
+use crate::ffi;
+use crate::planner::{LoopSettings, UavtrajPlanner};
+use planner::closed_loop::{command, planned_command, SolveRecord};
+use planner::estimator::ObstacleEstimator;
+use planner::obstacle::{ObstacleModel, Prediction};
+use planner::realtime::{BackgroundOptimizer, PlanRequest};
+use planner::scenario::PredictorKind;
+use planner::{Budget, Plan};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Counters of a closed loop (`uavtraj_loop_stats`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UavtrajLoopStats {
+    /// Finished optimizer solves (slots) so far.
+    pub solves: usize,
+    /// Observations pushed so far.
+    pub observations: usize,
+    /// The optimizer thread is running (false after `uavtraj_loop_stop`).
+    pub running: bool,
+    /// A plan for the current goal exists (the command follows it).
+    pub has_plan: bool,
+    /// Outcome of the newest finished solve: `OK` (converged, adopted), `SOLVE_FAILED` (did not
+    /// converge, or its result was dropped because the goal changed while it ran), `INTERNAL`
+    /// (the planner refused the request or panicked), `NOT_READY` (no solve finished yet).
+    pub last_status: UavtrajStatus,
+    /// Ipopt's return code of the newest finished solve (`INT32_MIN` when there is none or it
+    /// did not reach Ipopt).
+    pub last_ipopt_status: i32,
+    /// Iterations of the newest finished solve, all attempts.
+    pub last_iterations: i32,
+    /// Wall time of the newest finished solve, seconds.
+    pub last_solve_time_s: f64,
+    /// Start time t0 of the plan the command follows (`NAN` when there is none).
+    pub plan_start_time: f64,
+    /// Maneuver time T of that plan (`NAN` when there is none).
+    pub plan_duration: f64,
+}
+
+/// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
+/// plan. Start it with `uavtraj_loop_start`, free it with `uavtraj_loop_free`.
+#[derive(Debug)]
+pub struct UavtrajLoop {
+    optimizer: Option<BackgroundOptimizer>,
+    settings: LoopSettings,
+    radii: Vec<f64>,
+    estimators: Vec<ObstacleEstimator>,
+    goal: [f64; 3],
+    current: Option<Arc<Plan>>,
+    observed: Option<Vec<[f64; 3]>>,
+    last_t: Option<f64>,
+    observations: usize,
+    records: Vec<SolveRecord>,
+}
+
+impl UavtrajLoop {
+    fn last_record(&self) -> Option<SolveRecord> {
+        match &self.optimizer {
+            Some(o) => o.last_record(),
+            None => self.records.last().cloned(),
+        }
+    }
+
+    /// The newest plan for the current goal (adopting a newer one from the optimizer).
+    fn plan(&mut self) -> Option<&Arc<Plan>> {
+        if let Some(p) = self.optimizer.as_ref().and_then(|o| o.newest_plan()) {
+            let newer = self.current.as_ref().is_none_or(|c| !Arc::ptr_eq(c, &p));
+            if newer && p.goal == self.goal {
+                self.current = Some(p);
+            }
+        }
+        self.current.as_ref().filter(|p| p.goal == self.goal)
+    }
+
+    fn models(&self, velocities: Option<&[f64]>) -> Result<Vec<ObstacleModel>, CapiError> {
+        self.estimators
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let m = e
+                    .estimate(self.settings.predictor)
+                    .ok_or_else(|| CapiError::Internal("estimator without observation".into()))?;
+                let Some(v) = velocities else { return Ok(m) };
+                let velocity = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
+                let prediction = match (self.settings.predictor, m.prediction) {
+                    (PredictorKind::Static, _) => Prediction::Static,
+                    (_, Prediction::ConstantTurnRate { turn_rate, .. }) => {
+                        Prediction::ConstantTurnRate {
+                            velocity,
+                            turn_rate,
+                        }
+                    }
+                    _ => Prediction::ConstantVelocity { velocity },
+                };
+                Ok(ObstacleModel { prediction, ..m })
+            })
+            .collect()
+    }
+}
+
+/// Starts a closed loop from a planner: the planner is MOVED into the loop's background optimizer
+/// thread (afterwards `planner` can still be read with `uavtraj_planner_result` /
+/// `uavtraj_planner_sample` and must still be freed, but its setters and solve return
+/// `NOT_READY`). The loop's first plan is the planner's last converged solve, if any: solve once
+/// before starting so that commands follow a plan from the first step. The loop takes the goal,
+/// obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
+/// control box from the planner's scenario; every re-solve is warm and capped at
+/// `solver.max_time_s` of wall time. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
+///
+/// # Safety
+/// `planner` must be NULL or a live handle; `out` NULL or valid for one pointer write.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_start(
+    planner: *mut UavtrajPlanner,
+    out: *mut *mut UavtrajLoop,
+) -> UavtrajStatus {
+    guard(|| {
+        if out.is_null() {
+            return Err(CapiError::NullPointer("out"));
+        }
+        // SAFETY: not NULL and writable (contract); cleared so that it is NULL after an error.
+        unsafe { out.write(std::ptr::null_mut()) };
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(planner, "planner") }?;
+        h.planner_mut()?;
+        let p = h
+            .planner
+            .take()
+            .ok_or_else(|| CapiError::Internal("planner vanished".into()))?;
+        let goal = p.data().goal;
+        let current = p.last_good().cloned().map(Arc::new);
+        let budget = Budget {
+            deadline: Some(Duration::from_secs_f64(h.settings.max_time_s)),
+            ..Budget::default()
+        };
+        let optimizer = BackgroundOptimizer::start(p, budget);
+        if !optimizer.is_running() {
+            return Err(CapiError::Internal(
+                "could not spawn the optimizer thread".into(),
+            ));
+        }
+        let window = h.settings.estimator_window_s;
+        let lp = UavtrajLoop {
+            optimizer: Some(optimizer),
+            settings: h.settings.clone(),
+            radii: h.radii.clone(),
+            estimators: h
+                .radii
+                .iter()
+                .map(|&r| ObstacleEstimator::new(window, r))
+                .collect(),
+            goal,
+            current,
+            observed: None,
+            last_t: None,
+            observations: 0,
+            records: Vec::new(),
+        };
+        // SAFETY: as above.
+        unsafe { out.write(Box::into_raw(Box::new(lp))) };
+        Ok(())
+    })
+}
+
+/// Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
+/// followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`.
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_set_goal(
+    lp: *mut UavtrajLoop,
+    goal: *const f64,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        // SAFETY: forwarded contract.
+        h.goal = unsafe { ffi::vec3(goal, "goal") }?;
+        Ok(())
+    })
+}
+
+/// Pushes an observation at time `t` (seconds, non-decreasing over calls): the UAV position
+/// (3 values) and the centres of the `count` obstacles (`obstacle_positions`, 3·count values,
+/// count = the scenario's obstacle count), optionally their velocities (`obstacle_velocities`,
+/// 3·count values, or NULL). The loop's estimators fit each obstacle's motion (per the
+/// scenario's predictor) to the pushed history; given velocities replace the estimated ones.
+/// Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
+/// its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
+/// time going backwards).
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle; every array NULL or valid for the reads above.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_push_observation(
+    lp: *mut UavtrajLoop,
+    t: f64,
+    uav_position: *const f64,
+    count: usize,
+    obstacle_positions: *const f64,
+    obstacle_velocities: *const f64,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        let t = ffi::finite(t, "t")?;
+        if let Some(last) = h.last_t.filter(|&last| t < last) {
+            return Err(CapiError::invalid(format!(
+                "time went backwards: t = {t} after {last}"
+            )));
+        }
+        // SAFETY: forwarded contract.
+        let x = unsafe { ffi::vec3(uav_position, "uav_position") }?;
+        if count != h.radii.len() {
+            return Err(CapiError::invalid(format!(
+                "the loop tracks {} obstacles, got count = {count}",
+                h.radii.len()
+            )));
+        }
+        let n3 = 3 * count;
+        // SAFETY: forwarded contract.
+        let p = unsafe { ffi::input(obstacle_positions, n3, "obstacle_positions") }?;
+        // SAFETY: forwarded contract.
+        let v = unsafe { ffi::optional_input(obstacle_velocities, n3, "obstacle_velocities") }?;
+        let positions: Vec<[f64; 3]> = ffi::triples(p).collect();
+        for (e, &q) in h.estimators.iter_mut().zip(&positions) {
+            e.observe(t, q);
+        }
+        h.observed = Some(positions);
+        h.last_t = Some(t);
+        h.observations += 1;
+        let obstacles = h.models(v)?;
+        if let Some(o) = &h.optimizer {
+            o.request(PlanRequest {
+                t0: t,
+                start: x,
+                obstacles,
+                goal: h.goal,
+            });
+        }
+        Ok(())
+    })
+}
+
+/// The command for the UAV at state `x` (3 values) and time `t`: `u_opt` from the newest plan for
+/// the current goal at `t` (or at its start, per the scenario's `u_opt` mode), plus the APF
+/// correction of the last observed obstacle positions, clipped to the control box; written to
+/// `u_out` (3 values). Without a plan for the current goal `u_opt` is `x` (hover, the APF still
+/// acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
+/// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle; `x` NULL or valid for 3 reads; `u_out` NULL or valid
+/// for 3 writes; `has_plan` NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_command(
+    lp: *mut UavtrajLoop,
+    t: f64,
+    x: *const f64,
+    u_out: *mut f64,
+    has_plan: *mut bool,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        let t = ffi::finite(t, "t")?;
+        // SAFETY: forwarded contract.
+        let x = unsafe { ffi::vec3(x, "x") }?;
+        // SAFETY: forwarded contract.
+        let out = unsafe { ffi::output(u_out, 3, 3, "u_out") }?;
+        let mode = h.settings.u_opt;
+        let u_opt = h.plan().map(|p| planned_command(&p.trajectory, t, mode));
+        let observed = h.observed.as_ref().ok_or_else(|| {
+            CapiError::NotReady("push an observation before asking for a command".into())
+        })?;
+        let obstacles: Vec<([f64; 3], f64)> = observed
+            .iter()
+            .copied()
+            .zip(h.radii.iter().copied())
+            .collect();
+        let (u, _) = command(
+            u_opt.unwrap_or(x),
+            x,
+            &obstacles,
+            h.settings.apf.as_ref(),
+            h.settings.control_box,
+        );
+        out.copy_from_slice(&u);
+        if !has_plan.is_null() {
+            // SAFETY: not NULL and valid for one write (contract).
+            unsafe { has_plan.write(u_opt.is_some()) };
+        }
+        Ok(())
+    })
+}
+
+fn ipopt_code(name: &str) -> Option<i32> {
+    (-200..=10).find(|&c| {
+        let s = ipopt::Status::from_code(c);
+        !matches!(s, ipopt::Status::Unknown(_)) && s.name() == name
+    })
+}
+
+/// Copies the loop's counters into `*out`. Errors: `NULL_POINTER`.
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle; `out` NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_stats(
+    lp: *mut UavtrajLoop,
+    out: *mut UavtrajLoopStats,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        if out.is_null() {
+            return Err(CapiError::NullPointer("out"));
+        }
+        let last = h.last_record();
+        let plan = h.plan().cloned();
+        let solves = match &h.optimizer {
+            Some(o) => o.solves(),
+            None => h.records.len(),
+        };
+        let s = UavtrajLoopStats {
+            solves,
+            observations: h.observations,
+            running: h.optimizer.as_ref().is_some_and(|o| o.is_running()),
+            has_plan: plan.is_some(),
+            last_status: match &last {
+                None => UavtrajStatus::NotReady,
+                Some(r) if r.converged && !r.dropped => UavtrajStatus::Ok,
+                Some(r) if r.status == "error" || r.status == "panic" => UavtrajStatus::Internal,
+                Some(_) => UavtrajStatus::SolveFailed,
+            },
+            last_ipopt_status: last
+                .as_ref()
+                .and_then(|r| ipopt_code(&r.status))
+                .unwrap_or(i32::MIN),
+            last_iterations: last.as_ref().map_or(0, |r| r.iterations),
+            last_solve_time_s: last.as_ref().map_or(0.0, |r| r.solve_time_ms * 1e-3),
+            plan_start_time: plan
+                .as_ref()
+                .map_or(f64::NAN, |p| p.trajectory.start_time()),
+            plan_duration: plan.as_ref().map_or(f64::NAN, |p| p.duration()),
+        };
+        // SAFETY: forwarded contract.
+        unsafe { ffi::write(out, s, "out") }
+    })
+}
+
+/// Stops the background optimizer (cancelling a solve in flight and waiting for the thread).
+/// The loop stays readable: commands follow the last plan, stats stay available; pushed
+/// observations no longer trigger solves. Stopping twice is a no-op. Errors: `NULL_POINTER`.
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_stop(lp: *mut UavtrajLoop) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        h.plan();
+        if let Some(o) = h.optimizer.take() {
+            h.records = o.stop();
+        }
+        Ok(())
+    })
+}
+
+/// Stops (if running) and frees a loop. NULL is a no-op. The handle must not be used afterwards.
+///
+/// # Safety
+/// `lp` must be NULL or a handle from `uavtraj_loop_start` not freed before.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_free(lp: *mut UavtrajLoop) {
+    if lp.is_null() {
+        return;
+    }
+    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        // SAFETY: created by `Box::into_raw` in `uavtraj_loop_start`, not freed before (contract).
+        drop(unsafe { Box::from_raw(lp) });
+    }));
+}

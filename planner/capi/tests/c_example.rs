@@ -1,0 +1,147 @@
+//! Builds `examples/c/lab.c` against the cdylib of this crate (already built by cargo before the
+//! integration tests run, next to the test binary's `deps/` directory), flies the lab closed loop
+//! without a collision, and runs it under valgrind when valgrind is installed.
+//!
+//! The tests never run cargo themselves (`cargo test` holds the build lock): they call
+//! `make -C examples/c CARGO= LIBDIR=<the target's profile dir> BUILD=<a temp dir>`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+
+/// The two runs share the 2 cores with each other badly (the loop paces itself to the wall
+/// clock): run them one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// `target/<profile>`, where cargo put `libuavtraj.so`: the test binary is in
+/// `target/<profile>/deps/`.
+fn lib_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("the test binary lives in target/<profile>/deps")
+        .to_path_buf();
+    assert!(
+        dir.join("libuavtraj.so").exists(),
+        "{} has no libuavtraj.so (the cdylib of uavtraj-capi)",
+        dir.display()
+    );
+    dir
+}
+
+fn have(tool: &str) -> bool {
+    Command::new(tool)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "status {}\n--- stdout\n{}\n--- stderr\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Builds the example into its own directory and returns the program's path.
+fn build(name: &str) -> PathBuf {
+    for tool in ["make", "cc"] {
+        assert!(
+            have(tool),
+            "`{tool}` is needed to build the C example (scripts/ensure-deps installs it)"
+        );
+    }
+    let build = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let o = Command::new("make")
+        .arg("-C")
+        .arg(root().join("examples/c"))
+        .arg("all")
+        .arg("CARGO=")
+        .arg(format!("LIBDIR={}", lib_dir().display()))
+        .arg(format!("BUILD={}", build.display()))
+        .output()
+        .expect("run make");
+    assert!(
+        o.status.success(),
+        "building the C example failed:\n{}",
+        text(&o)
+    );
+    build.join("lab")
+}
+
+fn scenario() -> PathBuf {
+    root().join("scenarios/lab.toml")
+}
+
+fn summary_line(stdout: &str) -> Option<(f64, u64)> {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("minimum clearance"))?;
+    // "minimum clearance 0.210 m, collision steps 0"
+    let words: Vec<&str> = line.split_whitespace().collect();
+    Some((words.get(2)?.parse().ok()?, words.last()?.parse().ok()?))
+}
+
+#[test]
+fn c_example_flies_the_lab_without_collision() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let lab = build("c-example");
+    // 20 s of simulated flight in 10 s of wall time (the loop sleeps 1/120 s per 1/60 s step).
+    let o = Command::new(&lab)
+        .arg(scenario())
+        .args(["--duration", "20", "--speed", "2"])
+        .output()
+        .expect("run the C example");
+    let out = text(&o);
+    println!("{out}");
+    let (clearance, collisions) =
+        summary_line(&String::from_utf8_lossy(&o.stdout)).expect("summary line");
+    assert_eq!(collisions, 0, "collisions:\n{out}");
+    assert!(clearance > 0.0);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("initial plan: converged"), "{out}");
+}
+
+#[test]
+fn c_example_is_clean_under_valgrind() {
+    if !have("valgrind") {
+        eprintln!("note: valgrind is not installed; skipping the memory check of the C example");
+        return;
+    }
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let lab = build("c-example-valgrind");
+    let supp = root().join("examples/c/valgrind.supp");
+    let o = Command::new("valgrind")
+        .args([
+            "--leak-check=full",
+            "--error-exitcode=3",
+            "--errors-for-leak-kinds=definite",
+            "--show-leak-kinds=definite",
+        ])
+        .arg(format!("--suppressions={}", supp.display()))
+        .arg(&lab)
+        .arg(scenario())
+        .args(["--duration", "2"])
+        .output()
+        .expect("run valgrind");
+    let out = text(&o);
+    println!("{out}");
+    assert_ne!(o.status.code(), Some(3), "valgrind found errors:\n{out}");
+    assert!(o.status.success(), "{out}");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("ERROR SUMMARY: 0 errors"),
+        "valgrind reported errors:\n{out}"
+    );
+    assert!(
+        !stderr.contains("definitely lost: ") || stderr.contains("definitely lost: 0 bytes"),
+        "{out}"
+    );
+}
