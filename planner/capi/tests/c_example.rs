@@ -118,6 +118,19 @@ fn c_example_is_clean_under_valgrind() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let lab = build("c-example-valgrind");
     let supp = root().join("examples/c/valgrind.supp");
+    // Under valgrind a solve runs ~50x slower: lift the scenario's CPU-time cap so that the
+    // plans still converge and the memory check covers the whole path (plan, loop, commands).
+    let lab_toml = std::fs::read_to_string(scenario()).expect("read lab.toml");
+    // N = 8 instead of 16 keeps the run short; the code paths are the same.
+    let slow = lab_toml
+        .replace("max_time_s = 1.0", "max_time_s = 120.0")
+        .replace("nodes = 16", "nodes = 8");
+    assert_ne!(
+        slow, lab_toml,
+        "lab.toml has no `max_time_s = 1.0` line any more"
+    );
+    let slow_path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lab-valgrind.toml");
+    std::fs::write(&slow_path, slow).expect("write the valgrind scenario");
     let o = Command::new("valgrind")
         .args([
             "--leak-check=full",
@@ -127,7 +140,7 @@ fn c_example_is_clean_under_valgrind() {
         ])
         .arg(format!("--suppressions={}", supp.display()))
         .arg(&lab)
-        .arg(scenario())
+        .arg(&slow_path)
         .args(["--duration", "2"])
         .output()
         .expect("run valgrind");
@@ -135,6 +148,7 @@ fn c_example_is_clean_under_valgrind() {
     println!("{out}");
     assert_ne!(o.status.code(), Some(3), "valgrind found errors:\n{out}");
     assert!(o.status.success(), "{out}");
+    assert!(out.contains("initial plan: converged"), "{out}");
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
         stderr.contains("ERROR SUMMARY: 0 errors"),
