@@ -1,0 +1,187 @@
+//! The built-in KKT solver (`uavtraj-kkt`, behind Ipopt's MA27 interface) against MUMPS.
+//!
+//! `cargo bench -p uavtraj-suite --bench kkt` (the workspace build also produces the solver's
+//! `libhsl.so`; else `cargo build --release -p uavtraj-kkt` first or set `UAVTRAJ_HSL_LIB`).
+//!
+//! * `kkt_factor_solve/N…`: one factorization + one solve of a KKT matrix of the planner's
+//!   lab problem in Ipopt's full-space form `[[W + Σx, 0, Jcᵀ, Jdᵀ], [0, Σs, 0, −I],
+//!   [Jc, 0, 0, 0], [Jd, −I, 0, 0]]` (slacks for the inequality rows), built from the real
+//!   Jacobian and Hessian at the initial guess (fixed variables removed, `−1e-4 I` on the
+//!   constraint block); the analysis (ordering) is done once outside.
+//! * `cold_solve/{mumps,builtin}/N…`: a whole cold Ipopt solve of the lab problem.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use ipopt::{LinearSolver, Options, Problem};
+use planner::scenario::Scenario;
+use planner::{Budget, Planner, SolveMode};
+use std::time::Duration;
+
+fn lab(nodes: usize) -> Scenario {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = nodes;
+    s
+}
+
+/// A KKT matrix of the lab problem at its initial guess, as MA27 triplets (1-based, lower).
+struct Kkt {
+    n: usize,
+    irn: Vec<i32>,
+    icn: Vec<i32>,
+    values: Vec<f64>,
+}
+
+fn lab_kkt(nodes: usize) -> Kkt {
+    let mut planner = Planner::from_scenario(&lab(nodes)).expect("planner");
+    let nlp = planner.nlp_mut();
+    let (nx, m) = (nlp.num_variables(), nlp.num_constraints());
+    let mut x = vec![0.0; nx];
+    nlp.initial_point(&mut x);
+    let (jr, jc) = nlp.jacobian_structure();
+    let (jr, jc) = (jr.to_vec(), jc.to_vec());
+    let (hr, hc) = nlp.hessian_structure();
+    let (hr, hc) = (hr.to_vec(), hc.to_vec());
+    let mut jv = vec![0.0; jr.len()];
+    nlp.jacobian_at(&x, &mut jv);
+    let mut hv = vec![0.0; hr.len()];
+    let lambda = vec![0.0; m];
+    nlp.hessian_at(&x, 1.0, &lambda, &mut hv);
+    let (mut xl, mut xu) = (vec![0.0; nx], vec![0.0; nx]);
+    let (mut gl, mut gu) = (vec![0.0; m], vec![0.0; m]);
+    nlp.bounds(&mut xl, &mut xu, &mut gl, &mut gu);
+    // Ipopt removes fixed variables (`fixed_variable_treatment make_parameter`).
+    let mut col = vec![None; nx];
+    let mut nfree = 0;
+    for i in 0..nx {
+        if xl[i] != xu[i] {
+            col[i] = Some(nfree);
+            nfree += 1;
+        }
+    }
+    let nx = nfree;
+    // One slack per inequality row.
+    let mut slack = vec![None; m];
+    let mut ns = 0;
+    for r in 0..m {
+        if gl[r] != gu[r] {
+            slack[r] = Some(nx + ns);
+            ns += 1;
+        }
+    }
+    let n = nx + ns + m;
+    let mut t = Kkt {
+        n,
+        irn: vec![],
+        icn: vec![],
+        values: vec![],
+    };
+    let mut push = |i: usize, j: usize, v: f64| {
+        t.irn.push(i as i32 + 1);
+        t.icn.push(j as i32 + 1);
+        t.values.push(v);
+    };
+    for k in 0..hr.len() {
+        if let (Some(r), Some(c)) = (col[hr[k] as usize], col[hc[k] as usize]) {
+            push(r, c, hv[k]);
+        }
+    }
+    for i in 0..nx {
+        push(i, i, 1.0 + 0.01 * i as f64); // Σx + δx
+    }
+    for s in 0..ns {
+        push(nx + s, nx + s, 2.0); // Σs
+    }
+    for k in 0..jr.len() {
+        if let Some(c) = col[jc[k] as usize] {
+            push(nx + ns + jr[k] as usize, c, jv[k]);
+        }
+    }
+    for (r, s) in slack.iter().enumerate() {
+        if let Some(s) = *s {
+            push(nx + ns + r, s, -1.0);
+        }
+        // −δc = −1e-4: the Jacobian at the guess is rank-deficient, so some regularization is
+        // needed; 1e-4 keeps the unpivoted path (the one Ipopt's own iterations take, see the
+        // tests) instead of timing the dense fallback, which smaller δc triggers here.
+        push(nx + ns + r, nx + ns + r, -1e-4);
+    }
+    t
+}
+
+fn factor_solve(c: &mut Criterion) {
+    let mut g = c.benchmark_group("kkt_factor_solve");
+    g.sample_size(30).measurement_time(Duration::from_secs(3));
+    for nodes in [16, 32, 64] {
+        let k = lab_kkt(nodes);
+        let mut ikeep = vec![0; 3 * k.n];
+        let (an, _) = hsl::analyse(k.n, &k.irn, &k.icn, &mut ikeep, false).expect("analysis");
+        let mut a = vec![0.0; an.la.max(k.values.len()) * 2];
+        let mut iw = vec![0; an.liw * 2];
+        let mut work = vec![0.0; k.n];
+        let rhs: Vec<f64> = (0..k.n).map(|i| (i % 7) as f64 - 3.0).collect();
+        let mut x = rhs.clone();
+        // One call first to size the workspace (grows only if the dense fallback is needed).
+        let f = loop {
+            a[..k.values.len()].copy_from_slice(&k.values);
+            match hsl::factorize(k.n, &k.irn, &k.icn, &mut a, &mut iw, &ikeep, 1e-8, 0.0) {
+                Ok(f) => break f,
+                Err(e) if e.flag == hsl::flag::LA_TOO_SMALL => a.resize(e.detail as usize, 0.0),
+                Err(e) if e.flag == hsl::flag::LIW_TOO_SMALL => iw.resize(e.detail as usize, 0),
+                Err(e) => panic!("factorization failed: {e:?}"),
+            }
+        };
+        eprintln!(
+            "N = {nodes}: KKT order {}, {} entries, nnz(L) = {}, negative eigenvalues {}, pivoted {}",
+            k.n,
+            k.values.len(),
+            an.nnz_l,
+            f.negative,
+            f.pivoted
+        );
+        g.bench_function(BenchmarkId::new("builtin", format!("N{nodes}")), |b| {
+            b.iter(|| {
+                a[..k.values.len()].copy_from_slice(&k.values);
+                hsl::factorize(k.n, &k.irn, &k.icn, &mut a, &mut iw, &ikeep, 1e-8, 0.0)
+                    .expect("factor");
+                x.copy_from_slice(&rhs);
+                assert!(hsl::solve(&a, &iw, &mut x, &mut work));
+                x[0]
+            })
+        });
+    }
+    g.finish();
+}
+
+fn cold_solves(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cold_solve");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    for nodes in [16, 32, 64] {
+        for (name, linear) in [
+            ("mumps", LinearSolver::Mumps),
+            ("builtin", LinearSolver::Builtin),
+        ] {
+            let s = lab(nodes);
+            let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
+            let mut config = planner::planner::solver_config(&s);
+            config.extra_options = Options::new().with_linear_solver(linear);
+            let mut p = Planner::new(nodes + 1, data, &config).expect("planner");
+            let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("solve");
+            eprintln!(
+                "N = {nodes} {name}: {:?}, {} iterations, objective {:.12}",
+                plan.status,
+                plan.iterations(),
+                plan.objective
+            );
+            g.bench_function(BenchmarkId::new(name, format!("N{nodes}")), |b| {
+                b.iter(|| {
+                    p.solve(SolveMode::Cold, &Budget::default())
+                        .expect("solve")
+                        .objective
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, factor_solve, cold_solves);
+criterion_main!(benches);
