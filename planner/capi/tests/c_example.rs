@@ -3,7 +3,7 @@
 //! without a collision, and runs it under valgrind when valgrind is installed.
 //!
 //! The tests never run cargo themselves (`cargo test` holds the build lock): they call
-//! `make -C examples/c CARGO= LIBDIR=<the target's profile dir> BUILD=<a temp dir>`.
+//! `make -C examples/c CARGO= LIBDIR=<the cdylib's directory> BUILD=<a temp dir>`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -17,21 +17,26 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// `target/<profile>`, where cargo put `libuavtraj.so`: the test binary is in
-/// `target/<profile>/deps/`.
+/// The directory holding the `libuavtraj.so` of this build. The test binary is in
+/// `target/<profile>/deps/`; `cargo test` builds the cdylib there (`cargo build` also copies it up
+/// to `target/<profile>/`, which may then be stale), so `deps/` comes first.
 fn lib_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
-    let dir = exe
+    let deps = exe
         .parent()
-        .and_then(Path::parent)
         .expect("the test binary lives in target/<profile>/deps")
         .to_path_buf();
-    assert!(
-        dir.join("libuavtraj.so").exists(),
-        "{} has no libuavtraj.so (the cdylib of uavtraj-capi)",
-        dir.display()
-    );
-    dir
+    let candidates = [deps.clone(), deps.parent().unwrap_or(&deps).to_path_buf()];
+    candidates
+        .iter()
+        .find(|d| d.join("libuavtraj.so").exists())
+        .unwrap_or_else(|| {
+            panic!(
+                "no libuavtraj.so (the cdylib of uavtraj-capi) in {} or its parent",
+                deps.display()
+            )
+        })
+        .clone()
 }
 
 fn have(tool: &str) -> bool {
