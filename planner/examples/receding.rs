@@ -2,9 +2,10 @@
 //! after 0.1 s of obstacle motion on the lab circle with the UAV advanced along its plan.
 //!
 //! `cargo run --release -p planner --example receding -- [N] [variant] [ipopt_option=value ...]`
-//! (options prefixed `warm:` apply to warm solves only).
+//! (options prefixed `warm:` apply to warm solves only; `linear=builtin` picks the built-in KKT
+//! solver).
 
-use ipopt::{OptionValue, Options};
+use ipopt::OptionValue;
 use planner::planner::{problem_data, solver_config};
 use planner::scenario::{ConstraintVariant, Scenario};
 use planner::{Budget, Planner, SolveMode};
@@ -35,6 +36,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut config = solver_config(&s);
     for a in args.iter().skip(2) {
         let (k, v) = a.split_once('=').ok_or("options are name=value")?;
+        if k == "linear" {
+            config.linear_solver = if v == "builtin" {
+                ipopt::LinearSolver::Builtin
+            } else {
+                ipopt::LinearSolver::Mumps
+            };
+            continue;
+        }
         match k.strip_prefix("warm:") {
             Some(w) => config.warm_options.set(w, parse(v)),
             None => config.extra_options.set(k, parse(v)),
@@ -42,7 +51,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let data = problem_data(&s, 0.0, s.effective_predictor());
     let mut planner = Planner::new(s.transcription.nodes, data, &config)?;
-    let _ = Options::new();
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
     println!(
         "cold: {} it, {:.2} ms, T = {:.4}, status {}",

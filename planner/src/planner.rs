@@ -4,7 +4,7 @@
 use crate::cgl::Cgl;
 use crate::obstacle::ObstacleModel;
 use crate::plan::{Clearance, Phase, Trajectory};
-use crate::scenario::{HessianKind, PredictorKind, Scenario};
+use crate::scenario::{HessianKind, LinearSolverKind, PredictorKind, Scenario};
 use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
 use crate::PlanError;
 use autodiff::{hessian_options, HessianMode};
@@ -30,6 +30,8 @@ pub struct SolverConfig {
     pub extra_options: Options,
     /// Raw Ipopt options merged into warm solves only, over [`ipopt::default_warm_options`].
     pub warm_options: Options,
+    /// The linear solver.
+    pub linear_solver: ipopt::LinearSolver,
 }
 
 /// How a solve should start.
@@ -166,8 +168,10 @@ impl Planner {
             o.merge(&config.extra_options);
             o
         };
-        let cold = Solver::new(base(config.max_iterations))?;
+        let cold = Solver::new(base(config.max_iterations))?
+            .with_linear_solver(config.linear_solver.clone())?;
         let warm = Solver::new(base(config.warm_max_iterations))?
+            .with_linear_solver(config.linear_solver.clone())?
             .with_warm_options(config.warm_options.clone())?;
         Ok(Self {
             data,
@@ -434,6 +438,10 @@ pub fn solver_config(scenario: &Scenario) -> SolverConfig {
         max_time_s: s.max_time_s,
         extra_options: Options::new(),
         warm_options: default_planner_warm_options(),
+        linear_solver: match s.linear_solver {
+            LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
+            LinearSolverKind::Builtin => ipopt::LinearSolver::Builtin,
+        },
     }
 }
 

@@ -282,6 +282,18 @@ pub enum HessianKind {
 }
 toml_names!(HessianKind { Exact => "exact", Lbfgs => "lbfgs" });
 
+/// The sparse linear solver behind Ipopt's Newton steps (see `ipopt::LinearSolver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolverKind {
+    /// Debian's MUMPS 5.5 (`"mumps"`): not thread-safe, solves are serialized process-wide.
+    Mumps,
+    /// The workspace's own sparse LDLᵀ behind Ipopt's MA27 interface (`"builtin"`): no global
+    /// state, no lock.
+    Builtin,
+}
+toml_names!(LinearSolverKind { Mumps => "mumps", Builtin => "builtin" });
+
 /// How the simulated clock charges the time of a solve (DESIGN §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -405,6 +417,9 @@ pub struct SolverSettings {
     /// `max_iter` of a warm-started re-solve (≥ 1). Default 100.
     #[serde(default = "default_warm_max_iterations")]
     pub warm_max_iterations: u32,
+    /// Linear solver: `"mumps"` or `"builtin"`. Default `"mumps"`.
+    #[serde(default = "default_linear_solver")]
+    pub linear_solver: LinearSolverKind,
 }
 
 /// Default Hessian: [`HessianKind::Exact`].
@@ -423,6 +438,10 @@ pub fn default_max_iterations() -> u32 {
 pub fn default_max_time_s() -> f64 {
     1.0
 }
+/// Default linear solver: [`LinearSolverKind::Mumps`].
+pub fn default_linear_solver() -> LinearSolverKind {
+    LinearSolverKind::Mumps
+}
 /// Default warm iteration cap: 100.
 pub fn default_warm_max_iterations() -> u32 {
     100
@@ -436,6 +455,7 @@ impl Default for SolverSettings {
             max_iterations: default_max_iterations(),
             max_time_s: default_max_time_s(),
             warm_max_iterations: default_warm_max_iterations(),
+            linear_solver: default_linear_solver(),
         }
     }
 }

@@ -21,6 +21,17 @@ pub struct ScenarioArgs {
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
+    /// Linear solver behind Ipopt: mumps (Debian's) or builtin (the workspace's sparse LDLᵀ).
+    #[arg(long, value_parser = parse_linear)]
+    pub linear_solver: Option<planner::scenario::LinearSolverKind>,
+}
+
+fn parse_linear(s: &str) -> Result<planner::scenario::LinearSolverKind, String> {
+    match s {
+        "mumps" => Ok(planner::scenario::LinearSolverKind::Mumps),
+        "builtin" => Ok(planner::scenario::LinearSolverKind::Builtin),
+        other => Err(format!("unknown linear solver `{other}` (mumps, builtin)")),
+    }
 }
 
 fn parse_variant(s: &str) -> Result<ConstraintVariant, String> {
@@ -52,6 +63,9 @@ impl ScenarioArgs {
         }
         if self.lbfgs {
             s.solver.hessian = planner::scenario::HessianKind::Lbfgs;
+        }
+        if let Some(l) = self.linear_solver {
+            s.solver.linear_solver = l;
         }
         s.validate()?;
         Ok(s)
