@@ -163,6 +163,24 @@ pub struct SolveRecord {
     pub plan: Option<Arc<Trajectory>>,
 }
 
+impl SolveRecord {
+    /// The record of a slot that produced `plan` (not dropped, plan not kept).
+    pub fn of_plan(plan: &Plan, started_at: f64, available_at: f64) -> Self {
+        Self {
+            started_at,
+            available_at,
+            status: plan.status.name().to_owned(),
+            converged: plan.converged(),
+            warm: plan.attempts.first().is_some_and(|a| a.warm),
+            retried_cold: plan.retried_cold(),
+            iterations: plan.total_iterations(),
+            solve_time_ms: plan.solve_time().as_secs_f64() * 1e3,
+            dropped: false,
+            plan: None,
+        }
+    }
+}
+
 /// Median, 95th percentile and maximum.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Percentiles {
@@ -492,7 +510,6 @@ fn run_simulated(
         back_and_forth: config.back_and_forth,
         done: false,
     };
-    let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
     let mut current: Option<Arc<Plan>> = None;
@@ -550,18 +567,7 @@ fn run_simulated(
                 )
             } else {
                 let plan = planner.solve(SolveMode::Warm, &Budget::default())?;
-                let rec = SolveRecord {
-                    started_at: t,
-                    available_at: t,
-                    status: plan.status.name().to_owned(),
-                    converged: plan.converged(),
-                    warm: plan.attempts.first().is_some_and(|a| a.warm),
-                    retried_cold: plan.retried_cold(),
-                    iterations: plan.total_iterations(),
-                    solve_time_ms: plan.solve_time().as_secs_f64() * 1e3,
-                    dropped: false,
-                    plan: None,
-                };
+                let rec = SolveRecord::of_plan(&plan, t, t);
                 (Some(plan), rec)
             };
             let slow = config
@@ -594,27 +600,8 @@ fn run_simulated(
         }
 
         // The control step: newest plan + APF, clipped.
-        let u_opt = match &current {
-            Some(p) if !targets.done => planned_command(&p.trajectory, t, config.u_opt),
-            _ => targets.current(),
-        };
-        let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
-            .map(|i| (world.obstacle_position(i), radii[i]))
-            .collect();
-        let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
-        let clearance = observed
-            .iter()
-            .map(|(p, r)| dist(world.position, *p) - r)
-            .fold(f64::INFINITY, f64::min);
-        let step = Step {
-            t,
-            position: world.position,
-            u_opt,
-            u_cmd,
-            obstacles: observed.iter().map(|o| o.0).collect(),
-            clearance,
-        };
-        rec.step(step, c);
+        let plan = current.as_deref().filter(|_| !targets.done);
+        let u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
         world.step(u_cmd, dt);
 
         if !targets.done && dist(world.position, targets.current()) < config.goal_tolerance_m {
@@ -665,7 +652,6 @@ fn run_realtime(
         ..Budget::default()
     };
     let optimizer = BackgroundOptimizer::start(planner, budget);
-    let control_box = (scenario.bounds.control_lower, scenario.bounds.control_upper);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
     let mut current: Option<Arc<Plan>> = first.converged().then(|| Arc::new(first));
@@ -709,30 +695,10 @@ fn run_realtime(
                 current = Some(p);
             }
         }
-        let u_opt = match &current {
-            Some(p) if !targets.done && p.goal == targets.current() => {
-                planned_command(&p.trajectory, t, config.u_opt)
-            }
-            _ => targets.current(),
-        };
-        let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
-            .map(|i| (world.obstacle_position(i), radii[i]))
-            .collect();
-        let (u_cmd, c) = command(u_opt, x_meas, &observed, config.apf.as_ref(), control_box);
-        let clearance = observed
-            .iter()
-            .map(|(p, r)| dist(world.position, *p) - r)
-            .fold(f64::INFINITY, f64::min);
-        let step = Step {
-            t,
-            position: world.position,
-            u_opt,
-            u_cmd,
-            obstacles: observed.iter().map(|o| o.0).collect(),
-            clearance,
-        };
-        rec.step(step, c);
-        last_u_cmd = u_cmd;
+        let plan = current
+            .as_deref()
+            .filter(|p| !targets.done && p.goal == targets.current());
+        last_u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
                 p.update(t, config.duration_s, rec.goal_times.len(), rec.collisions);
@@ -752,6 +718,52 @@ fn run_realtime(
         solves: rec.solves,
         goal_times: rec.goal_times,
     })
+}
+
+/// One control step, the same for both clocks: `u_opt` from the plan (without a plan for the
+/// current goal the UAV hovers at its measured position, or holds the goal once the run is
+/// done), plus the APF of the observed obstacles, clipped to the control box, recorded.
+#[allow(clippy::too_many_arguments)]
+fn control_step(
+    rec: &mut Recorder,
+    world: &World,
+    plan: Option<&Plan>,
+    targets: &Targets,
+    x_meas: [f64; 3],
+    t: f64,
+    config: &LoopConfig,
+    radii: &[f64],
+) -> [f64; 3] {
+    let b = &world.scenario().bounds;
+    let u_opt = match plan {
+        Some(p) => planned_command(&p.trajectory, t, config.u_opt),
+        None if targets.done => targets.current(),
+        None => x_meas,
+    };
+    let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
+        .map(|i| (world.obstacle_position(i), radii[i]))
+        .collect();
+    let (u_cmd, c) = command(
+        u_opt,
+        x_meas,
+        &observed,
+        config.apf.as_ref(),
+        (b.control_lower, b.control_upper),
+    );
+    let clearance = observed
+        .iter()
+        .map(|(p, r)| dist(world.position, *p) - r)
+        .fold(f64::INFINITY, f64::min);
+    let step = Step {
+        t,
+        position: world.position,
+        u_opt,
+        u_cmd,
+        obstacles: observed.iter().map(|o| o.0).collect(),
+        clearance,
+    };
+    rec.step(step, c);
+    u_cmd
 }
 
 fn summarize(

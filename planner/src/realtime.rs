@@ -115,16 +115,8 @@ impl BackgroundOptimizer {
                         Ok(Ok(plan)) => {
                             let dropped = goal_now != request.goal;
                             st.records.push(SolveRecord {
-                                started_at: started,
-                                available_at: available,
-                                status: plan.status.name().to_owned(),
-                                converged: plan.converged(),
-                                warm: plan.attempts.first().is_some_and(|a| a.warm),
-                                retried_cold: plan.retried_cold(),
-                                iterations: plan.total_iterations(),
-                                solve_time_ms: plan.solve_time().as_secs_f64() * 1e3,
                                 dropped,
-                                plan: None,
+                                ..SolveRecord::of_plan(&plan, started, available)
                             });
                             if plan.converged() && !dropped {
                                 st.newest = Some(Arc::new(plan));
