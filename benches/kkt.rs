@@ -119,7 +119,7 @@ fn factor_solve(c: &mut Criterion) {
         let mut work = vec![0.0; k.n];
         let rhs: Vec<f64> = (0..k.n).map(|i| (i % 7) as f64 - 3.0).collect();
         let mut x = rhs.clone();
-        // One call first to size the workspace (grows only if the dense fallback is needed).
+        // One call first to size the workspace (grows only if delayed pivots need more).
         let f = loop {
             a[..k.values.len()].copy_from_slice(&k.values);
             match hsl::factorize(k.n, &k.irn, &k.icn, &mut a, &mut iw, &ikeep, 1e-8, 0.0) {
@@ -130,12 +130,16 @@ fn factor_solve(c: &mut Criterion) {
             }
         };
         eprintln!(
-            "N = {nodes}: KKT order {}, {} entries, nnz(L) = {}, negative eigenvalues {}, pivoted {}",
+            "N = {nodes}: KKT order {}, {} entries, nnz(L) = {}, {} fronts (largest {}), \
+             negative eigenvalues {}, 2×2 pivots {}, delayed pivots {}",
             k.n,
             k.values.len(),
             an.nnz_l,
+            an.fronts,
+            f.max_front,
             f.negative,
-            f.pivoted
+            f.two_by_two,
+            f.delayed
         );
         g.bench_function(BenchmarkId::new("builtin", format!("N{nodes}")), |b| {
             b.iter(|| {

@@ -4,14 +4,17 @@
 //! `libhsl.so` and looks up `ma27id_`, `ma27ad_`, `ma27bd_` and `ma27cd_`. This crate builds
 //! such a library (`libhsl.so`, SONAME `libhsl.so`) with its own algorithms, written in Rust:
 //!
-//! * [`ma27ad_`] — analysis: a minimum-degree fill-reducing order of the symmetric pattern, the
-//!   elimination tree and the exact storage the unpivoted factors need (`INFO(5)`, `INFO(6)`).
-//! * [`ma27bd_`] — factorization: a simplicial LDLᵀ in the analysed order without pivoting; if a
-//!   pivot is zero, tiny or not finite, or an entry of `L` exceeds `1/u` (MA27's threshold
-//!   test, `u = max(CNTL(1), 1e-6)`), a dense Bunch–Kaufman factorization with 1×1/2×2 pivots takes over. `INFO(15)` is the
-//!   exact number of negative eigenvalues. A matrix singular to working accuracy gives
-//!   `INFO(1) = -5`, which Ipopt answers with regularization: the solver never perturbs the
-//!   matrix itself.
+//! * [`ma27ad_`] — analysis: a minimum-degree fill-reducing order of the symmetric pattern,
+//!   postordered along its elimination tree, the supernodes (fronts) and the exact storage the
+//!   factors need without delayed pivots (`INFO(5)`, `INFO(6)`).
+//! * [`ma27bd_`] — factorization: first a simplicial LDLᵀ in the analysed order without
+//!   pivoting, accepted when every pivot passes MA27's threshold test (`|L| ≤ 1/u`, `u =
+//!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route,
+//!   and the usual one. Otherwise a multifrontal LDLᵀ over the supernodes with threshold
+//!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-2`) that delays to the parent front the variables no
+//!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
+//!   of negative eigenvalues. A matrix singular to working accuracy gives `INFO(1) = -5`,
+//!   which Ipopt answers with regularization: the solver never perturbs the matrix itself.
 //! * [`ma27cd_`] — solve with the factors.
 //! * [`ma27id_`] — default controls.
 //!
@@ -43,18 +46,22 @@
 //! refilled in `A(1..NZ)` (they may have been overwritten), as Ipopt does.
 //!
 //! # Storage after `ma27bd_`
-//! `IW(1)` = layout tag (1 sparse, 2 dense, 0 invalid), `IW(2)` = `N`, `IW(3)` = nonzeros of `L`,
-//! then the pivot order (`N`, 0-based original index of each position). Sparse: `IW` continues
-//! with the column pointers (`N + 1`) and row indices of `L`; `A` holds `D` (`N`) then `L`.
-//! Dense: `IW` continues with the Bunch–Kaufman interchanges (`N`); `A` holds the `N × N`
-//! column-major factors. `MAXFRT` is set to `N` (Ipopt sizes `W` of `ma27cd_` by it).
+//! `IW(1)` = layout tag (1 simplicial, 3 multifrontal, 0 invalid), `IW(2)` = `N`, `IW(3)` =
+//! nonzeros of `L` (simplicial) or number of fronts (multifrontal), then the pivot order (`N`,
+//! 0-based original index of each position). Simplicial: `IW` continues with the column pointers
+//! (`N + 1`) and row indices of `L`; `A` holds `D` (`N`) then `L`. Multifrontal: `IW` continues
+//! with the integer part of [`multifrontal::Factors`] and `A` holds its real part. `MAXFRT` is
+//! set to `N` (Ipopt sizes `W` of `ma27cd_` by it, and the solve uses it to permute).
+//! `INFO(14)` = 2×2 pivots, `INFO(15)` = negative eigenvalues, `INFO(16)` = delayed pivots (not
+//! an MA27 field). `INFO(5)`/`INFO(6)` from the analysis cover both layouts without delays.
 
 #![warn(missing_docs)]
 
-pub mod dense;
+pub mod multifrontal;
 pub mod ordering;
 pub mod sparse;
 
+use multifrontal::Supernodes;
 use sparse::UpperCsc;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -66,16 +73,23 @@ pub const CNTL_LEN: usize = 5;
 pub const INFO_LEN: usize = 20;
 
 const TAG_INVALID: i32 = 0;
-const TAG_SPARSE: i32 = 1;
-const TAG_DENSE: i32 = 2;
+const TAG_SIMPLICIAL: i32 = 1;
+const TAG_MULTIFRONTAL: i32 = 3;
 const HEADER: usize = 3;
 
 /// A pivot is zero when `|d| ≤ ZERO_PIVOT_RELATIVE · max_j |a_kj|` (its row in the original
 /// matrix), or `≤ CNTL(3)`.
 pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 
-/// Smallest pivot threshold `u` the unpivoted path accepts (`|L| ≤ 1/u`), whatever `CNTL(1)`.
+/// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
+/// `CNTL(1)` asks for.
 pub const MIN_PIVOT_THRESHOLD: f64 = 1e-6;
+
+/// Smallest pivot threshold `u` of the pivoted (multifrontal) factorization. It only runs once
+/// the unpivoted attempt has failed, so it may as well be careful: at `CNTL(1) = 1e-8` (Ipopt's
+/// default) it accepted pivots with `|L|` near `1/u` on small random KKT matrices and left
+/// residuals of 1e-8 on well-conditioned ones.
+pub const MIN_PIVOTED_THRESHOLD: f64 = 1e-2;
 
 /// Error codes in `INFO(1)` (see the crate docs).
 pub mod flag {
@@ -125,6 +139,10 @@ pub struct Analysis {
     pub liw: usize,
     /// Nonzeros of `L`.
     pub nnz_l: usize,
+    /// Fronts (supernodes) of the factorization.
+    pub fronts: usize,
+    /// Largest front order.
+    pub max_front: usize,
     /// Flop estimate.
     pub ops: f64,
 }
@@ -185,8 +203,14 @@ pub fn analyse(
             iperm
         }
     };
+    // A postorder of the elimination tree has the same fill and makes the chains of the tree
+    // (the supernodes) consecutive.
+    let pattern = UpperCsc::from_triplets(n, &iperm, &rows, &cols, None);
+    let post = sparse::postorder(&sparse::symbolic(&pattern).parent);
+    let iperm: Vec<usize> = iperm.iter().map(|&p| post[p]).collect();
     let pattern = UpperCsc::from_triplets(n, &iperm, &rows, &cols, None);
     let sym = sparse::symbolic(&pattern);
+    let sn = Supernodes::relaxed(&sym);
     for (k, &p) in ikeep.iter_mut().zip(&iperm) {
         *k = p as i32 + 1;
     }
@@ -198,21 +222,16 @@ pub fn analyse(
         *k = c as i32;
     }
     let ops = sym.counts.iter().map(|&c| (c * c) as f64).sum::<f64>() + sym.nnz as f64;
+    let (reals, ints) = sn.storage();
     let analysis = Analysis {
-        la: (n + sym.nnz).max(irn.len()),
-        liw: sparse_liw(n, sym.nnz),
+        la: reals.max(n + sym.nnz).max(irn.len()),
+        liw: HEADER + n + ints.max(n + 1 + sym.nnz),
         nnz_l: sym.nnz,
+        fronts: sn.len(),
+        max_front: sn.front.iter().copied().max().unwrap_or(0),
         ops,
     };
     Ok((analysis, ignored))
-}
-
-fn sparse_liw(n: usize, nnz_l: usize) -> usize {
-    HEADER + n + (n + 1) + nnz_l
-}
-
-fn dense_liw(n: usize) -> usize {
-    HEADER + 2 * n
 }
 
 /// What [`factorize`] reports.
@@ -222,8 +241,10 @@ pub struct Factorization {
     pub negative: usize,
     /// 2×2 pivots (`INFO(14)`).
     pub two_by_two: usize,
-    /// True if the dense pivoted fallback was used.
-    pub pivoted: bool,
+    /// Pivots delayed from a front to its parent (`INFO(16)`, this solver's own).
+    pub delayed: usize,
+    /// Largest front order, with delays.
+    pub max_front: usize,
     /// Real storage used (`INFO(9)`).
     pub la_used: usize,
     /// Integer storage used (`INFO(10)`).
@@ -271,11 +292,12 @@ pub fn factorize(
     let (rows, cols, keep) = valid_entries(n, irn, icn);
     let values: Vec<f64> = keep.iter().map(|&k| a[k]).collect();
     let mat = UpperCsc::from_triplets(n, &iperm, &rows, &cols, Some(&values));
-    let sym = sparse::symbolic(&mat);
     if mat.values.iter().any(|v| !v.is_finite()) {
         // NaN or Inf in the matrix: nothing can be factorized.
         return Err(fail(flag::SINGULAR, 0));
     }
+    let sym = sparse::symbolic(&mat);
+    let sn = Supernodes::relaxed(&sym);
     // Zero-pivot tolerance of each (permuted) index, relative to the largest entry of its own row
     // of the original matrix: KKT matrices near a solution mix barrier terms of 1e12 and more
     // with O(1) rows, and a tolerance relative to the largest entry overall would call perfectly
@@ -291,84 +313,65 @@ pub fn factorize(
     for t in &mut tol {
         *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
     }
-    let max_l = if u > 0.0 {
-        1.0 / u.min(0.5)
-    } else {
-        f64::INFINITY
-    };
+    let u = if u.is_finite() { u } else { 0.0 };
+    let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
+    let u = u.clamp(MIN_PIVOT_THRESHOLD, 0.5);
 
-    let mut perm = vec![0usize; n];
-    for (i, &p) in iperm.iter().enumerate() {
-        perm[p] = i;
-    }
-    let la_sparse = (n + sym.nnz).max(nz);
-    let liw_sparse = sparse_liw(n, sym.nnz);
-    if iw.len() < liw_sparse {
-        return Err(fail(flag::LIW_TOO_SMALL, liw_sparse));
-    }
-    if a.len() < la_sparse {
-        return Err(fail(flag::LA_TOO_SMALL, la_sparse));
-    }
-    {
+    // First the simplicial factorization without pivoting, in the analysed order: when every
+    // pivot passes the threshold test it is the cheapest way to the factors.
+    let liw_simplicial = HEADER + n + (n + 1) + sym.nnz;
+    let la_simplicial = (n + sym.nnz).max(nz);
+    if iw.len() >= liw_simplicial && a.len() >= la_simplicial {
         let (head, rest) = iw.split_at_mut(HEADER + n);
         let (colptr, rest) = rest.split_at_mut(n + 1);
         let li = &mut rest[..sym.nnz];
         let (d, rest) = a.split_at_mut(n);
         let lx = &mut rest[..sym.nnz];
-        if let Ok(negative) = sparse::factor(&mat, &sym, &tol, max_l, d, colptr, li, lx) {
-            head[0] = TAG_SPARSE;
+        if let Ok(negative) = sparse::factor(&mat, &sym, &tol, 1.0 / u, d, colptr, li, lx) {
             head[1] = n as i32;
             head[2] = sym.nnz as i32;
-            for (h, &p) in head[HEADER..].iter_mut().zip(&perm) {
-                *h = p as i32;
+            for (i, &p) in iperm.iter().enumerate() {
+                head[HEADER + p] = i as i32;
             }
+            head[0] = TAG_SIMPLICIAL;
             return Ok(Factorization {
                 negative,
                 two_by_two: 0,
-                pivoted: false,
+                delayed: 0,
+                max_front: 0,
                 la_used: n + sym.nnz,
-                liw_used: liw_sparse,
+                liw_used: liw_simplicial,
             });
         }
     }
-
-    // Dense Bunch–Kaufman in the analysed order.
-    let la_dense = (n * n).max(nz);
-    let liw_dense = dense_liw(n);
-    if iw.len() < liw_dense {
-        return Err(fail(flag::LIW_TOO_SMALL, liw_dense));
+    // A pivot failed the test: the multifrontal factorization with pivoting.
+    let factors = multifrontal::factor(&mat, &sn, &tol, u_pivoted)
+        .map_err(|rank| fail(flag::SINGULAR, rank))?;
+    let liw = HEADER + n + factors.ints.len();
+    let la = factors.reals.len().max(nz);
+    if iw.len() < liw {
+        return Err(fail(flag::LIW_TOO_SMALL, liw));
     }
-    if a.len() < la_dense {
-        return Err(fail(flag::LA_TOO_SMALL, la_dense));
+    if a.len() < la {
+        return Err(fail(flag::LA_TOO_SMALL, la));
     }
-    let dense = &mut a[..n * n];
-    dense.fill(0.0);
-    for k in 0..n {
-        for p in mat.colptr[k]..mat.colptr[k + 1] {
-            // Upper (row ≤ k) entry → lower-triangle position (k, row).
-            dense[k + mat.rows[p] * n] += mat.values[p];
-        }
-    }
+    a[..factors.reals.len()].copy_from_slice(&factors.reals);
     let (head, rest) = iw.split_at_mut(HEADER + n);
-    let ipiv = &mut rest[..n];
-    match dense::factor(n, dense, ipiv, &mut tol) {
-        Ok(inertia) => {
-            head[0] = TAG_DENSE;
-            head[1] = n as i32;
-            head[2] = 0;
-            for (h, &p) in head[HEADER..].iter_mut().zip(&perm) {
-                *h = p as i32;
-            }
-            Ok(Factorization {
-                negative: inertia.negative,
-                two_by_two: inertia.two_by_two,
-                pivoted: true,
-                la_used: n * n,
-                liw_used: liw_dense,
-            })
-        }
-        Err(rank) => Err(fail(flag::SINGULAR, rank)),
+    rest[..factors.ints.len()].copy_from_slice(&factors.ints);
+    head[1] = n as i32;
+    head[2] = factors.fronts as i32;
+    for (i, &p) in iperm.iter().enumerate() {
+        head[HEADER + p] = i as i32;
     }
+    head[0] = TAG_MULTIFRONTAL;
+    Ok(Factorization {
+        negative: factors.negative,
+        two_by_two: factors.two_by_two,
+        delayed: factors.delayed,
+        max_front: factors.max_front,
+        la_used: factors.reals.len(),
+        liw_used: liw,
+    })
 }
 
 /// MA27CD in safe Rust: solves with the factors in `a`/`iw` in place of `rhs`. Returns false
@@ -383,16 +386,7 @@ pub fn solve(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
 
 fn solve_checked(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
     let n = rhs.len();
-    if iw.len() < HEADER || iw[1] as usize != n || work.len() < n || iw[1] < 0 {
-        return false;
-    }
-    let nnz = iw[2].max(0) as usize;
-    let (liw, la) = match iw[0] {
-        TAG_SPARSE => (sparse_liw(n, nnz), n + nnz),
-        TAG_DENSE => (dense_liw(n), n * n),
-        _ => return false,
-    };
-    if iw.len() < liw || a.len() < la {
+    if iw.len() < HEADER + n || iw[1] < 0 || iw[1] as usize != n || iw[2] < 0 || work.len() < n {
         return false;
     }
     let perm = &iw[HEADER..HEADER + n];
@@ -403,23 +397,33 @@ fn solve_checked(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bo
     for (wk, &p) in w.iter_mut().zip(perm) {
         *wk = rhs[p as usize];
     }
-    let rest = &iw[HEADER + n..];
-    if iw[0] == TAG_SPARSE {
-        let colptr = &rest[..n + 1];
-        let li = &rest[n + 1..n + 1 + nnz];
-        if colptr[n] as usize != nnz || li.iter().any(|&r| r < 0 || r as usize >= n) {
-            return false;
+    let body = &iw[HEADER + n..];
+    match iw[0] {
+        TAG_SIMPLICIAL => {
+            let nnz = iw[2] as usize;
+            let (Some(colptr), Some(li), Some(d), Some(lx)) = (
+                body.get(..n + 1),
+                body.get(n + 1..n + 1 + nnz),
+                a.get(..n),
+                a.get(n..n + nnz),
+            ) else {
+                return false;
+            };
+            let monotone = colptr.windows(2).all(|w| w[0] >= 0 && w[0] <= w[1]);
+            if !monotone
+                || colptr[n] as usize != nnz
+                || li.iter().any(|&r| r < 0 || r as usize >= n)
+            {
+                return false;
+            }
+            sparse::solve(d, colptr, li, lx, w);
         }
-        sparse::solve(&a[..n], colptr, li, &a[n..n + nnz], w);
-    } else {
-        let ipiv = &rest[..n];
-        if ipiv
-            .iter()
-            .any(|&p| p == 0 || p.unsigned_abs() as usize > n)
-        {
-            return false;
+        TAG_MULTIFRONTAL => {
+            if !multifrontal::solve(iw[2] as usize, body, a, w) {
+                return false;
+            }
         }
-        dense::solve(n, &a[..n * n], ipiv, w);
+        _ => return false,
     }
     for (wk, &p) in w.iter().zip(perm) {
         rhs[p as usize] = *wk;
@@ -640,6 +644,7 @@ pub unsafe extern "C" fn ma27bd_(
             info[9] = clamp(f.liw_used);
             info[13] = clamp(f.two_by_two);
             info[14] = clamp(f.negative);
+            info[15] = clamp(f.delayed);
         }
         Ok(Err(e)) => {
             info[0] = e.flag;

@@ -1,9 +1,8 @@
-//! Simplicial up-looking LDLᵀ without pivoting, in a fixed (analysed) order.
+//! Sparse symbolic analysis: the permuted upper triangle, the elimination tree, the column
+//! counts of `L` and a postorder of the tree.
 //!
 //! The matrix comes as the upper triangle of the *permuted* matrix in compressed columns (column
-//! `k` holds rows `i ≤ k`; duplicates are summed). Row `k` of `L` is found from the elimination
-//! tree (the nonzero pattern of row `k` is the union of the tree paths from the entries of column
-//! `k` up to `k`), then computed by a sparse triangular solve. `L` is stored by columns.
+//! `k` holds rows `i ≤ k`; duplicates are kept as separate entries and summed when used).
 
 /// "No parent" in the elimination tree.
 pub const NONE: usize = usize::MAX;
@@ -107,6 +106,38 @@ pub fn symbolic(a: &UpperCsc) -> Symbolic {
     }
 }
 
+/// A postorder of the forest `parent` (children in increasing order): `post[k]` is the new
+/// position of node `k`. Every node comes after its descendants, and each subtree is a
+/// consecutive range.
+pub fn postorder(parent: &[usize]) -> Vec<usize> {
+    let n = parent.len();
+    let mut head = vec![NONE; n];
+    let mut next = vec![NONE; n];
+    for k in (0..n).rev() {
+        if parent[k] != NONE {
+            next[k] = head[parent[k]];
+            head[parent[k]] = k;
+        }
+    }
+    let mut post = vec![0usize; n];
+    let mut stack = Vec::new();
+    let mut count = 0;
+    for root in (0..n).filter(|&k| parent[k] == NONE) {
+        stack.push(root);
+        while let Some(&top) = stack.last() {
+            let child = head[top];
+            if child == NONE {
+                stack.pop();
+                post[top] = count;
+                count += 1;
+            } else {
+                head[top] = next[child];
+                stack.push(child);
+            }
+        }
+    }
+    post
+}
 /// Why the unpivoted factorization gave up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Breakdown {

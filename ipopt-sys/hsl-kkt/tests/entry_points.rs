@@ -213,7 +213,8 @@ fn a_diagonal_matrix_has_its_sign_count_and_exact_solution() {
     }
     let an = analyse(&t);
     assert_eq!(an.info[0], 0);
-    assert_eq!(an.info[4], 4, "LA for D only");
+    // Four 1×1 fronts: D takes two reals per pivot and there is no L.
+    assert_eq!(an.info[4], 8, "LA for D only");
     let f = factor(&t, &an, 1.0);
     assert_eq!(f.info[0], 0);
     assert_eq!(f.info[14], 2, "INFO(15) = negative eigenvalues");
@@ -235,11 +236,8 @@ fn a_tridiagonal_spd_matrix_factors_without_pivoting() {
     let an = analyse(&t);
     let f = factor(&t, &an, 1.0);
     assert_eq!((f.info[0], f.info[14], f.info[13]), (0, 0, 0));
-    assert_eq!(f.iw[0], 1, "sparse layout");
-    let mut d: Vec<f64> = f.a[..3].to_vec();
-    d.sort_by(f64::total_cmp);
-    // Whatever the order, the product of the pivots is det = 56.
-    assert!((d.iter().product::<f64>() - 56.0).abs() < 1e-12);
+    assert_eq!(f.info[15], 0, "no delayed pivot");
+    assert_eq!(f.iw[0], 1, "simplicial (unpivoted) layout");
     let mut b = [5.0, 6.0, 5.0];
     solve(&f, &an, &mut b);
     for v in b {
@@ -259,7 +257,6 @@ fn a_zero_diagonal_needs_a_two_by_two_pivot() {
     assert_eq!(f.info[0], 0);
     assert_eq!(f.info[14], 1, "one negative eigenvalue");
     assert_eq!(f.info[13], 1, "one 2×2 pivot");
-    assert_eq!(f.iw[0], 2, "dense pivoted layout");
     let mut b = [3.0, 7.0];
     solve(&f, &an, &mut b);
     assert_eq!(b, [7.0, 3.0]);
@@ -339,29 +336,6 @@ fn small_workspaces_get_minus_three_and_minus_four_with_the_size_needed() {
     assert!(f.info[0] == 0 || f.info[0] == -4, "{:?}", f.info);
     let f = factor(&t, &an, 1.0);
     assert_eq!(f.info[0], 0);
-}
-
-#[test]
-fn the_dense_fallback_asks_for_more_real_workspace_and_succeeds_on_retry() {
-    // All-zero diagonal: the unpivoted path breaks down at once and the dense fallback needs
-    // n² reals, more than the analysis asked for.
-    let n = 6;
-    let mut t = Triplets::new(n);
-    for i in 0..n {
-        t.push(i, i, 0.0);
-        t.push((i + 1) % n, i, 1.0 + i as f64);
-    }
-    let an = analyse(&t);
-    assert!((an.info[4] as usize) < n * n);
-    let f = factor(&t, &an, 1.0);
-    assert_eq!(f.info[0], 0);
-    assert!(f.retries >= 1, "the first call must have returned -4");
-    let m = t.dense();
-    assert_eq!(f.info[14] as usize, eigen_inertia(&m, 1e-12).0);
-    let b: Vec<f64> = (0..n).map(|i| i as f64 - 2.0).collect();
-    let mut x = b.clone();
-    solve(&f, &an, &mut x);
-    assert!(residual(&m, &x, &b) < 1e-14);
 }
 
 struct Rng(u64);
@@ -451,7 +425,7 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
         }
         assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
         assert_eq!(f.info[14] as usize, neg, "case {case} (n {n}, m {m})");
-        if f.iw[0] == 2 {
+        if f.info[13] > 0 || f.info[15] > 0 {
             pivoted += 1;
         }
         let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
@@ -466,11 +440,46 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
         };
         assert!(
             residual(&mat, &x, &b) < 1e-10 * cond.max(1.0),
-            "case {case}: residual {} cond {cond:e}",
-            residual(&mat, &x, &b)
+            "case {case}: residual {} cond {cond:e} layout {}",
+            residual(&mat, &x, &b),
+            f.iw[0]
         );
     }
-    assert!(pivoted > 0, "some cases must exercise the pivoted fallback");
+    assert!(pivoted > 0, "some cases must need 2×2 or delayed pivots");
+}
+
+#[test]
+fn delayed_pivots_outgrow_the_analysed_storage_and_succeed_on_retry() {
+    // With exactly the storage the analysis asked for (Ipopt's factor 1), a factorization that
+    // delays pivots needs more: the first call returns -3 or -4 with the size, the second works.
+    let mut rng = Rng(0x5eed);
+    let mut retried = 0;
+    for case in 0..200 {
+        let n = 6 + case % 19;
+        let m = 2 + (case * 5) % (n - 2);
+        let t = random_kkt(&mut rng, n, m, 0.0, 0.0, Singular::No);
+        let mat = t.dense();
+        if eigen_inertia(&mat, 1e-10).1 > 0 {
+            continue;
+        }
+        let an = analyse(&t);
+        let f = factor(&t, &an, 1.0);
+        assert_eq!(f.info[0], 0, "case {case}");
+        if f.info[15] == 0 {
+            continue;
+        }
+        assert!(
+            f.retries >= 1,
+            "case {case}: delays fitted the analysed storage"
+        );
+        retried += 1;
+        assert_eq!(f.info[14] as usize, eigen_inertia(&mat, 1e-10).0);
+        let b: Vec<f64> = (0..t.n).map(|i| i as f64 - 2.0).collect();
+        let mut x = b.clone();
+        solve(&f, &an, &mut x);
+        assert!(residual(&mat, &x, &b) < 1e-10, "case {case}");
+    }
+    assert!(retried >= 5, "only {retried} cases delayed a pivot");
 }
 
 #[test]
@@ -509,4 +518,73 @@ fn nearly_singular_kkt_matrices_keep_an_exact_inertia() {
         assert_eq!(f.info[0], 0, "case {case}");
         assert_eq!(f.info[14] as usize, neg, "case {case}");
     }
+}
+
+/// The multifrontal factorization on its own (the entry points try the unpivoted one first):
+/// inertia and solution on the random KKT matrices, in the analysed (postordered) order and in
+/// the natural order (not a postorder, so updates are not consumed in stack order), with
+/// fundamental and relaxed supernodes, at a permissive and at the strictest threshold.
+#[test]
+fn the_multifrontal_factorization_alone_has_the_exact_inertia() {
+    use hsl::multifrontal::{self, Supernodes};
+    use hsl::sparse::{self, UpperCsc};
+    let mut rng = Rng(0xfeed_beef);
+    let (mut delayed, mut two_by_two, mut checked) = (0, 0, 0);
+    for case in 0..200 {
+        let n = 2 + case % 23;
+        let m = 1 + (case * 7) % n.max(2);
+        let delta = [0.0, 1e-8, 1e-2, 1.0][case % 4];
+        let t = random_kkt(&mut rng, n, m.min(n), delta, 0.0, Singular::No);
+        let mat = t.dense();
+        let (neg, zero, _) = eigen_inertia(&mat, 1e-10);
+        if zero > 0 {
+            continue;
+        }
+        let rows: Vec<usize> = t.irn.iter().map(|&r| r as usize - 1).collect();
+        let cols: Vec<usize> = t.icn.iter().map(|&c| c as usize - 1).collect();
+        let mut ikeep = vec![0; 3 * t.n];
+        hsl::analyse(t.n, &t.irn, &t.icn, &mut ikeep, false).expect("analysis");
+        let analysed: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
+        let natural: Vec<usize> = (0..t.n).collect();
+        for iperm in [&analysed, &natural] {
+            let a = UpperCsc::from_triplets(t.n, iperm, &rows, &cols, Some(&t.val));
+            let sym = sparse::symbolic(&a);
+            for sn in [Supernodes::fundamental(&sym), Supernodes::relaxed(&sym)] {
+                for u in [1e-2, 0.5] {
+                    let tol = vec![1e-14; t.n];
+                    let f = multifrontal::factor(&a, &sn, &tol, u)
+                        .unwrap_or_else(|r| panic!("case {case}: singular after {r} pivots"));
+                    assert_eq!(f.negative, neg, "case {case}, u {u}");
+                    delayed += f.delayed;
+                    two_by_two += f.two_by_two;
+                    // Solve in the permuted order: x_perm[iperm[i]] = b[i].
+                    let b: Vec<f64> = (0..t.n).map(|i| (i % 5) as f64 - 2.0).collect();
+                    let mut xp = vec![0.0; t.n];
+                    for i in 0..t.n {
+                        xp[iperm[i]] = b[i];
+                    }
+                    assert!(multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut xp));
+                    let x: Vec<f64> = (0..t.n).map(|i| xp[iperm[i]]).collect();
+                    let cond = {
+                        let e = SymmetricEigen::new(mat.clone()).eigenvalues;
+                        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(l, h), v| {
+                            (l.min(v.abs()), h.max(v.abs()))
+                        });
+                        hi / lo
+                    };
+                    let r = residual(&mat, &x, &b);
+                    assert!(
+                        r < 1e-12 * cond.max(1.0),
+                        "case {case}, u {u}: residual {r:e}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 400, "only {checked} factorizations checked");
+    assert!(
+        delayed > 0 && two_by_two > 0,
+        "delayed {delayed}, 2×2 {two_by_two}"
+    );
 }

@@ -49,6 +49,10 @@ pub(crate) struct Context<'a, 'p, 'o> {
     pub callback_time: Duration,
     pub counts: EvalCounts,
     pub last: Option<IterationInfo>,
+    /// `max_cpu_time`, enforced here against the thread's clock: (clock at the start, limit).
+    pub cpu_limit: Option<(Duration, Duration)>,
+    /// Set when the solve was stopped by `cpu_limit`.
+    pub cpu_exceeded: bool,
 }
 
 fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
@@ -341,6 +345,13 @@ pub(crate) unsafe extern "C" fn intermediate(
     ctx.last = Some(info);
     if ctx.failure.is_some() {
         return FALSE;
+    }
+    if let Some((start, limit)) = ctx.cpu_limit {
+        if crate::cpu_time::thread_cpu_time().is_some_and(|now| now.saturating_sub(start) >= limit)
+        {
+            ctx.cpu_exceeded = true;
+            return FALSE;
+        }
     }
     let Some(observer) = ctx.observer.as_mut() else {
         return TRUE;

@@ -24,6 +24,7 @@
 //!   ([`Options::option_file`] reads a file you name explicitly).
 
 mod callbacks;
+mod cpu_time;
 mod error;
 mod linear_solver;
 mod options;

@@ -319,6 +319,18 @@ impl Solver {
                 options.set("warm_start_init_point", "no");
             }
         }
+        // Ipopt's own `max_cpu_time` reads the process's CPU clock, which parallel solves and
+        // other threads advance too; the limit is enforced per thread in the intermediate
+        // callback instead (see `cpu_time`).
+        let cpu_start = crate::cpu_time::thread_cpu_time();
+        let cpu_limit = match (options.get("max_cpu_time"), cpu_start) {
+            (Some(OptionValue::Num(limit)), Some(start)) => {
+                let limit = Duration::try_from_secs_f64(*limit).unwrap_or(Duration::MAX);
+                options.set("max_cpu_time", 1e20);
+                Some((start, limit))
+            }
+            _ => None,
+        };
         let options = to_c_options(&options)?;
 
         let mut g = vec![0.0; m];
@@ -336,6 +348,8 @@ impl Solver {
             callback_time: Duration::ZERO,
             counts: EvalCounts::default(),
             last: None,
+            cpu_limit,
+            cpu_exceeded: false,
         };
 
         let (outcome, lock_wait) = maybe_locked(self.locked, || {
@@ -403,8 +417,12 @@ impl Solver {
             lock_wait,
             evaluations: ctx.counts,
         };
+        let status = match Status::from_code(code) {
+            Status::UserRequestedStop if ctx.cpu_exceeded => Status::MaximumCpuTimeExceeded,
+            s => s,
+        };
         let solution = Solution {
-            status: Status::from_code(code),
+            status,
             iterate,
             constraints: g,
             stats,

@@ -1,0 +1,741 @@
+//! Multifrontal LDLᵀ with threshold pivoting (1×1 and 2×2 pivots) and delayed pivots, the
+//! scheme of MA27 itself (Duff & Reid 1983).
+//!
+//! The elimination tree of the analysed order is cut into fundamental supernodes (chains of
+//! columns with nested patterns). Each supernode becomes a dense *front*: its own columns and the
+//! pivots its children could not eliminate (the *fully summed* variables), then the rows below.
+//! A front is assembled from the original entries of its columns and its children's update
+//! matrices, and as many fully summed variables as pass the threshold test are eliminated:
+//!
+//! * a 1×1 pivot `d = F(j,j)` is accepted when `|d| ≥ u · max_{i≠j} |F(i,j)|`, so `|L| ≤ 1/u`;
+//! * otherwise a 2×2 pivot `P` on `j` and its largest fully summed neighbour `r` is accepted when
+//!   `|P⁻¹| [γ_j, γ_r]ᵀ ≤ [1/u, 1/u]ᵀ`, with `γ` the largest other entries of the two columns.
+//!
+//! A variable that passes neither is *delayed*: it joins the parent's front, where more of its
+//! row is summed. At a root every variable is fully summed and, for `u ≤ ½`, a pivot that passes
+//! always exists unless the matrix is singular (Duff, Reid, Munksgaard & Nielsen 1979); a root
+//! that still cannot be finished therefore reports "singular". Inertia comes from the signs of
+//! the 1×1 pivots and the determinants of the 2×2 ones, exact by Sylvester's law whenever the
+//! factorization exists. Nothing is regularized: a singular matrix is reported as such.
+//!
+//! Without delays the fronts and the storage they need are fixed by the analysis
+//! ([`Supernodes::storage`]); delays only ever add to them.
+
+use crate::sparse::{Symbolic, UpperCsc, NONE};
+
+/// Supernodes of up to this many columns are always merged into their parent by
+/// [`Supernodes::relaxed`].
+pub const RELAX_ALWAYS: usize = 4;
+
+/// The supernode partition of the elimination tree.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Supernodes {
+    /// First column of each supernode, then `n` (length `ns + 1`).
+    pub first: Vec<usize>,
+    /// Parent supernode, or [`NONE`] for a root.
+    pub parent: Vec<usize>,
+    /// Order of each front without delays: its columns plus the rows below them.
+    pub front: Vec<usize>,
+}
+
+impl Supernodes {
+    /// Fundamental supernodes of `sym`: column `j` joins `j − 1` when `j` is `j − 1`'s parent
+    /// and only child and their patterns are nested (`count(j − 1) = count(j) + 1`). The order
+    /// should be a postorder of the tree (as [`crate::analyse`] makes it) for chains to be
+    /// consecutive; any order is correct, only the fronts get smaller.
+    pub fn fundamental(sym: &Symbolic) -> Self {
+        let n = sym.parent.len();
+        let mut children = vec![0usize; n];
+        for &p in &sym.parent {
+            if p != NONE {
+                children[p] += 1;
+            }
+        }
+        let mut first = Vec::with_capacity(n + 1);
+        for (j, &nc) in children.iter().enumerate() {
+            let joins = j > 0
+                && sym.parent[j - 1] == j
+                && nc == 1
+                && sym.counts[j - 1] == sym.counts[j] + 1;
+            if !joins {
+                first.push(j);
+            }
+        }
+        first.push(n);
+        let ns = first.len() - 1;
+        let mut of = vec![0usize; n];
+        for s in 0..ns {
+            of[first[s]..first[s + 1]].fill(s);
+        }
+        let parent = (0..ns)
+            .map(|s| match sym.parent[first[s + 1] - 1] {
+                NONE => NONE,
+                p => of[p],
+            })
+            .collect();
+        let front = (0..ns)
+            .map(|s| first[s + 1] - first[s] + sym.counts[first[s + 1] - 1])
+            .collect();
+        Self {
+            first,
+            parent,
+            front,
+        }
+    }
+
+    /// [`Self::fundamental`] supernodes, then each merged into its parent when that parent
+    /// immediately follows it (the last child, in a postorder) and the merge stores few explicit
+    /// zeros: always up to [`RELAX_ALWAYS`] columns, else while the zeros stay below a share of
+    /// the front that shrinks as it grows (CHOLMOD's rule). Fewer, larger fronts trade a few
+    /// zeros for much less assembly.
+    pub fn relaxed(sym: &Symbolic) -> Self {
+        let fund = Self::fundamental(sym);
+        let ns = fund.len();
+        if ns == 0 {
+            return fund;
+        }
+        // Per group (identified by its last fundamental supernode): columns, rows below, zeros.
+        let cols = |s: usize| fund.first[s + 1] - fund.first[s];
+        let mut g_cols: Vec<usize> = (0..ns).map(cols).collect();
+        let g_below: Vec<usize> = (0..ns).map(|s| fund.front[s] - cols(s)).collect();
+        let mut g_zeros = vec![0usize; ns];
+        let mut starts_group = vec![true; ns];
+        for s in 0..ns - 1 {
+            let p = s + 1;
+            if fund.parent[s] != p {
+                continue;
+            }
+            let (cc, bc, zc) = (g_cols[s], g_below[s], g_zeros[s]);
+            let (cp, bp, zp) = (g_cols[p], g_below[p], g_zeros[p]);
+            let ncols = cc + cp;
+            let zeros = zc + zp + cc * (cp + bp - bc.min(cp + bp));
+            let entries = ncols * (ncols + 1) / 2 + ncols * bp;
+            let share = zeros as f64 / entries as f64;
+            let merge = ncols <= RELAX_ALWAYS
+                || (ncols <= 16 && share < 0.8)
+                || (ncols <= 48 && share < 0.1)
+                || share < 0.05;
+            if merge {
+                starts_group[p] = false;
+                g_cols[p] = ncols;
+                g_zeros[p] = zeros;
+            }
+        }
+        let mut first = Vec::new();
+        let mut group = vec![0usize; ns];
+        for s in 0..ns {
+            if starts_group[s] {
+                first.push(fund.first[s]);
+            }
+            group[s] = first.len() - 1;
+        }
+        first.push(fund.first[ns]);
+        let ng = first.len() - 1;
+        let mut parent = vec![NONE; ng];
+        let mut front = vec![0usize; ng];
+        for s in 0..ns {
+            let g = group[s];
+            if s + 1 == ns || starts_group[s + 1] {
+                // The group's last supernode: its parent and rows below are the group's.
+                parent[g] = match fund.parent[s] {
+                    NONE => NONE,
+                    p => group[p],
+                };
+                front[g] = first[g + 1] - first[g] + g_below[s];
+            }
+        }
+        Self {
+            first,
+            parent,
+            front,
+        }
+    }
+
+    /// Number of supernodes.
+    pub fn len(&self) -> usize {
+        self.parent.len()
+    }
+
+    /// True for the empty matrix.
+    pub fn is_empty(&self) -> bool {
+        self.parent.is_empty()
+    }
+
+    /// `(reals, integers)` the factors take without delayed pivots (see [`Factors`]).
+    pub fn storage(&self) -> (usize, usize) {
+        let (mut reals, mut ints) = (0, 0);
+        for s in 0..self.len() {
+            let (np, nf) = (self.first[s + 1] - self.first[s], self.front[s]);
+            reals += front_reals(np, nf);
+            ints += front_ints(np, nf);
+        }
+        (reals, ints)
+    }
+}
+
+/// Reals of one front: `D` (two per pivot) and the trapezoid of `L` below the pivots.
+pub fn front_reals(npiv: usize, nf: usize) -> usize {
+    2 * npiv + npiv * nf - npiv * (npiv + 1) / 2
+}
+
+/// Integers of one front: `npiv`, `nf`, the pivot kinds and the `nf` indices.
+pub fn front_ints(npiv: usize, nf: usize) -> usize {
+    2 + npiv + nf
+}
+
+/// Pivot kinds in the factors.
+pub mod kind {
+    /// A 1×1 pivot.
+    pub const ONE: i32 = 1;
+    /// The first variable of a 2×2 pivot.
+    pub const TWO_FIRST: i32 = 2;
+    /// The second variable of a 2×2 pivot.
+    pub const TWO_SECOND: i32 = 0;
+}
+
+/// The factors, front by front in elimination order.
+///
+/// `ints` holds, per front, `npiv`, `nf`, the `npiv` pivot kinds ([`kind`]) and the `nf` global
+/// (permuted) indices: the pivots in elimination order, then the rows passed on. `reals` holds,
+/// per front, `D` as two numbers per pivot (`(d, 0)` for a 1×1 pivot, `(a, b)` then `(c, 0)`
+/// for a 2×2 pivot `[[a, b], [b, c]]`), then column `c` of `L` below its pivot (rows
+/// `c + 1..nf`, `L(c + 1, c) = 0` inside a 2×2 pivot) for each pivot.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Factors {
+    /// Integer part (see above).
+    pub ints: Vec<i32>,
+    /// Real part (see above).
+    pub reals: Vec<f64>,
+    /// Number of fronts.
+    pub fronts: usize,
+    /// Negative eigenvalues.
+    pub negative: usize,
+    /// 2×2 pivots.
+    pub two_by_two: usize,
+    /// Pivots delayed from a front to its parent (counted once per delay).
+    pub delayed: usize,
+    /// Largest front order.
+    pub max_front: usize,
+}
+
+/// An update matrix waiting for its parent, on the update stacks: its indices (the delayed
+/// variables first) at `idx..idx + m` of the index stack, its lower triangle column-major as an
+/// `m × m` array at `values` of the value stack.
+#[derive(Clone, Copy)]
+struct Update {
+    idx: usize,
+    m: usize,
+    delayed: usize,
+    values: usize,
+}
+
+enum Pivot {
+    One(usize),
+    Two(usize, usize),
+}
+
+/// Factorizes the matrix `upper` (upper triangle of the permuted matrix) on the fronts of
+/// `sn`. `tol[k]` is the zero-pivot tolerance of index `k` and `u` the pivot threshold
+/// (clamped to `(0, ½]`). Fails with the number of pivots eliminated when the matrix is
+/// singular to working accuracy.
+pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<Factors, usize> {
+    let n = upper.n;
+    let u = if u.is_finite() && u > 0.0 {
+        u.min(0.5)
+    } else {
+        f64::MIN_POSITIVE
+    };
+    let (lower_ptr, lower_rows, lower_vals) = transpose(upper);
+    let ns = sn.len();
+    let (reals, ints) = sn.storage();
+    let mut out = Factors {
+        ints: Vec::with_capacity(ints),
+        reals: Vec::with_capacity(reals),
+        fronts: ns,
+        ..Factors::default()
+    };
+
+    // Children of each supernode, as linked lists.
+    let mut head = vec![NONE; ns];
+    let mut next = vec![NONE; ns];
+    for s in (0..ns).rev() {
+        let p = sn.parent[s];
+        if p != NONE {
+            next[s] = head[p];
+            head[p] = s;
+        }
+    }
+    let mut pending: Vec<Option<Update>> = vec![None; ns];
+    // In a postorder the children's updates are always the top of the stacks when their parent
+    // is assembled, so both stacks shrink back after each front; with any other order the
+    // consumed entries just stay until the end of the call.
+    let mut idx_stack: Vec<usize> = Vec::new();
+    let mut value_stack: Vec<f64> = Vec::new();
+    let mut stamp = vec![NONE; n];
+    let mut pos = vec![0usize; n];
+    let mut idx: Vec<usize> = Vec::new();
+    let mut map: Vec<usize> = Vec::new();
+    let mut buffer: Vec<f64> = Vec::new();
+    let mut ftol: Vec<f64> = Vec::new();
+    let mut eliminated = 0usize;
+
+    for s in 0..ns {
+        let (first, last) = (sn.first[s], sn.first[s + 1]);
+        // The front's indices: the delayed variables, the own columns, then the rows below in
+        // increasing order. With that order every child's update matrix (delayed variables
+        // first, then increasing indices) and every original column map into the front
+        // monotonically, so lower-triangle entries stay in the lower triangle.
+        idx.clear();
+        let mut c = head[s];
+        while c != NONE {
+            if let Some(up) = pending[c] {
+                idx.extend_from_slice(&idx_stack[up.idx..up.idx + up.delayed]);
+            }
+            c = next[c];
+        }
+        idx.extend(first..last);
+        let nfs = idx.len();
+        for &g in &idx {
+            stamp[g] = s;
+        }
+        for j in first..last {
+            for &r in &lower_rows[lower_ptr[j]..lower_ptr[j + 1]] {
+                if stamp[r] != s {
+                    stamp[r] = s;
+                    idx.push(r);
+                }
+            }
+        }
+        let mut c = head[s];
+        while c != NONE {
+            if let Some(up) = pending[c] {
+                for &g in &idx_stack[up.idx + up.delayed..up.idx + up.m] {
+                    if stamp[g] != s {
+                        stamp[g] = s;
+                        idx.push(g);
+                    }
+                }
+            }
+            c = next[c];
+        }
+        idx[nfs..].sort_unstable();
+        for (p, &g) in idx.iter().enumerate() {
+            pos[g] = p;
+        }
+        let nf = idx.len();
+        out.max_front = out.max_front.max(nf);
+
+        // Assembly.
+        buffer.clear();
+        buffer.resize(nf * nf, 0.0);
+        let front = &mut buffer[..nf * nf];
+        for j in first..last {
+            let col = pos[j] * nf;
+            for p in lower_ptr[j]..lower_ptr[j + 1] {
+                front[pos[lower_rows[p]] + col] += lower_vals[p];
+            }
+        }
+        let mut lowest = (usize::MAX, usize::MAX);
+        let mut c = head[s];
+        while c != NONE {
+            if let Some(up) = pending[c].take() {
+                let m = up.m;
+                map.clear();
+                map.extend(idx_stack[up.idx..up.idx + m].iter().map(|&g| pos[g]));
+                let values = &value_stack[up.values..up.values + m * m];
+                lowest = lowest.min((up.idx, up.values));
+                for (b, &pb) in map.iter().enumerate() {
+                    let col = pb * nf;
+                    for (&pa, &v) in map[b..].iter().zip(&values[b + b * m..(b + 1) * m]) {
+                        front[pa + col] += v;
+                    }
+                }
+            }
+            c = next[c];
+        }
+        if pending.iter().flatten().all(|p| p.idx < lowest.0) {
+            idx_stack.truncate(lowest.0.min(idx_stack.len()));
+            value_stack.truncate(lowest.1.min(value_stack.len()));
+        }
+
+        // Partial factorization of the fully summed block.
+        ftol.clear();
+        ftol.extend(idx.iter().map(|&g| tol[g]));
+        let part = partial_factor(&mut buffer[..nf * nf], nf, nfs, &mut idx, &mut ftol, u)
+            .map_err(|done| eliminated + done)?;
+        let npiv = part.kinds.len();
+        eliminated += npiv;
+        let delayed = nfs - npiv;
+        if delayed > 0 && sn.parent[s] == NONE {
+            return Err(eliminated);
+        }
+        out.delayed += delayed;
+        out.negative += part.negative;
+        out.two_by_two += part.two_by_two;
+
+        // The factors of this front.
+        out.ints.push(npiv as i32);
+        out.ints.push(nf as i32);
+        out.ints.extend_from_slice(&part.kinds);
+        out.ints.extend(idx.iter().map(|&g| g as i32));
+        for &(x, y) in &part.d {
+            out.reals.extend([x, y]);
+        }
+        for c in 0..npiv {
+            out.reals
+                .extend_from_slice(&buffer[c + 1 + c * nf..(c + 1) * nf]);
+        }
+
+        // The update matrix for the parent.
+        if sn.parent[s] != NONE && npiv < nf {
+            let m = nf - npiv;
+            let up = Update {
+                idx: idx_stack.len(),
+                m,
+                delayed,
+                values: value_stack.len(),
+            };
+            idx_stack.extend_from_slice(&idx[npiv..]);
+            value_stack.resize(up.values + m * m, 0.0);
+            let values = &mut value_stack[up.values..];
+            for b in 0..m {
+                let col = (npiv + b) * nf;
+                values[b + b * m..(b + 1) * m].copy_from_slice(&buffer[col + npiv + b..col + nf]);
+            }
+            pending[s] = Some(up);
+        }
+    }
+    if eliminated != n {
+        return Err(eliminated);
+    }
+    Ok(out)
+}
+
+/// What [`partial_factor`] eliminated.
+struct Partial {
+    kinds: Vec<i32>,
+    d: Vec<(f64, f64)>,
+    negative: usize,
+    two_by_two: usize,
+}
+
+/// Swaps positions `k < p` of the front (rows and columns of the trailing matrix, and the rows
+/// of the `L` columns already computed), with their indices and tolerances.
+fn swap(f: &mut [f64], nf: usize, k: usize, p: usize, idx: &mut [usize], tol: &mut [f64]) {
+    if k == p {
+        return;
+    }
+    debug_assert!(k < p);
+    for j in 0..k {
+        f.swap(k + j * nf, p + j * nf);
+    }
+    f.swap(k + k * nf, p + p * nf);
+    for i in k + 1..p {
+        f.swap(i + k * nf, p + i * nf);
+    }
+    for i in p + 1..nf {
+        f.swap(i + k * nf, i + p * nf);
+    }
+    idx.swap(k, p);
+    tol.swap(k, p);
+}
+
+/// Entry `(i, j)` of the symmetric front stored by its lower triangle.
+#[inline]
+fn sym(f: &[f64], nf: usize, i: usize, j: usize) -> f64 {
+    if i >= j {
+        f[i + j * nf]
+    } else {
+        f[j + i * nf]
+    }
+}
+
+/// Eliminates as many of the `nfs` fully summed variables of the dense front `f` (`nf × nf`,
+/// lower triangle, column-major) as pass the threshold test. The pivots are moved to the
+/// leading positions (with `idx` and `tol`); on return column `c < npiv` holds `L` below its
+/// pivot (`L(c + 1, c) = 0` inside a 2×2 pivot, whose off-diagonal is in `d`) and the trailing
+/// matrix from `npiv` on is the update matrix, the rejected (delayed) variables first. `Err`
+/// gives the pivots eliminated before a fully summed row turned out to be zero.
+fn partial_factor(
+    f: &mut [f64],
+    nf: usize,
+    nfs: usize,
+    idx: &mut [usize],
+    tol: &mut [f64],
+    u: f64,
+) -> Result<Partial, usize> {
+    let mut out = Partial {
+        kinds: Vec::with_capacity(nfs),
+        d: Vec::with_capacity(nfs),
+        negative: 0,
+        two_by_two: 0,
+    };
+    let mut l1: Vec<f64> = Vec::new();
+    let mut l2: Vec<f64> = Vec::new();
+    let mut k = 0;
+    while k < nfs {
+        let Some(pivot) = choose(f, nf, k, nfs, u, tol).map_err(|_| k)? else {
+            break;
+        };
+        match pivot {
+            Pivot::One(j) => {
+                swap(f, nf, k, j, idx, tol);
+                let d = f[k + k * nf];
+                let (head, tail) = f.split_at_mut((k + 1) * nf);
+                let col_k = &mut head[k * nf..];
+                for jj in k + 1..nf {
+                    let w = col_k[jj];
+                    if w != 0.0 {
+                        let cj = w / d;
+                        let start = (jj - k - 1) * nf;
+                        let target = &mut tail[start + jj..start + nf];
+                        for (t, &v) in target.iter_mut().zip(&col_k[jj..nf]) {
+                            *t -= v * cj;
+                        }
+                    }
+                }
+                for v in &mut col_k[k + 1..nf] {
+                    *v /= d;
+                }
+                if d < 0.0 {
+                    out.negative += 1;
+                }
+                out.kinds.push(kind::ONE);
+                out.d.push((d, 0.0));
+                k += 1;
+            }
+            Pivot::Two(j, r) => {
+                swap(f, nf, k, j, idx, tol);
+                // Position k's old content is now at j.
+                let r = if r == k { j } else { r };
+                swap(f, nf, k + 1, r, idx, tol);
+                let (a, b, c) = (f[k + k * nf], f[k + 1 + k * nf], f[k + 1 + (k + 1) * nf]);
+                let det = a * c - b * b;
+                l1.clear();
+                l2.clear();
+                for i in k + 2..nf {
+                    let (v1, v2) = (f[i + k * nf], f[i + (k + 1) * nf]);
+                    l1.push((v1 * c - v2 * b) / det);
+                    l2.push((v2 * a - v1 * b) / det);
+                }
+                let (head, tail) = f.split_at_mut((k + 2) * nf);
+                let (col_k, col_k1) = head[k * nf..].split_at(nf);
+                for jj in k + 2..nf {
+                    let (w1, w2) = (col_k[jj], col_k1[jj]);
+                    if w1 == 0.0 && w2 == 0.0 {
+                        continue;
+                    }
+                    let start = (jj - k - 2) * nf;
+                    let target = &mut tail[start + jj..start + nf];
+                    let off = jj - k - 2;
+                    for ((t, &x1), &x2) in target.iter_mut().zip(&l1[off..]).zip(&l2[off..]) {
+                        *t -= x1 * w1 + x2 * w2;
+                    }
+                }
+                f[k + 1 + k * nf] = 0.0;
+                f[k + 2 + k * nf..(k + 1) * nf].copy_from_slice(&l1);
+                f[k + 2 + (k + 1) * nf..(k + 2) * nf].copy_from_slice(&l2);
+                if det < 0.0 {
+                    out.negative += 1;
+                } else if a < 0.0 {
+                    out.negative += 2;
+                }
+                out.two_by_two += 1;
+                out.kinds.extend([kind::TWO_FIRST, kind::TWO_SECOND]);
+                out.d.extend([(a, b), (c, 0.0)]);
+                k += 2;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Chooses the next pivot among the fully summed positions `k..nfs` of the trailing matrix
+/// `k..nf`, or `None` if none passes the threshold test. `Err` means a fully summed row is
+/// zero: the matrix is singular.
+fn choose(
+    f: &[f64],
+    nf: usize,
+    k: usize,
+    nfs: usize,
+    u: f64,
+    tol: &[f64],
+) -> Result<Option<Pivot>, ()> {
+    for j in k..nfs {
+        let ajj = f[j + j * nf];
+        let (mut gamma_j, mut r, mut ajr) = (0.0f64, NONE, 0.0f64);
+        for i in k..nf {
+            if i != j {
+                let v = sym(f, nf, i, j);
+                gamma_j = gamma_j.max(v.abs());
+                if i < nfs && v.abs() > ajr.abs() {
+                    ajr = v;
+                    r = i;
+                }
+            }
+        }
+        if !ajj.is_finite() || !gamma_j.is_finite() {
+            return Err(());
+        }
+        if gamma_j == 0.0 && ajj.abs() <= tol[j] {
+            return Err(());
+        }
+        if ajj.abs() > tol[j] && ajj.abs() >= u * gamma_j {
+            return Ok(Some(Pivot::One(j)));
+        }
+        if r == NONE {
+            continue;
+        }
+        let arr = f[r + r * nf];
+        // Largest entries of columns j and r outside the 2×2 block.
+        let (mut gj, mut gr) = (0.0f64, 0.0f64);
+        for i in k..nf {
+            if i != j && i != r {
+                gj = gj.max(sym(f, nf, i, j).abs());
+                gr = gr.max(sym(f, nf, i, r).abs());
+            }
+        }
+        if arr.abs() > tol[r] && arr.abs() >= u * gr.max(ajr.abs()) {
+            return Ok(Some(Pivot::One(r)));
+        }
+        let det = ajj * arr - ajr * ajr;
+        let scale = (ajj * arr).abs().max(ajr * ajr);
+        if det.is_finite() && det.abs() > crate::ZERO_PIVOT_RELATIVE * scale {
+            let bound = det.abs() / u;
+            if arr.abs() * gj + ajr.abs() * gr <= bound && ajr.abs() * gj + ajj.abs() * gr <= bound
+            {
+                return Ok(Some(Pivot::Two(j, r)));
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// The lower triangle by columns (`(colptr, rows, values)`) of the matrix whose upper triangle
+/// is `upper`.
+fn transpose(upper: &UpperCsc) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    let n = upper.n;
+    let mut ptr = vec![0usize; n + 1];
+    for &r in &upper.rows {
+        ptr[r + 1] += 1;
+    }
+    for k in 0..n {
+        ptr[k + 1] += ptr[k];
+    }
+    let mut next = ptr.clone();
+    let mut rows = vec![0usize; upper.rows.len()];
+    let mut values = vec![0.0; upper.rows.len()];
+    for k in 0..n {
+        for p in upper.colptr[k]..upper.colptr[k + 1] {
+            let r = upper.rows[p];
+            rows[next[r]] = k;
+            values[next[r]] = upper.values[p];
+            next[r] += 1;
+        }
+    }
+    (ptr, rows, values)
+}
+
+/// One front of the factors as read back from storage.
+struct FrontView<'a> {
+    kinds: &'a [i32],
+    idx: &'a [i32],
+    d: &'a [f64],
+    l: &'a [f64],
+}
+
+/// Splits the factors into fronts, checking every size and index; `None` if they are not a
+/// valid factorization of order `n`.
+fn fronts<'a>(
+    n: usize,
+    fronts: usize,
+    ints: &'a [i32],
+    reals: &'a [f64],
+) -> Option<Vec<FrontView<'a>>> {
+    let mut views = Vec::with_capacity(fronts);
+    let (mut ip, mut rp) = (0usize, 0usize);
+    for _ in 0..fronts {
+        let npiv = usize::try_from(*ints.get(ip)?).ok()?;
+        let nf = usize::try_from(*ints.get(ip + 1)?).ok()?;
+        if npiv > nf || nf > n {
+            return None;
+        }
+        let kinds = ints.get(ip + 2..ip + 2 + npiv)?;
+        let idx = ints.get(ip + 2 + npiv..ip + 2 + npiv + nf)?;
+        if idx.iter().any(|&g| g < 0 || g as usize >= n) {
+            return None;
+        }
+        let mut c = 0;
+        while c < npiv {
+            match kinds[c] {
+                kind::ONE => c += 1,
+                kind::TWO_FIRST if c + 1 < npiv && kinds[c + 1] == kind::TWO_SECOND => c += 2,
+                _ => return None,
+            }
+        }
+        ip += front_ints(npiv, nf);
+        let d = reals.get(rp..rp + 2 * npiv)?;
+        let l = reals.get(rp + 2 * npiv..rp + front_reals(npiv, nf))?;
+        rp += front_reals(npiv, nf);
+        views.push(FrontView { kinds, idx, d, l });
+    }
+    Some(views)
+}
+
+/// Solves `L D Lᵀ x = b` in place (`x` in the permuted order) with factors of [`factor`] read
+/// back from storage. Returns false if the storage does not hold valid factors of order
+/// `x.len()`.
+pub fn solve(fronts_count: usize, ints: &[i32], reals: &[f64], x: &mut [f64]) -> bool {
+    let n = x.len();
+    let Some(views) = fronts(n, fronts_count, ints, reals) else {
+        return false;
+    };
+    // L y = b.
+    for f in &views {
+        let (npiv, nf) = (f.kinds.len(), f.idx.len());
+        let mut off = 0;
+        for c in 0..npiv {
+            let len = nf - c - 1;
+            let xc = x[f.idx[c] as usize];
+            if xc != 0.0 {
+                for (&g, &l) in f.idx[c + 1..].iter().zip(&f.l[off..off + len]) {
+                    x[g as usize] -= l * xc;
+                }
+            }
+            off += len;
+        }
+    }
+    // D z = y.
+    for f in &views {
+        let mut c = 0;
+        while c < f.kinds.len() {
+            if f.kinds[c] == kind::ONE {
+                x[f.idx[c] as usize] /= f.d[2 * c];
+                c += 1;
+            } else {
+                let (a, b, cc) = (f.d[2 * c], f.d[2 * c + 1], f.d[2 * c + 2]);
+                let (i, j) = (f.idx[c] as usize, f.idx[c + 1] as usize);
+                let det = a * cc - b * b;
+                let (yi, yj) = (x[i], x[j]);
+                x[i] = (cc * yi - b * yj) / det;
+                x[j] = (a * yj - b * yi) / det;
+                c += 2;
+            }
+        }
+    }
+    // Lᵀ x = z.
+    for f in views.iter().rev() {
+        let (npiv, nf) = (f.kinds.len(), f.idx.len());
+        let mut off = front_reals(npiv, nf) - 2 * npiv;
+        for c in (0..npiv).rev() {
+            let len = nf - c - 1;
+            off -= len;
+            let mut acc = x[f.idx[c] as usize];
+            for (&g, &l) in f.idx[c + 1..].iter().zip(&f.l[off..off + len]) {
+                acc -= l * x[g as usize];
+            }
+            x[f.idx[c] as usize] = acc;
+        }
+    }
+    true
+}
