@@ -1,5 +1,5 @@
 //! End-to-end tests of `uavtraj batch`: determinism over --jobs and shards, kill and resume, SPEC
-//! errors before any run, failed runs recorded.
+//! errors before any run, failed runs recorded, the thread and process executors.
 
 use planner::batch::{read_results, RunRecord};
 use std::path::{Path, PathBuf};
@@ -22,6 +22,11 @@ fn tmp(name: &str) -> PathBuf {
 
 /// The smoke SPEC with shorter runs (so that the test file stays fast), written into `dir`.
 fn smoke(dir: &Path, duration_s: f64) -> PathBuf {
+    smoke_with(dir, duration_s, |_| {})
+}
+
+/// The smoke SPEC with shorter runs and `edit` applied to the SPEC document, written into `dir`.
+fn smoke_with(dir: &Path, duration_s: f64, edit: impl FnOnce(&mut toml::Table)) -> PathBuf {
     let text = std::fs::read_to_string(scenarios().join("smoke.batch.toml")).unwrap();
     let mut doc: toml::Table = text.parse().unwrap();
     doc.insert(
@@ -32,6 +37,7 @@ fn smoke(dir: &Path, duration_s: f64) -> PathBuf {
         .as_table_mut()
         .unwrap()
         .insert("duration_s".into(), duration_s.into());
+    edit(&mut doc);
     let p = dir.join("smoke.batch.toml");
     std::fs::write(&p, toml::to_string(&doc).unwrap()).unwrap();
     p
@@ -284,4 +290,211 @@ fn example_specs_load() {
                 .unwrap_or_else(|e| panic!("{name} run {i}: {e}"));
         }
     }
+}
+
+/// The `executor` recorded in a folder's batch.json and summary.json (`meta`).
+fn executor_of(dir: &Path) -> (serde_json::Value, serde_json::Value) {
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(f)).unwrap()).unwrap()
+    };
+    (
+        json("batch.json")["executor"].clone(),
+        json("summary.json")["meta"]["executor"].clone(),
+    )
+}
+
+/// The numbers of a run that matter, for a readable failure.
+fn key_numbers(r: &RunRecord) -> (usize, usize, Option<usize>, Option<f64>, usize, usize) {
+    let m = r.outcome.metrics.as_ref().expect("metrics");
+    (
+        r.index,
+        m.collisions,
+        m.legs_completed,
+        m.min_clearance_m,
+        m.solves,
+        m.solve_failures,
+    )
+}
+
+#[test]
+fn threads_and_processes_give_the_same_runs() {
+    let d = tmp("executors");
+    // 2 speeds x 2 phases, 1 s each, fixed latency in simulated time, built-in linear solver.
+    let spec = smoke_with(&d, 1.0, |doc| {
+        doc["overrides"]["solver"]
+            .as_table_mut()
+            .unwrap()
+            .insert("linear_solver".into(), "builtin".into());
+        doc["sweep"].as_array_mut().unwrap()[0]
+            .as_table_mut()
+            .unwrap()
+            .insert("values".into(), toml::Value::try_from([0.5, 1.0]).unwrap());
+    });
+    let (th, pr) = (d.join("threads"), d.join("processes"));
+    let t = Instant::now();
+    let run = |executor: &str, out: &Path| {
+        let o = batch(&[
+            s(&spec),
+            "--out",
+            s(out),
+            "--jobs",
+            "2",
+            "--executor",
+            executor,
+        ]);
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = run("threads", &th);
+    assert!(
+        err.contains("on 2 thread(s) (executor threads") && err.contains("batch [threads]: 4/4"),
+        "{err}"
+    );
+    let err = run("processes", &pr);
+    assert!(
+        err.contains("on 2 worker process(es) (executor processes"),
+        "{err}"
+    );
+    eprintln!(
+        "two batches of 4 runs in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+
+    let (a, b) = (records(&th), records(&pr));
+    assert_eq!(a.len(), 4);
+    assert!(a.iter().all(|r| r.outcome.ok), "{a:?}");
+    let (ka, kb): (Vec<_>, Vec<_>) = (
+        a.iter().map(key_numbers).collect(),
+        b.iter().map(key_numbers).collect(),
+    );
+    assert_eq!(
+        ka, kb,
+        "(index, collisions, legs, min clearance, solves, failures): threads vs processes"
+    );
+    assert_eq!(
+        a, b,
+        "whole records (wall clock removed): threads vs processes"
+    );
+    assert_eq!(executor_of(&th), ("threads".into(), "threads".into()));
+    assert_eq!(executor_of(&pr), ("processes".into(), "processes".into()));
+
+    // A torn threads batch resumes with `auto` (threads: every run is built-in) to the same runs.
+    let results = th.join("results.ndjson");
+    let text = std::fs::read_to_string(&results).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let torn = format!(
+        "{}\n{}\n{}",
+        lines[0],
+        lines[1],
+        &lines[2][..lines[2].len() / 2]
+    );
+    std::fs::write(&results, torn).unwrap();
+    let o = batch(&[s(&spec), "--out", s(&th), "--resume", "--jobs", "2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("2 already done, 2 to run on 2 thread(s)"),
+        "{err}"
+    );
+    assert_eq!(records(&th), b, "resumed threads batch vs processes");
+    let text = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(text.lines().count(), 4, "{text}");
+}
+
+/// A solve-only SPEC (N = 8, no CPU-time cap in practice) with `extra` appended.
+fn solve_spec(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.batch.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "run = \"solve\"\nbase = \"{}\"\n[overrides]\n\"transcription.nodes\" = 8\n\
+             \"solver.max_time_s\" = 60.0\n{extra}",
+            scenarios().join("lab.toml").display()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn the_executor_follows_the_linear_solver() {
+    let d = tmp("auto-executor");
+    let builtin = solve_spec(
+        &d,
+        "builtin",
+        "\"solver.linear_solver\" = \"builtin\"\n\
+         [[sweep]]\npath = \"obstacles[0].phase\"\nvalues = [0.0, 1.0]\n",
+    );
+    let mixed = solve_spec(
+        &d,
+        "mixed",
+        "[[sweep]]\npath = \"solver.linear_solver\"\nvalues = [\"builtin\", \"mumps\"]\n",
+    );
+
+    // auto: threads when every run is built-in, processes as soon as one uses MUMPS.
+    let out = d.join("builtin-auto");
+    let o = batch(&[s(&builtin), "--out", s(&out)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("executor threads: every run uses the built-in linear solver"),
+        "{err}"
+    );
+    assert_eq!(executor_of(&out), ("threads".into(), "threads".into()));
+    assert!(records(&out).iter().all(|r| r.outcome.ok));
+
+    let out = d.join("mixed-auto");
+    let o = batch(&[s(&mixed), "--out", s(&out)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(
+            "executor processes: run 1 uses linear solver mumps, which is not thread-safe"
+        ),
+        "{err}"
+    );
+    assert_eq!(executor_of(&out), ("processes".into(), "processes".into()));
+    let r = records(&out);
+    assert_eq!(r.len(), 2);
+    assert!(r.iter().all(|r| r.outcome.ok), "{r:?}");
+
+    // --executor threads with a MUMPS run: refused before anything is written.
+    let out = d.join("mixed-threads");
+    let o = Command::new(BIN)
+        .args([
+            "batch",
+            s(&mixed),
+            "--out",
+            s(&out),
+            "--executor",
+            "threads",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(
+            "--executor threads: run 1 uses linear solver mumps, which is not thread-safe"
+        ),
+        "{err}"
+    );
+    assert!(!out.join("batch.json").exists() && !out.join("results.ndjson").exists());
+
+    // Shards run by different executors merge; the merged folder names no single executor.
+    let (s1, s2, m) = (d.join("s1"), d.join("s2"), d.join("merged"));
+    batch(&[s(&builtin), "--out", s(&s1), "--shard", "1/2"]);
+    batch(&[
+        s(&builtin),
+        "--out",
+        s(&s2),
+        "--shard",
+        "2/2",
+        "--executor",
+        "processes",
+    ]);
+    batch(&["merge", s(&s1), s(&s2), "--out", s(&m)]);
+    assert_eq!(
+        executor_of(&m),
+        (serde_json::Value::Null, serde_json::Value::Null)
+    );
+    assert_eq!(records(&m), records(&d.join("builtin-auto")));
+    batch(&["merge", s(&s1), s(&s1), "--out", s(&m)]);
+    assert_eq!(executor_of(&m), ("threads".into(), "threads".into()));
 }

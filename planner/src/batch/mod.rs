@@ -4,24 +4,32 @@
 //! A batch SPEC (TOML, see `scenarios/*.batch.toml`) names a base scenario, the kind of run
 //! (`closed-loop` or `solve`), overrides applied to every run, sweeps (a cartesian grid over
 //! scenario fields named by path, e.g. `obstacles[0].angular_speed`) and Monte Carlo draws.
-//! This module holds everything but the process orchestration (which lives in the `uavtraj`
-//! binary, `uavtraj batch`):
+//! This module holds everything but the worker-process orchestration (which lives in the
+//! `uavtraj` binary, `uavtraj batch`):
 //!
 //! * [`spec`]: parsing and checking a SPEC ([`BatchSpec`]), expanding it into runs ([`Job`]),
 //!   stable run ids, deterministic per-run draws, sharding ([`Shard`]);
 //! * [`record`]: executing one run ([`execute`]) and the line of `results.ndjson` it becomes
 //!   ([`RunRecord`]), reading such a file back (a torn last line is ignored);
+//! * [`executor`]: where runs execute — worker processes, or a rayon thread pool when every run
+//!   uses the built-in (thread-safe) linear solver ([`choose_executor`], [`run_in_threads`]) —
+//!   and the per-run function both use ([`answer`]);
 //! * [`aggregate`]: per-group statistics (`summary.json`, `summary.csv`) and SVG plots.
 //!
 //! Runs are numbered `0..run_count` with the first sweep varying slowest and the Monte Carlo
 //! replicate fastest. Draws come from a generator seeded with `(seed, run index, parameter)`, so
-//! neither the number of worker processes nor sharding changes them.
+//! neither the number of workers, the executor nor sharding changes them.
 
 pub mod aggregate;
+pub mod executor;
 pub mod record;
 pub mod spec;
 
 pub use aggregate::{aggregate, dedup, write_outputs, BatchSummary, GroupSummary};
+pub use executor::{
+    answer, choose_executor, run_in_threads, thread_safe, Executor, ExecutorChoice,
+    ExecutorDecision, RunAnswer, RunRequest,
+};
 pub use record::{execute, read_results, Metrics, Outcome, ResultsFile, RunRecord, Timing};
 pub use spec::{
     BatchMeta, BatchSpec, Distribution, Job, McParam, MonteCarlo, RunKind, Shard, Sweep,
@@ -83,6 +91,21 @@ pub enum BatchError {
     /// A plot could not be drawn.
     #[error(transparent)]
     Report(#[from] crate::report::ReportError),
+    /// `--executor threads` was asked for, but a run's linear solver is not thread-safe.
+    #[error(
+        "--executor threads: run {run} uses linear solver {linear_solver}, which is not \
+         thread-safe (MUMPS keeps global state: its solves are serialized process-wide); set \
+         solver.linear_solver = \"builtin\" for every run, or use --executor processes or auto"
+    )]
+    NotThreadSafe {
+        /// The first such run.
+        run: usize,
+        /// Its linear solver (`mumps`).
+        linear_solver: String,
+    },
+    /// The thread pool of the thread executor could not be started.
+    #[error("cannot start the batch thread pool: {0}")]
+    ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }
 
 impl BatchError {

@@ -86,14 +86,15 @@ pub fn execute(kind: RunKind, scenario: &Scenario) -> Outcome {
         RunKind::ClosedLoop => closed(scenario),
         RunKind::Solve => solve(scenario),
     }));
-    r.unwrap_or_else(|p| {
-        let msg = p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "unknown panic".into());
-        Outcome::failed(format!("panicked: {msg}"))
-    })
+    r.unwrap_or_else(|p| Outcome::failed(format!("panicked: {}", panic_message(&*p))))
+}
+
+/// The message of a caught panic (`unknown panic` when it is neither a `String` nor a `&str`).
+pub(crate) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<String>()
+        .cloned()
+        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown panic".into())
 }
 
 fn closed(scenario: &Scenario) -> Outcome {

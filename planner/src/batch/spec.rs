@@ -187,6 +187,11 @@ pub struct BatchMeta {
     pub sweep_values: Vec<Vec<Json>>,
     /// Monte Carlo replicates per grid point (1 without Monte Carlo).
     pub replicates: usize,
+    /// Where the runs of the invocation that last wrote the folder executed (`None`: not
+    /// recorded — the SPEC alone, a folder written before executors existed, or a merge of
+    /// shards that used different executors). Not part of the fingerprint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub executor: Option<super::Executor>,
 }
 
 // ---- the file format ----------------------------------------------------------------------
@@ -620,6 +625,7 @@ impl BatchSpec {
                 .map(|s| s.values.iter().map(to_json).collect())
                 .collect(),
             replicates: self.replicates(),
+            executor: None,
         }
     }
 

@@ -1,15 +1,27 @@
-//! `uavtraj batch`: sweeps and Monte Carlo batches in worker processes (Ipopt is not
-//! thread-safe, so each worker is a separate `uavtraj batch worker` process exchanging JSON lines
-//! over stdin/stdout), resumable and shardable; `uavtraj batch merge` combines shards.
+//! `uavtraj batch`: sweeps and Monte Carlo batches, resumable and shardable; `uavtraj batch
+//! merge` combines shards.
+//!
+//! Two executors run the runs (`--executor`, default `auto`):
+//!
+//! * **processes** — Ipopt with MUMPS is not thread-safe, so each worker is a separate
+//!   `uavtraj batch worker` process exchanging JSON lines over stdin/stdout; a worker that dies
+//!   is replaced and its run retried once, then recorded as failed;
+//! * **threads** — when every run uses the built-in linear solver (`solver.linear_solver =
+//!   "builtin"`, whose solves take no lock), a rayon pool of `--jobs` threads runs them in this
+//!   process; a run that panics is recorded as failed and the others go on.
+//!
+//! `auto` picks threads exactly when every run of the batch (or shard) uses the built-in
+//! solver; `--executor threads` with a MUMPS run is an error. Both compute a run with
+//! [`planner::batch::answer`], so they write the same records; the choice is printed in the
+//! header line and recorded as `executor` in `batch.json` and `summary.json` (`meta`).
 
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::batch::{
-    aggregate, dedup, execute, read_results, write_outputs, BatchError, BatchMeta, BatchSpec, Job,
-    Outcome, RunKind, RunRecord, Shard,
+    aggregate, answer, choose_executor, dedup, read_results, run_in_threads, write_outputs,
+    BatchError, BatchMeta, BatchSpec, Executor, ExecutorChoice, Job, Outcome, RunAnswer, RunKind,
+    RunRecord, RunRequest, Shard,
 };
-use planner::scenario::Scenario;
-use serde::{Deserialize, Serialize};
 use std::collections::{HashSet, VecDeque};
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -34,9 +46,14 @@ pub struct BatchArgs {
     /// Output folder: results.ndjson, batch.json, summary.json, summary.csv, plots.
     #[arg(long, required = true)]
     pub out: Option<PathBuf>,
-    /// Worker processes (default: the number of cores).
+    /// Parallel runs: worker processes or threads (default: the number of cores).
     #[arg(long, short)]
     pub jobs: Option<usize>,
+    /// Where runs execute: `threads` (a thread pool in this process; every run must use the
+    /// built-in linear solver, MUMPS is not thread-safe), `processes` (worker processes), or
+    /// `auto`: threads when every run uses the built-in linear solver, else processes.
+    #[arg(long, value_name = "auto|threads|processes", default_value_t = ExecutorChoice::Auto)]
+    pub executor: ExecutorChoice,
     /// Run only the runs with index % N == I − 1.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
@@ -62,21 +79,6 @@ pub enum BatchCommand {
     Worker,
 }
 
-/// A run sent to a worker.
-#[derive(Serialize, Deserialize)]
-struct Request {
-    index: usize,
-    kind: RunKind,
-    scenario: String,
-}
-
-/// A worker's answer.
-#[derive(Serialize, Deserialize)]
-struct Answer {
-    index: usize,
-    outcome: Outcome,
-}
-
 pub fn run(args: BatchArgs) -> Result<ExitCode, BoxError> {
     match args.command {
         Some(BatchCommand::Worker) => worker(),
@@ -98,16 +100,9 @@ fn worker() -> Result<ExitCode, BoxError> {
         if line.trim().is_empty() {
             continue;
         }
-        let req: Request = serde_json::from_str(&line)?;
-        let outcome = match Scenario::from_toml_str(&req.scenario) {
-            Ok(s) => execute(req.kind, &s),
-            Err(e) => Outcome::failed(e.to_string()),
-        };
-        let answer = serde_json::to_string(&Answer {
-            index: req.index,
-            outcome,
-        })?;
-        stdout.write_all(format!("{MARK}{answer}\n").as_bytes())?;
+        let req: RunRequest = serde_json::from_str(&line)?;
+        let json = serde_json::to_string(&answer(&req))?;
+        stdout.write_all(format!("{MARK}{json}\n").as_bytes())?;
         stdout.flush()?;
     }
     Ok(ExitCode::SUCCESS)
@@ -162,7 +157,21 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let meta = spec.meta();
+    let selected: Vec<Job> = spec
+        .indices(shard)
+        .into_iter()
+        .map(|i| spec.job(i))
+        .collect();
+    // The executor depends on the SPEC and shard alone (not on what is already done), and a
+    // refused --executor threads writes nothing.
+    let decision = choose_executor(
+        args.executor,
+        selected
+            .iter()
+            .filter_map(|j| j.scenario.as_ref().ok().map(|s| (j.index, s))),
+    )?;
+    let mut meta = spec.meta();
+    meta.executor = Some(decision.executor);
     let results_path = out.join("results.ndjson");
 
     std::fs::create_dir_all(out).map_err(io(out))?;
@@ -204,15 +213,15 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
     };
 
     let done: HashSet<&str> = existing.records.iter().map(|r| r.id.as_str()).collect();
-    let selected = spec.indices(shard);
+    let n_selected = selected.len();
     let todo: Vec<Job> = selected
-        .iter()
-        .map(|&i| spec.job(i))
+        .into_iter()
         .filter(|j| !done.contains(j.id.as_str()))
         .collect();
-    let already = selected.len() - todo.len();
+    let already = n_selected - todo.len();
+    let parallel = jobs_n.min(todo.len().max(1));
     eprintln!(
-        "batch {}: {} runs ({} {}), shard {shard}: {} selected, {} already done, {} to run on {} worker(s)",
+        "batch {}: {} runs ({} {}), shard {shard}: {} selected, {} already done, {} to run on {} {} (executor {}: {})",
         spec.name,
         spec.run_count(),
         match spec.kind {
@@ -220,16 +229,22 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
             RunKind::Solve => "solve",
         },
         spec.grid_size(),
-        selected.len(),
+        n_selected,
         already,
         todo.len(),
-        jobs_n.min(todo.len().max(1)),
+        parallel,
+        match decision.executor {
+            Executor::Threads => "thread(s)",
+            Executor::Processes => "worker process(es)",
+        },
+        decision.executor,
+        decision.reason,
     );
 
-    let progress = Reporter::new(todo.len() as u64);
+    let progress = Reporter::new(todo.len() as u64, decision.executor);
     let mut failed = 0usize;
     // Runs whose scenario is invalid fail here, without a worker.
-    let mut queue = VecDeque::new();
+    let mut requests = Vec::new();
     let mut by_index = std::collections::HashMap::new();
     for job in todo {
         match &job.scenario {
@@ -240,23 +255,30 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
                 progress.finished(&r);
             }
             Ok(s) => {
-                queue.push_back(Request {
-                    index: job.index,
-                    kind: spec.kind,
-                    scenario: s.to_toml_string()?,
-                });
+                requests.push(RunRequest::new(job.index, spec.kind, s)?);
                 by_index.insert(job.index, job);
             }
         }
     }
-    let n_workers = jobs_n.min(queue.len());
-    let queue = Arc::new(Mutex::new(queue));
-    let (tx, rx) = mpsc::channel::<Answer>();
-    let exe = std::env::current_exe()?;
+    let n_workers = jobs_n.min(requests.len());
+    let (tx, rx) = mpsc::channel::<RunAnswer>();
     let mut handles = Vec::new();
-    for _ in 0..n_workers {
-        let (queue, tx, exe) = (queue.clone(), tx.clone(), exe.clone());
-        handles.push(std::thread::spawn(move || drive_worker(&exe, &queue, &tx)));
+    match decision.executor {
+        _ if requests.is_empty() => {}
+        Executor::Processes => {
+            let queue = Arc::new(Mutex::new(VecDeque::from(requests)));
+            let exe = std::env::current_exe()?;
+            for _ in 0..n_workers {
+                let (queue, tx, exe) = (queue.clone(), tx.clone(), exe.clone());
+                handles.push(std::thread::spawn(move || drive_worker(&exe, &queue, &tx)));
+            }
+        }
+        Executor::Threads => {
+            let tx = tx.clone();
+            handles.push(std::thread::spawn(move || {
+                run_in_threads(requests, n_workers, answer, &tx).map_err(|e| e.to_string())
+            }));
+        }
     }
     drop(tx);
     for answer in rx {
@@ -271,8 +293,8 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         progress.finished(&r);
     }
     for h in handles {
-        if let Err(e) = h.join().map_err(|_| "worker thread panicked")? {
-            eprintln!("uavtraj batch: worker: {e}");
+        if let Err(e) = h.join().map_err(|_| "executor thread panicked")? {
+            eprintln!("uavtraj batch: {} executor: {e}", decision.executor);
         }
     }
     progress.done();
@@ -321,7 +343,7 @@ fn spawn(exe: &Path) -> std::io::Result<WorkerProc> {
 }
 
 /// Sends one request and waits for its answer; `None` if the worker died.
-fn exchange(w: &mut WorkerProc, req: &Request) -> Option<Answer> {
+fn exchange(w: &mut WorkerProc, req: &RunRequest) -> Option<RunAnswer> {
     let line = serde_json::to_string(req).ok()? + "\n";
     w.stdin.write_all(line.as_bytes()).ok()?;
     w.stdin.flush().ok()?;
@@ -332,7 +354,7 @@ fn exchange(w: &mut WorkerProc, req: &Request) -> Option<Answer> {
             return None;
         }
         if let Some(json) = buf.trim_end().strip_prefix(MARK) {
-            let a: Answer = serde_json::from_str(json).ok()?;
+            let a: RunAnswer = serde_json::from_str(json).ok()?;
             return (a.index == req.index).then_some(a);
         }
     }
@@ -342,8 +364,8 @@ fn exchange(w: &mut WorkerProc, req: &Request) -> Option<Answer> {
 /// and its run retried once, then recorded as failed.
 fn drive_worker(
     exe: &Path,
-    queue: &Mutex<VecDeque<Request>>,
-    tx: &mpsc::Sender<Answer>,
+    queue: &Mutex<VecDeque<RunRequest>>,
+    tx: &mpsc::Sender<RunAnswer>,
 ) -> Result<(), String> {
     let mut proc: Option<WorkerProc> = None;
     loop {
@@ -368,7 +390,7 @@ fn drive_worker(
                         .unwrap_or_else(|e| e.to_string());
                     proc = None;
                     if attempts >= 2 {
-                        break Answer {
+                        break RunAnswer {
                             index: req.index,
                             outcome: Outcome::failed(format!(
                                 "worker process died twice on this run ({status})"
@@ -389,9 +411,10 @@ fn drive_worker(
     Ok(())
 }
 
-/// A progress bar on a terminal, plain lines otherwise.
+/// A progress bar on a terminal, plain lines otherwise; both name the executor.
 struct Reporter {
     bar: Option<ProgressBar>,
+    executor: Executor,
     total: u64,
     count: std::cell::Cell<u64>,
     failed: std::cell::Cell<u64>,
@@ -399,20 +422,22 @@ struct Reporter {
 }
 
 impl Reporter {
-    fn new(total: u64) -> Reporter {
+    fn new(total: u64, executor: Executor) -> Reporter {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = ProgressBar::new(total);
             b.set_style(
                 ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} runs  {per_sec}  ETA {eta}  {msg}",
+                    "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} runs  {per_sec}  ETA {eta}  {prefix}, {msg}",
                 )
                 .unwrap_or_else(|_| ProgressStyle::default_bar())
                 .progress_chars("=> "),
             );
+            b.set_prefix(executor.as_str());
             b
         });
         Reporter {
             bar,
+            executor,
             total,
             count: 0.into(),
             failed: 0.into(),
@@ -436,7 +461,8 @@ impl Reporter {
                 let rate = n as f64 / t.max(1e-9);
                 let eta = (self.total - n) as f64 / rate.max(1e-9);
                 eprintln!(
-                    "batch: {n}/{} runs ({} failed), {rate:.2} runs/s, ETA {eta:.0} s; run {} [{}] {}",
+                    "batch [{}]: {n}/{} runs ({} failed), {rate:.2} runs/s, ETA {eta:.0} s; run {} [{}] {}",
+                    self.executor,
                     self.total,
                     self.failed.get(),
                     r.index,
@@ -494,6 +520,7 @@ fn print_table(s: &planner::batch::BatchSummary) {
 
 fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
     let mut meta: Option<BatchMeta> = None;
+    let mut executors = HashSet::new();
     let mut records = Vec::new();
     for d in dirs {
         let m = read_meta(d)?
@@ -511,12 +538,19 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
                 ))
                 .into());
             }
-        } else {
+        }
+        executors.insert(m.executor);
+        if meta.is_none() {
             meta = Some(m);
         }
         records.extend(read_results(&d.join("results.ndjson"))?.records);
     }
-    let meta = meta.ok_or("no folders to merge")?;
+    let mut meta = meta.ok_or("no folders to merge")?;
+    // The shards' executor if they all used the same one.
+    meta.executor = match executors.len() {
+        1 => executors.into_iter().next().flatten(),
+        _ => None,
+    };
     let records = dedup(records);
     std::fs::create_dir_all(out).map_err(io(out))?;
     write_meta(out, &meta)?;

@@ -2,7 +2,8 @@
 //!
 //! * `uavtraj solve [SCENARIO]` — one solve of a scenario (the lab by default), a readable summary,
 //!   `--json`, `--out DIR` (trajectory CSV and SVG top view), `--check-derivatives`.
-//! * `uavtraj batch SPEC --out DIR` — sweeps and Monte Carlo batches in worker processes.
+//! * `uavtraj batch SPEC --out DIR` — sweeps and Monte Carlo batches in worker processes, or in
+//!   threads when every run uses the built-in linear solver (`--executor`).
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -30,8 +31,8 @@ enum Command {
     Run(run::RunArgs),
     /// Measure solve times and rates against the paper's 10 Hz / 60 Hz.
     Bench(bench::BenchArgs),
-    /// Sweeps and Monte Carlo batches in parallel worker processes, resumable and shardable
-    /// (`batch SPEC.toml --out DIR`, `batch merge DIR... --out DIR`).
+    /// Sweeps and Monte Carlo batches in parallel worker processes or threads, resumable and
+    /// shardable (`batch SPEC.toml --out DIR`, `batch merge DIR... --out DIR`).
     Batch(batch::BatchArgs),
 }
 
