@@ -426,3 +426,73 @@ fn the_lab_problem_converges_to_the_mumps_answer() {
         assert!((m.duration() - b.duration()).abs() < 1e-6 * m.duration());
     }
 }
+
+/// What must repeat exactly between a solve in parallel and the same solve alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SolveDigest {
+    status: Status,
+    iterations: i32,
+    objective: f64,
+    duration: f64,
+}
+
+/// The lab scenario (N = 16, built-in linear solver): a cold solve, then `warm` receding-horizon
+/// re-solves 0.1 s apart (start advanced along the plan, obstacle moved on its circle).
+fn lab_sequence(warm: usize) -> Vec<SolveDigest> {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 16;
+    s.solver.linear_solver = planner::scenario::LinearSolverKind::Builtin;
+    let pred = s.effective_predictor();
+    let mut p = Planner::from_scenario(&s).expect("planner");
+    let digest = |plan: &planner::Plan| SolveDigest {
+        status: plan.status,
+        iterations: plan.total_iterations(),
+        objective: plan.objective,
+        duration: plan.duration(),
+    };
+    let mut plan = p.solve(SolveMode::Cold, &Budget::default()).expect("cold");
+    assert!(plan.converged(), "cold: {:?}", plan.status);
+    let mut out = vec![digest(&plan)];
+    for k in 1..=warm {
+        let t = 0.1 * k as f64;
+        p.set_start(plan.trajectory.position(t), t).expect("start");
+        p.set_obstacles(vec![s.prediction_at(0, t, pred)])
+            .expect("obstacles");
+        let next = p.solve(SolveMode::Warm, &Budget::default()).expect("warm");
+        out.push(digest(&next));
+        if next.converged() {
+            plan = next;
+        }
+    }
+    out
+}
+
+#[test]
+fn eight_threads_plan_the_lab_at_once_like_one_thread_alone() {
+    const WARM: usize = 3;
+    let alone = lab_sequence(WARM);
+    assert!(alone.iter().all(|d| d.status.is_success()), "{alone:?}");
+    let start = std::sync::Barrier::new(8);
+    let parallel: Vec<Vec<SolveDigest>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..8)
+            .map(|_| {
+                s.spawn(|| {
+                    start.wait();
+                    lab_sequence(WARM)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-8 * a.abs().max(1.0);
+    for (thread, seq) in parallel.iter().enumerate() {
+        for (k, (p, a)) in seq.iter().zip(&alone).enumerate() {
+            let what = format!("thread {thread}, solve {k}: parallel {p:?} vs alone {a:?}");
+            assert_eq!(p.status, a.status, "{what}");
+            assert_eq!(p.iterations, a.iterations, "{what}");
+            assert!(close(p.objective, a.objective), "{what}");
+            assert!(close(p.duration, a.duration), "{what}");
+        }
+        assert_eq!(seq.len(), alone.len());
+    }
+}
