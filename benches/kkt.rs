@@ -9,8 +9,12 @@
 //!   Jacobian and Hessian at the initial guess (fixed variables removed, `−1e-4 I` on the
 //!   constraint block); the analysis (ordering) is done once outside.
 //! * `cold_solve/{mumps,builtin}/N…`: a whole cold Ipopt solve of the lab problem.
+//! * `warm_resolve/{mumps,builtin}/N…`: a warm re-solve 0.1 s later (start moved along the plan,
+//!   obstacle moved on its circle).
+//! * A table (stderr) of the KKT time per iteration and its share of a cold solve, from Ipopt's
+//!   own timing statistics.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use ipopt::{LinearSolver, Options, Problem};
 use planner::scenario::Scenario;
 use planner::{Budget, Planner, SolveMode};
@@ -187,5 +191,105 @@ fn cold_solves(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, factor_solve, cold_solves);
+fn lab_planner(nodes: usize, linear: LinearSolver, extra: Options) -> Planner {
+    let s = lab(nodes);
+    let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
+    let mut config = planner::planner::solver_config(&s);
+    config.extra_options = extra.with_linear_solver(linear);
+    Planner::new(nodes + 1, data, &config).expect("planner")
+}
+
+/// A planner that has solved cold once, with its start and obstacle moved on by 0.1 s.
+fn warm_ready(nodes: usize, linear: LinearSolver) -> Planner {
+    let s = lab(nodes);
+    let mut p = lab_planner(nodes, linear, Options::new());
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("cold");
+    p.set_start(plan.trajectory.position(0.1), 0.1)
+        .expect("start");
+    p.set_obstacles(vec![s.prediction_at(0, 0.1, s.effective_predictor())])
+        .expect("obstacles");
+    p
+}
+
+fn warm_resolves(c: &mut Criterion) {
+    let mut g = c.benchmark_group("warm_resolve");
+    g.sample_size(20).measurement_time(Duration::from_secs(3));
+    for nodes in [16, 32, 64] {
+        for (name, linear) in [
+            ("mumps", LinearSolver::Mumps),
+            ("builtin", LinearSolver::Builtin),
+        ] {
+            let base = warm_ready(nodes, linear);
+            let once = base
+                .clone()
+                .solve(SolveMode::Warm, &Budget::default())
+                .expect("warm");
+            eprintln!(
+                "warm N = {nodes} {name}: {}, {} iterations, objective {:.12}",
+                once.status,
+                once.total_iterations(),
+                once.objective
+            );
+            g.bench_function(BenchmarkId::new(name, format!("N{nodes}")), |b| {
+                b.iter_batched(
+                    || base.clone(),
+                    |mut p| {
+                        p.solve(SolveMode::Warm, &Budget::default())
+                            .expect("warm")
+                            .objective
+                    },
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+    }
+    g.finish();
+}
+
+/// The share of a cold solve spent in the linear solver, from Ipopt's own timing statistics
+/// (`print_timing_statistics`, written to a file): wall time of `LinearSystemFactorization` and
+/// `LinearSystemBackSolve` per iteration, printed as a table once (not a criterion group: Ipopt
+/// reports milliseconds, and one solve of each size is enough for a share).
+fn kkt_share(_: &mut Criterion) {
+    let dir = std::env::temp_dir().join(format!("uavtraj-kkt-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    eprintln!("KKT time per iteration of a cold lab solve (Ipopt's timing statistics, wall):");
+    eprintln!("| N | solver | iterations | KKT ms/iteration | whole solve ms | KKT share |");
+    eprintln!("|---|---|---|---|---|---|");
+    for nodes in [16, 32, 64] {
+        for (name, linear) in [
+            ("mumps", LinearSolver::Mumps),
+            ("builtin", LinearSolver::Builtin),
+        ] {
+            let file = dir.join(format!("{name}-{nodes}.txt"));
+            let extra = Options::new()
+                .with("print_timing_statistics", "yes")
+                .with("output_file", file.display().to_string())
+                .with("file_print_level", 3);
+            let mut p = lab_planner(nodes, linear, extra);
+            let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("solve");
+            let text = std::fs::read_to_string(&file).unwrap_or_default();
+            let wall = |label: &str| -> f64 {
+                text.lines()
+                    .find(|l| l.trim_start().starts_with(label))
+                    .and_then(|l| l.rsplit("wall:").next())
+                    .and_then(|w| w.trim().trim_end_matches(')').trim().parse().ok())
+                    .unwrap_or(f64::NAN)
+            };
+            let kkt = wall("LinearSystemFactorization") + wall("LinearSystemBackSolve");
+            let overall = wall("OverallAlgorithm");
+            let it = plan.iterations().max(1) as f64;
+            eprintln!(
+                "| {nodes} | {name} | {} | {:.2} | {:.0} | {:.0} % |",
+                plan.iterations(),
+                1e3 * kkt / it,
+                1e3 * overall,
+                100.0 * kkt / overall
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(benches, factor_solve, kkt_share, cold_solves, warm_resolves);
 criterion_main!(benches);

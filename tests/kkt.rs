@@ -403,8 +403,12 @@ fn lab_planner(nodes: usize, linear: LinearSolver) -> Planner {
     s.transcription.nodes = nodes;
     let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
     let mut config = planner::planner::solver_config(&s);
-    config.extra_options = Options::new().with_linear_solver(linear);
-    Planner::new(nodes + 1, data, &config).expect("planner")
+    config.extra_options = Options::new().with_linear_solver(linear.clone());
+    let p = Planner::new(nodes + 1, data, &config).expect("planner");
+    // The solver chosen in extra_options is the one used (it once silently lost to the
+    // scenario's default, and this comparison compared MUMPS with itself).
+    assert_eq!(p.linear_solver(), linear);
+    p
 }
 
 #[test]

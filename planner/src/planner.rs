@@ -27,6 +27,8 @@ pub struct SolverConfig {
     /// CPU-time cap of every solve, seconds (`max_cpu_time`).
     pub max_time_s: f64,
     /// Raw Ipopt options merged last into every solve (advanced; names and types are checked).
+    /// A linear solver chosen here with [`Options::with_linear_solver`] wins over
+    /// [`Self::linear_solver`].
     pub extra_options: Options,
     /// Raw Ipopt options merged into warm solves only, over [`ipopt::default_warm_options`].
     pub warm_options: Options,
@@ -168,10 +170,16 @@ impl Planner {
             o.merge(&config.extra_options);
             o
         };
-        let cold = Solver::new(base(config.max_iterations))?
-            .with_linear_solver(config.linear_solver.clone())?;
+        // `extra_options` are merged last, so a linear solver chosen there wins over
+        // `linear_solver` (which would otherwise silently replace it).
+        let linear = config
+            .extra_options
+            .linear_solver()
+            .cloned()
+            .unwrap_or_else(|| config.linear_solver.clone());
+        let cold = Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
         let warm = Solver::new(base(config.warm_max_iterations))?
-            .with_linear_solver(config.linear_solver.clone())?
+            .with_linear_solver(linear)?
             .with_warm_options(config.warm_options.clone())?;
         Ok(Self {
             data,
@@ -289,6 +297,11 @@ impl Planner {
             self.last_good = Some(plan.clone());
         }
         Ok(plan)
+    }
+
+    /// The linear solver Ipopt uses for this planner's solves.
+    pub fn linear_solver(&self) -> ipopt::LinearSolver {
+        self.cold.linear_solver()
     }
 
     /// Forgets the previous solution: the next solve starts from a fresh guess.

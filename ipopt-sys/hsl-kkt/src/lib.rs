@@ -11,7 +11,7 @@
 //!   pivoting, accepted when every pivot passes MA27's threshold test (`|L| ≤ 1/u`, `u =
 //!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route,
 //!   and the usual one. Otherwise a multifrontal LDLᵀ over the supernodes with threshold
-//!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-2`) that delays to the parent front the variables no
+//!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the parent front the variables no
 //!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
 //!   of negative eigenvalues. A matrix singular to working accuracy gives `INFO(1) = -5`,
 //!   which Ipopt answers with regularization: the solver never perturbs the matrix itself.
@@ -85,11 +85,12 @@ pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 /// `CNTL(1)` asks for.
 pub const MIN_PIVOT_THRESHOLD: f64 = 1e-6;
 
-/// Smallest pivot threshold `u` of the pivoted (multifrontal) factorization. It only runs once
-/// the unpivoted attempt has failed, so it may as well be careful: at `CNTL(1) = 1e-8` (Ipopt's
-/// default) it accepted pivots with `|L|` near `1/u` on small random KKT matrices and left
-/// residuals of 1e-8 on well-conditioned ones.
-pub const MIN_PIVOTED_THRESHOLD: f64 = 1e-2;
+/// Smallest pivot threshold `u` of the pivoted (multifrontal) factorization, Ipopt's largest
+/// (`ma27_pivtolmax`). The pivoted path only runs once the unpivoted attempt has failed, so it
+/// can afford care: at `u = 1e-6` it accepted pivots with `|L|` near `1/u` on small random KKT
+/// matrices and left relative residuals of 6e-8 on well-conditioned ones; `1e-2` was safe too
+/// but delayed 14 times as many pivots on the lab's KKT matrix (and took 2.4 times as long).
+pub const MIN_PIVOTED_THRESHOLD: f64 = 1e-4;
 
 /// Error codes in `INFO(1)` (see the crate docs).
 pub mod flag {
