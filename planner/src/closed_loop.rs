@@ -264,6 +264,8 @@ pub struct Summary {
     pub cost: String,
     /// Nodes per phase N.
     pub nodes: usize,
+    /// Ipopt's linear solver (`mumps` or `builtin`).
+    pub linear_solver: String,
     /// APF on.
     pub apf: bool,
     /// Where `u_opt` is taken.
@@ -817,6 +819,7 @@ fn summarize(
         constraint_variant: scenario.effective_constraint().as_str().into(),
         cost: scenario.effective_cost().as_str().into(),
         nodes: tr.nodes,
+        linear_solver: scenario.solver.linear_solver.as_str().into(),
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),
         seed: scenario.experiment.seed,

@@ -417,7 +417,8 @@ pub struct SolverSettings {
     /// `max_iter` of a warm-started re-solve (≥ 1). Default 100.
     #[serde(default = "default_warm_max_iterations")]
     pub warm_max_iterations: u32,
-    /// Linear solver: `"mumps"` or `"builtin"`. Default `"mumps"`.
+    /// Linear solver: `"mumps"` or `"builtin"`. Default `"builtin"` when its library is found
+    /// (see [`default_linear_solver`]), else `"mumps"`.
     #[serde(default = "default_linear_solver")]
     pub linear_solver: LinearSolverKind,
 }
@@ -438,9 +439,21 @@ pub fn default_max_iterations() -> u32 {
 pub fn default_max_time_s() -> f64 {
     1.0
 }
-/// Default linear solver: [`LinearSolverKind::Mumps`].
+/// Default linear solver: [`LinearSolverKind::Builtin`] when its library is found (`libhsl.so`
+/// next to the executable or up to three directories up, as `cargo build` leaves it, or
+/// `UAVTRAJ_HSL_LIB`), else [`LinearSolverKind::Mumps`].
+///
+/// The built-in solver wins at every size of the lab problem measured (`cargo run --release -p
+/// planner --example receding -- N segment linear=mumps|builtin`, README "Performance"): cold
+/// solves about 2× faster at N = 8…32, warm re-solves 1.3–1.8× faster, and at N = 64 its warm
+/// re-solves converge within the 1 s CPU cap where MUMPS's do not. It also needs no
+/// process-wide lock.
 pub fn default_linear_solver() -> LinearSolverKind {
-    LinearSolverKind::Mumps
+    if ipopt::builtin_library_path().is_ok() {
+        LinearSolverKind::Builtin
+    } else {
+        LinearSolverKind::Mumps
+    }
 }
 /// Default warm iteration cap: 100.
 pub fn default_warm_max_iterations() -> u32 {

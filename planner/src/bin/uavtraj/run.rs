@@ -164,13 +164,14 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         );
         println!("  {:<22} {:>12.2}", "wall time [s]", s.wall_time_s);
         println!(
-            "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, APF {}",
+            "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, linear solver {}, APF {}",
             s.latency_model,
             s.latency_s,
             s.predictor,
             s.constraint_variant,
             s.cost,
             s.nodes,
+            s.linear_solver,
             if s.apf { "on" } else { "off" }
         );
         println!("  wrote {}/{{summary.json, trajectory.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
