@@ -247,8 +247,8 @@ fn warm_resolves(c: &mut Criterion) {
 }
 
 /// The share of a cold solve spent in the linear solver, from Ipopt's own timing statistics
-/// (`print_timing_statistics`, written to a file): wall time of `LinearSystemFactorization` and
-/// `LinearSystemBackSolve` per iteration, printed as a table once (not a criterion group: Ipopt
+/// (`print_timing_statistics`, written to a file): wall time of `LinearSystemSymbolicFactorization`,
+/// `LinearSystemFactorization` and `LinearSystemBackSolve` per iteration, printed as a table once (not a criterion group: Ipopt
 /// reports milliseconds, and one solve of each size is enough for a share).
 fn kkt_share(_: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("uavtraj-kkt-bench-{}", std::process::id()));
@@ -276,7 +276,9 @@ fn kkt_share(_: &mut Criterion) {
                     .and_then(|w| w.trim().trim_end_matches(')').trim().parse().ok())
                     .unwrap_or(f64::NAN)
             };
-            let kkt = wall("LinearSystemFactorization") + wall("LinearSystemBackSolve");
+            let kkt = wall("LinearSystemSymbolicFactorization")
+                + wall("LinearSystemFactorization")
+                + wall("LinearSystemBackSolve");
             let overall = wall("OverallAlgorithm");
             let it = plan.iterations().max(1) as f64;
             eprintln!(
