@@ -23,6 +23,9 @@ use super::BatchError;
 use crate::planner::solver_config;
 use crate::scenario::Scenario;
 
+/// Stack size of each thread of the thread executor: Linux's default main-thread stack, 8 MiB.
+const MAIN_THREAD_STACK: usize = 8 << 20;
+
 /// Where the runs of a batch execute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -219,6 +222,9 @@ where
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .thread_name(|i| format!("uavtraj-batch-{i}"))
+        // The stack a worker process runs on (its main thread's), not rayon's 2 MiB default: a
+        // stack overflow aborts the whole process, where a worker would only lose its run.
+        .stack_size(MAIN_THREAD_STACK)
         .build()?;
     let stop = AtomicBool::new(false);
     let (run, stop) = (&run, &stop);
