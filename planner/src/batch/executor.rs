@@ -2,9 +2,10 @@
 //!
 //! Debian's Ipopt with MUMPS is not thread-safe: every solve holds one process-wide lock, so
 //! parallel runs need separate processes (`uavtraj batch worker`, one run at a time over JSON
-//! lines). The built-in KKT solver (`solver.linear_solver = "builtin"`) has no global state and
-//! its solves take no lock, so a batch whose every run uses it can run on a rayon thread pool
-//! instead: no process start-up, no JSON round trip of the outcome.
+//! lines). The built-in KKT solver (`solver.linear_solver = "builtin"`, the scenario default when
+//! its library is found) has no global state and its solves take no lock, so a batch whose every
+//! run uses it can run on a rayon thread pool instead: no process start-up, no JSON round trip of
+//! the outcome.
 //!
 //! Both executors compute a run with the same function, [`answer`] (scenario TOML in, outcome
 //! out), so they give identical records. [`choose_executor`] picks one from an

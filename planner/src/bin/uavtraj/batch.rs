@@ -7,8 +7,9 @@
 //!   `uavtraj batch worker` process exchanging JSON lines over stdin/stdout; a worker that dies
 //!   is replaced and its run retried once, then recorded as failed;
 //! * **threads** — when every run uses the built-in linear solver (`solver.linear_solver =
-//!   "builtin"`, whose solves take no lock), a rayon pool of `--jobs` threads runs them in this
-//!   process; a run that panics is recorded as failed and the others go on.
+//!   "builtin"`, the scenario default when its library is found; its solves take no lock), a
+//!   rayon pool of `--jobs` threads runs them in this process; a run that panics is recorded as
+//!   failed and the others go on.
 //!
 //! `auto` picks threads exactly when every run of the batch (or shard) uses the built-in
 //! solver; `--executor threads` with a MUMPS run is an error. Both compute a run with
