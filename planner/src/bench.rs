@@ -91,6 +91,8 @@ pub struct BenchReport {
     pub loop_wall_s: f64,
     /// Ipopt version.
     pub ipopt: String,
+    /// The linear solver of every solve (the scenario default, `mumps` or `builtin`).
+    pub linear_solver: String,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -211,6 +213,7 @@ pub fn run_report(
         loop_sim_s: settings.loop_seconds,
         loop_wall_s: loop_wall,
         ipopt: ipopt::ipopt_version().to_owned(),
+        linear_solver: Scenario::lab().solver.linear_solver.as_str().to_owned(),
     })
 }
 
@@ -231,8 +234,8 @@ impl std::fmt::Display for BenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "uavtraj bench (Ipopt {}, lab problem, 1 obstacle)",
-            self.ipopt
+            "uavtraj bench (Ipopt {}, {} linear solver, lab problem, 1 obstacle)",
+            self.ipopt, self.linear_solver
         )?;
         writeln!(
             f,
