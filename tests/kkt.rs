@@ -403,6 +403,9 @@ fn lab_planner(nodes: usize, linear: LinearSolver) -> Planner {
     s.transcription.nodes = nodes;
     let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
     let mut config = planner::planner::solver_config(&s);
+    // The answers are compared, not the speed: MUMPS needs most of the default 1 s CPU cap at
+    // N = 32 and hit it once on a busy machine.
+    config.max_time_s = 30.0;
     config.extra_options = Options::new().with_linear_solver(linear.clone());
     let p = Planner::new(nodes + 1, data, &config).expect("planner");
     // The solver chosen in extra_options is the one used (it once silently lost to the
