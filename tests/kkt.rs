@@ -398,39 +398,89 @@ fn the_builtin_solver_is_not_the_default_and_contradictions_are_rejected() {
     );
 }
 
-fn lab_planner(nodes: usize, linear: LinearSolver) -> Planner {
-    let mut s = Scenario::lab();
-    s.transcription.nodes = nodes;
-    let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
-    let mut config = planner::planner::solver_config(&s);
-    // The answers are compared, not the speed: MUMPS needs most of the default 1 s CPU cap at
-    // N = 32 and hit it once on a busy machine.
-    config.max_time_s = 30.0;
-    config.extra_options = Options::new().with_linear_solver(linear.clone());
-    let p = Planner::new(nodes + 1, data, &config).expect("planner");
-    // The solver chosen in extra_options is the one used (it once silently lost to the
-    // scenario's default, and this comparison compared MUMPS with itself).
-    assert_eq!(p.linear_solver(), linear);
-    p
+/// A cold solve of `s` with MUMPS and with the built-in solver give the same status,
+/// objective (1e-8 relative) and durations.
+fn assert_same_answer(what: &str, s: &Scenario) {
+    let mut plans = [LinearSolver::Mumps, LinearSolver::Builtin].map(|l| {
+        let data = planner::planner::problem_data(s, 0.0, s.effective_predictor());
+        let mut config = planner::planner::solver_config(s);
+        // The answers are compared, not the speed: MUMPS needs most of the default 1 s CPU cap
+        // at N = 32 and hit it once on a busy machine.
+        config.max_time_s = 30.0;
+        config.extra_options = Options::new().with_linear_solver(l.clone());
+        let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
+        // The solver chosen in extra_options is the one used (it once silently lost to the
+        // scenario's default, and this comparison compared MUMPS with itself).
+        assert_eq!(p.linear_solver(), l);
+        p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
+    });
+    let [m, b] = &mut plans;
+    assert!(m.converged(), "{what}: MUMPS {:?}", m.status);
+    assert_eq!(b.status, m.status, "{what}");
+    assert!(
+        (m.objective - b.objective).abs() <= 1e-8 * m.objective.abs().max(1.0),
+        "{what}: objective MUMPS {} vs built-in {}",
+        m.objective,
+        b.objective
+    );
+    let (pm, pb) = (&m.trajectory.phases, &b.trajectory.phases);
+    assert_eq!(pm.len(), pb.len(), "{what}");
+    for (pm, pb) in pm.iter().zip(pb) {
+        assert!(
+            (pm.duration - pb.duration).abs() < 1e-6 * pm.duration.max(1.0),
+            "{what}: phase durations {} vs {}",
+            pm.duration,
+            pb.duration
+        );
+    }
 }
 
 #[test]
 fn the_lab_problem_converges_to_the_mumps_answer() {
-    for nodes in [16, 32] {
-        let mut plans = [LinearSolver::Mumps, LinearSolver::Builtin].map(|l| {
-            let mut p = lab_planner(nodes, l);
-            p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
-        });
-        let [m, b] = &mut plans;
-        assert!(m.converged(), "N = {nodes}: MUMPS {:?}", m.status);
-        assert_eq!(b.status, m.status, "N = {nodes}");
+    for nodes in [8, 16, 32, 64] {
+        let mut s = Scenario::lab();
+        s.transcription.nodes = nodes;
+        assert_same_answer(&format!("lab, N = {nodes}"), &s);
+    }
+}
+
+#[test]
+fn the_shipped_scenarios_converge_to_the_mumps_answer() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    for name in ["two-obstacles", "waypoints", "static"] {
+        let s = Scenario::from_file(dir.join(format!("{name}.toml"))).expect("scenario");
+        assert_same_answer(name, &s);
+    }
+}
+
+/// The one shipped scenario where the two solvers part: the cold solve of
+/// `moving-obstacle.toml` runs through a region where Ipopt regularizes the Hessian with
+/// δ ≈ 1e10 (`lg(rg)` 10.2 at iteration 17). The first 16 iterates agree to the printed digits;
+/// there the Newton step is ill-determined, the two factorizations give different steps, and
+/// the solves end in different local minima (T = 8.29 s with MUMPS, 8.58 s built-in). Both
+/// must still be converged, feasible solutions.
+#[test]
+fn on_the_moving_obstacle_both_solvers_reach_a_feasible_local_minimum() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let s = Scenario::from_file(dir.join("moving-obstacle.toml")).expect("scenario");
+    for l in [LinearSolver::Mumps, LinearSolver::Builtin] {
+        let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
+        let mut config = planner::planner::solver_config(&s);
+        config.max_time_s = 30.0;
+        config.extra_options = Options::new().with_linear_solver(l.clone());
+        let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
+        let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("solve");
+        assert_eq!(plan.status, Status::SolveSucceeded, "{l:?}");
         assert!(
-            (m.objective - b.objective).abs() <= 1e-8 * m.objective.abs().max(1.0),
-            "N = {nodes}: objective MUMPS {} vs built-in {}",
-            m.objective,
-            b.objective
+            plan.constraint_violation < 1e-6,
+            "{l:?}: {}",
+            plan.constraint_violation
         );
-        assert!((m.duration() - b.duration()).abs() < 1e-6 * m.duration());
+        assert!(
+            (8.0..9.0).contains(&plan.duration()),
+            "{l:?}: T = {}",
+            plan.duration()
+        );
     }
 }
 
