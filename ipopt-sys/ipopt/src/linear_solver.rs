@@ -74,7 +74,8 @@ fn unavailable(message: String) -> SolveError {
 }
 
 /// Where the built-in solver's library is: [`BUILTIN_LIBRARY_ENV`] if set, else the first
-/// [`BUILTIN_LIBRARY_NAME`] found next to the current executable or up to three directories up.
+/// [`BUILTIN_LIBRARY_NAME`] found next to the current executable or up to three directories up,
+/// or in a `deps/` folder there (where `cargo test` leaves it).
 pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
     if let Some(p) = std::env::var_os(BUILTIN_LIBRARY_ENV) {
         let p = PathBuf::from(p);
@@ -89,12 +90,14 @@ pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
     }
     let exe = std::env::current_exe()
         .map_err(|e| unavailable(format!("cannot locate the current executable: {e}")))?;
+    // `cargo build` uplifts the library next to the binaries (`target/<profile>/`), but `cargo
+    // test` leaves it in `target/<profile>/deps/` only: look in both.
     let searched: Vec<PathBuf> = exe
         .parent()
         .into_iter()
         .flat_map(Path::ancestors)
         .take(4)
-        .map(|d| d.join(BUILTIN_LIBRARY_NAME))
+        .flat_map(|d| [d.join(BUILTIN_LIBRARY_NAME), d.join("deps").join(BUILTIN_LIBRARY_NAME)])
         .collect();
     searched.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         unavailable(format!(
