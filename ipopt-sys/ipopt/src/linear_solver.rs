@@ -97,7 +97,12 @@ pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
         .into_iter()
         .flat_map(Path::ancestors)
         .take(4)
-        .flat_map(|d| [d.join(BUILTIN_LIBRARY_NAME), d.join("deps").join(BUILTIN_LIBRARY_NAME)])
+        .flat_map(|d| {
+            [
+                d.join(BUILTIN_LIBRARY_NAME),
+                d.join("deps").join(BUILTIN_LIBRARY_NAME),
+            ]
+        })
         .collect();
     searched.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         unavailable(format!(
