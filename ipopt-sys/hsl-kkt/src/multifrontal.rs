@@ -483,7 +483,9 @@ fn partial_factor(
                 let d = f[k + k * nf];
                 let (head, tail) = f.split_at_mut((k + 1) * nf);
                 let col_k = &mut head[k * nf..];
-                for jj in k + 1..nf {
+                // Only the fully summed columns now (the pivot search reads nothing else); the
+                // block below them is updated once, blocked, after the last pivot.
+                for jj in k + 1..nfs {
                     let w = col_k[jj];
                     if w != 0.0 {
                         let cj = w / d;
@@ -520,7 +522,7 @@ fn partial_factor(
                 }
                 let (head, tail) = f.split_at_mut((k + 2) * nf);
                 let (col_k, col_k1) = head[k * nf..].split_at(nf);
-                for jj in k + 2..nf {
+                for jj in k + 2..nfs.max(k + 2) {
                     let (w1, w2) = (col_k[jj], col_k1[jj]);
                     if w1 == 0.0 && w2 == 0.0 {
                         continue;
@@ -547,7 +549,55 @@ fn partial_factor(
             }
         }
     }
+    schur_update(f, nf, nfs, &out);
     Ok(out)
+}
+
+/// The deferred update of the rows below the fully summed ones: `C −= L₂₁ D L₂₁ᵀ` over the
+/// columns `nfs..nf`, with `L₂₁` the rows `nfs..nf` of the pivot columns. Column by column of
+/// `C`, so each stays in cache while every pivot column is applied to it (the per-pivot rank-1
+/// form streamed the whole block once per pivot).
+fn schur_update(f: &mut [f64], nf: usize, nfs: usize, piv: &Partial) {
+    let npiv = piv.kinds.len();
+    if npiv == 0 || nfs >= nf {
+        return;
+    }
+    let m = nf - nfs;
+    // W = L₂₁ D (m × npiv, column-major).
+    let mut w = vec![0.0; m * npiv];
+    let mut c = 0;
+    while c < npiv {
+        let lc = &f[c * nf + nfs..(c + 1) * nf];
+        if piv.kinds[c] == kind::ONE {
+            let d = piv.d[c].0;
+            for (wi, &l) in w[c * m..(c + 1) * m].iter_mut().zip(lc) {
+                *wi = d * l;
+            }
+            c += 1;
+        } else {
+            let (a, b, cc) = (piv.d[c].0, piv.d[c].1, piv.d[c + 1].0);
+            let lc1 = &f[(c + 1) * nf + nfs..(c + 2) * nf];
+            let (w0, w1) = w[c * m..(c + 2) * m].split_at_mut(m);
+            for i in 0..m {
+                w0[i] = a * lc[i] + b * lc1[i];
+                w1[i] = b * lc[i] + cc * lc1[i];
+            }
+            c += 2;
+        }
+    }
+    let (pivots, block) = f.split_at_mut(nfs * nf);
+    for j in 0..m {
+        let col = &mut block[j * nf + nfs + j..(j + 1) * nf];
+        for c in 0..npiv {
+            let wj = w[c * m + j];
+            if wj != 0.0 {
+                let l = &pivots[c * nf + nfs + j..(c + 1) * nf];
+                for (t, &lv) in col.iter_mut().zip(l) {
+                    *t -= lv * wj;
+                }
+            }
+        }
+    }
 }
 
 /// Chooses the next pivot among the fully summed positions `k..nfs` of the trailing matrix
