@@ -22,6 +22,7 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub lbfgs: bool,
     /// Linear solver behind Ipopt: mumps (Debian's) or builtin (the workspace's sparse LDLᵀ).
+    /// Default: the scenario's `solver.linear_solver`, itself builtin when its library is found.
     #[arg(long, value_parser = parse_linear)]
     pub linear_solver: Option<planner::scenario::LinearSolverKind>,
 }
