@@ -398,22 +398,25 @@ fn the_builtin_solver_is_not_the_default_and_contradictions_are_rejected() {
     );
 }
 
+/// A cold solve of `s` with linear solver `l`, under a 30 s CPU cap: the tests below compare
+/// answers, not speed, and MUMPS needs most of the default 1 s at N = 32 (it hit the cap once on
+/// a busy machine).
+fn cold_plan(s: &Scenario, l: &LinearSolver) -> planner::Plan {
+    let data = planner::planner::problem_data(s, 0.0, s.effective_predictor());
+    let mut config = planner::planner::solver_config(s);
+    config.max_time_s = 30.0;
+    config.extra_options = Options::new().with_linear_solver(l.clone());
+    let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
+    // The solver chosen in extra_options is the one used (it once silently lost to the
+    // scenario's default, and these comparisons compared MUMPS with itself).
+    assert_eq!(&p.linear_solver(), l);
+    p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
+}
+
 /// A cold solve of `s` with MUMPS and with the built-in solver give the same status,
 /// objective (1e-8 relative) and durations.
 fn assert_same_answer(what: &str, s: &Scenario) {
-    let mut plans = [LinearSolver::Mumps, LinearSolver::Builtin].map(|l| {
-        let data = planner::planner::problem_data(s, 0.0, s.effective_predictor());
-        let mut config = planner::planner::solver_config(s);
-        // The answers are compared, not the speed: MUMPS needs most of the default 1 s CPU cap
-        // at N = 32 and hit it once on a busy machine.
-        config.max_time_s = 30.0;
-        config.extra_options = Options::new().with_linear_solver(l.clone());
-        let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
-        // The solver chosen in extra_options is the one used (it once silently lost to the
-        // scenario's default, and this comparison compared MUMPS with itself).
-        assert_eq!(p.linear_solver(), l);
-        p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
-    });
+    let mut plans = [LinearSolver::Mumps, LinearSolver::Builtin].map(|l| cold_plan(s, &l));
     let [m, b] = &mut plans;
     assert!(m.converged(), "{what}: MUMPS {:?}", m.status);
     assert_eq!(b.status, m.status, "{what}");
@@ -464,12 +467,7 @@ fn on_the_moving_obstacle_both_solvers_reach_a_feasible_local_minimum() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
     let s = Scenario::from_file(dir.join("moving-obstacle.toml")).expect("scenario");
     for l in [LinearSolver::Mumps, LinearSolver::Builtin] {
-        let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
-        let mut config = planner::planner::solver_config(&s);
-        config.max_time_s = 30.0;
-        config.extra_options = Options::new().with_linear_solver(l.clone());
-        let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
-        let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("solve");
+        let plan = cold_plan(&s, &l);
         assert_eq!(plan.status, Status::SolveSucceeded, "{l:?}");
         assert!(
             plan.constraint_violation < 1e-6,
