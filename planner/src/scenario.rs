@@ -439,13 +439,13 @@ pub fn default_max_iterations() -> u32 {
 pub fn default_max_time_s() -> f64 {
     1.0
 }
-/// Default linear solver: [`LinearSolverKind::Builtin`] when its library is found (`libhsl.so`
-/// next to the executable or up to three directories up, as `cargo build` leaves it, or
-/// `UAVTRAJ_HSL_LIB`), else [`LinearSolverKind::Mumps`].
+/// Default linear solver: [`LinearSolverKind::Builtin`] when its library is found (see
+/// `ipopt::builtin_library_path`), else [`LinearSolverKind::Mumps`].
 ///
-/// The built-in solver wins at every size of the lab problem measured (`cargo run --release -p
-/// planner --example receding -- N segment linear=mumps|builtin`, README "Performance"): cold
-/// solves about 2× faster at N = 8…32, warm re-solves 1.3–1.8× faster, and at N = 64 its warm
+/// The built-in solver wins at every size of the lab problem measured (`cargo bench -p
+/// uavtraj-suite --bench kkt` and `cargo run --release -p planner --example receding -- N
+/// segment linear=mumps|builtin`, README "Performance"): cold solves 1.7–2.7× faster at
+/// N = 8…32, warm re-solves 1.2–1.8× faster, and at N = 64 its warm
 /// re-solves converge within the 1 s CPU cap where MUMPS's do not. It also needs no
 /// process-wide lock.
 pub fn default_linear_solver() -> LinearSolverKind {

@@ -298,7 +298,6 @@ pub fn factorize(
         return Err(fail(flag::SINGULAR, 0));
     }
     let sym = sparse::symbolic(&mat);
-    let sn = Supernodes::relaxed(&sym);
     // Zero-pivot tolerance of each (permuted) index, relative to the largest entry of its own row
     // of the original matrix: KKT matrices near a solution mix barrier terms of 1e12 and more
     // with O(1) rows, and a tolerance relative to the largest entry overall would call perfectly
@@ -345,7 +344,9 @@ pub fn factorize(
             });
         }
     }
-    // A pivot failed the test: the multifrontal factorization with pivoting.
+    // A pivot failed the test: the multifrontal factorization with pivoting (the supernodes are
+    // only worked out now, the simplicial path does not need them).
+    let sn = Supernodes::relaxed(&sym);
     let factors = multifrontal::factor(&mat, &sn, &tol, u_pivoted)
         .map_err(|rank| fail(flag::SINGULAR, rank))?;
     let liw = HEADER + n + factors.ints.len();

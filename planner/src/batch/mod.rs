@@ -14,7 +14,7 @@
 //! * [`executor`]: where runs execute — worker processes, or a rayon thread pool when every run
 //!   uses the built-in (thread-safe) linear solver ([`choose_executor`], [`run_in_threads`]) —
 //!   and the per-run function both use ([`answer`]);
-//! * [`aggregate`]: per-group statistics (`summary.json`, `summary.csv`) and SVG plots.
+//! * [`aggregate`](mod@aggregate): per-group statistics (`summary.json`, `summary.csv`) and SVG plots.
 //!
 //! Runs are numbered `0..run_count` with the first sweep varying slowest and the Monte Carlo
 //! replicate fastest. Draws come from a generator seeded with `(seed, run index, parameter)`, so

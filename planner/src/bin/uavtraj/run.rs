@@ -17,7 +17,7 @@ pub struct RunArgs {
     /// Run on the wall clock with the optimizer in a background thread (default: simulated time).
     #[arg(long)]
     pub realtime: bool,
-    /// Output folder (default: out/<scenario>/).
+    /// Output folder (default: `out/<scenario>/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Switch the APF off, to see what the optimizer achieves alone.
