@@ -17,6 +17,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use ipopt::{LinearSolver, Options, Problem};
 use planner::scenario::Scenario;
+use planner::Degree;
 use planner::{Budget, Planner, SolveMode};
 use std::time::Duration;
 
@@ -171,7 +172,8 @@ fn cold_solves(c: &mut Criterion) {
             let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
             let mut config = planner::planner::solver_config(&s);
             config.extra_options = Options::new().with_linear_solver(linear);
-            let mut p = Planner::new(nodes + 1, data, &config).expect("planner");
+            let mut p =
+                Planner::new(Degree::new(nodes).expect("degree"), data, &config).expect("planner");
             let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("solve");
             eprintln!(
                 "N = {nodes} {name}: {:?}, {} iterations, objective {:.12}",
@@ -196,7 +198,7 @@ fn lab_planner(nodes: usize, linear: LinearSolver, extra: Options) -> Planner {
     let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
     let mut config = planner::planner::solver_config(&s);
     config.extra_options = extra.with_linear_solver(linear);
-    Planner::new(nodes + 1, data, &config).expect("planner")
+    Planner::new(Degree::new(nodes).expect("degree"), data, &config).expect("planner")
 }
 
 /// A planner that has solved cold once, with its start and obstacle moved on by 0.1 s.

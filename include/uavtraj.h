@@ -262,6 +262,32 @@ typedef struct UavtrajResult {
   size_t obstacle_count;
 } UavtrajResult;
 
+/**
+ * The size of a planner's NLP (`uavtraj_planner_problem_size`).
+ */
+typedef struct UavtrajProblemSize {
+  /**
+   * Polynomial degree N of every phase: the scenario's `transcription.nodes`.
+   */
+  size_t degree;
+  /**
+   * Nodes per phase, N + 1.
+   */
+  size_t nodes_per_phase;
+  /**
+   * Phases (one per leg: start, waypoints, goal).
+   */
+  size_t phases;
+  /**
+   * Variables of the NLP, `phases · (6 (N + 1) + 2)`.
+   */
+  size_t variables;
+  /**
+   * Constraints of the NLP.
+   */
+  size_t constraints;
+} UavtrajProblemSize;
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -508,6 +534,16 @@ UavtrajStatus uavtraj_planner_result(struct UavtrajPlanner *planner, struct Uavt
  * `planner` must be NULL or a live handle; `out` NULL or valid for one write.
  */
 UavtrajStatus uavtraj_planner_obstacle_count(struct UavtrajPlanner *planner, size_t *out);
+
+/**
+ * The size of the planner's NLP: degree N, nodes per phase (N + 1), phases, variables and
+ * constraints. Stays readable after the planner moved into a loop. Errors: `NULL_POINTER`.
+ *
+ * # Safety
+ * `planner` must be NULL or a live handle; `out` NULL or valid for one write.
+ */
+UavtrajStatus uavtraj_planner_problem_size(struct UavtrajPlanner *planner,
+                                           struct UavtrajProblemSize *out);
 
 /**
  * The clearance certificate of the last solve: for each obstacle k, `margins[k]` = the minimum

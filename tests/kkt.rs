@@ -9,7 +9,7 @@
 use ipopt::test_problems::Hs071;
 use ipopt::{EvalError, Index, LinearSolver, Options, Problem, Solution, Solver, Start, Status};
 use planner::scenario::Scenario;
-use planner::{Budget, Planner, SolveMode};
+use planner::{Budget, Degree, Planner, SolveMode};
 
 fn solve_with(linear: LinearSolver, options: Options, problem: &mut dyn Problem) -> Solution {
     let solver = Solver::new(options.with("tol", 1e-10))
@@ -406,7 +406,12 @@ fn cold_plan(s: &Scenario, l: &LinearSolver) -> planner::Plan {
     let mut config = planner::planner::solver_config(s);
     config.max_time_s = 30.0;
     config.extra_options = Options::new().with_linear_solver(l.clone());
-    let mut p = Planner::new(s.transcription.nodes + 1, data, &config).expect("planner");
+    let mut p = Planner::new(
+        Degree::new(s.transcription.nodes).expect("degree"),
+        data,
+        &config,
+    )
+    .expect("planner");
     // The solver chosen in extra_options is the one used (it once silently lost to the
     // scenario's default, and these comparisons compared MUMPS with itself).
     assert_eq!(&p.linear_solver(), l);
@@ -447,38 +452,16 @@ fn the_lab_problem_converges_to_the_mumps_answer() {
     }
 }
 
+/// Every shipped scenario, the moving obstacle included. (At degree 17, which `nodes = 16` built
+/// before issue 13, the moving obstacle's cold solve ran through a region where Ipopt
+/// regularized with δ ≈ 1e10 and the two solvers ended in different local minima, T = 8.29 s
+/// and 8.58 s; at degree 16 both reach T = 7.98857 s.)
 #[test]
 fn the_shipped_scenarios_converge_to_the_mumps_answer() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    for name in ["two-obstacles", "waypoints", "static"] {
+    for name in ["two-obstacles", "waypoints", "static", "moving-obstacle"] {
         let s = Scenario::from_file(dir.join(format!("{name}.toml"))).expect("scenario");
         assert_same_answer(name, &s);
-    }
-}
-
-/// The one shipped scenario where the two solvers part: the cold solve of
-/// `moving-obstacle.toml` runs through a region where Ipopt regularizes the Hessian with
-/// δ ≈ 1e10 (`lg(rg)` 10.2 at iteration 17). The first 16 iterates agree to the printed digits;
-/// there the Newton step is ill-determined, the two factorizations give different steps, and
-/// the solves end in different local minima (T = 8.29 s with MUMPS, 8.58 s built-in). Both
-/// must still be converged, feasible solutions.
-#[test]
-fn on_the_moving_obstacle_both_solvers_reach_a_feasible_local_minimum() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    let s = Scenario::from_file(dir.join("moving-obstacle.toml")).expect("scenario");
-    for l in [LinearSolver::Mumps, LinearSolver::Builtin] {
-        let plan = cold_plan(&s, &l);
-        assert_eq!(plan.status, Status::SolveSucceeded, "{l:?}");
-        assert!(
-            plan.constraint_violation < 1e-6,
-            "{l:?}: {}",
-            plan.constraint_violation
-        );
-        assert!(
-            (8.0..9.0).contains(&plan.duration()),
-            "{l:?}: T = {}",
-            plan.duration()
-        );
     }
 }
 

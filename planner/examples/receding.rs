@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
     }
     let data = problem_data(&s, 0.0, s.effective_predictor());
-    let mut planner = Planner::new(s.transcription.nodes, data, &config)?;
+    let mut planner = Planner::new(planner::Degree::new(s.transcription.nodes)?, data, &config)?;
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
     println!(
         "cold: {} it, {:.2} ms, T = {:.4}, status {}",

@@ -5,7 +5,7 @@
 
 use crate::apf::{correction, ApfSettings};
 use crate::closed_loop::{run, LoopConfig};
-use crate::planner::{problem_data, solver_config, Budget, Planner, SolveMode};
+use crate::planner::{Budget, Planner, SolveMode};
 use crate::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
 use crate::PlanError;
 use serde::Serialize;
@@ -14,8 +14,8 @@ use std::time::Instant;
 /// What to measure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchSettings {
-    /// Node counts N.
-    pub nodes: Vec<usize>,
+    /// Polynomial degrees N (N + 1 nodes each), as `transcription.nodes`.
+    pub degrees: Vec<usize>,
     /// Repetitions of each cold solve.
     pub cold_repeats: usize,
     /// Warm re-solves of the receding-horizon sequence (each after 0.1 s).
@@ -28,7 +28,7 @@ impl BenchSettings {
     /// The full report: N = 8, 16, 32, 64, the 150 s lab loop.
     pub fn full() -> Self {
         Self {
-            nodes: vec![8, 16, 32, 64],
+            degrees: vec![8, 16, 32, 64],
             cold_repeats: 5,
             warm_steps: 20,
             loop_seconds: 150.0,
@@ -37,7 +37,7 @@ impl BenchSettings {
     /// A quick report: N = 8, 16, 32, a 20 s loop.
     pub fn quick() -> Self {
         Self {
-            nodes: vec![8, 16, 32],
+            degrees: vec![8, 16, 32],
             cold_repeats: 2,
             warm_steps: 10,
             loop_seconds: 20.0,
@@ -48,8 +48,10 @@ impl BenchSettings {
 /// Cold and warm solve figures at one N.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SolveRow {
-    /// Nodes per phase.
-    pub nodes: usize,
+    /// Polynomial degree N.
+    pub degree: usize,
+    /// Nodes per phase, N + 1.
+    pub nodes_per_phase: usize,
     /// Variables of the NLP.
     pub variables: usize,
     /// Constraints of the NLP.
@@ -103,15 +105,17 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-/// Cold solves and the receding-horizon sequence of the lab problem at `n` nodes.
+/// Cold solves and the receding-horizon sequence of the lab problem at degree `n`.
+///
+/// The planner is made by [`Planner::from_scenario`], as `uavtraj run` and `uavtraj solve` make
+/// theirs, so a row at `N` measures the problem those commands solve at `nodes = N`.
 pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanError> {
     let mut s = Scenario::lab();
     s.transcription.nodes = n;
     let predictor = s.effective_predictor();
-    let config = solver_config(&s);
     let mut cold_ms = Vec::new();
     let mut cold_it = Vec::new();
-    let mut planner = Planner::new(n, problem_data(&s, 0.0, predictor), &config)?;
+    let mut planner = Planner::from_scenario(&s)?;
     let mut first = None;
     for _ in 0..settings.cold_repeats.max(1) {
         let plan = planner.solve(SolveMode::Cold, &Budget::default())?;
@@ -138,11 +142,11 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
         }
     }
     let worst = warm_ms.iter().copied().fold(0.0, f64::max);
-    let nlp = planner.nlp_mut();
     Ok(SolveRow {
-        nodes: n,
-        variables: nlp.num_variables(),
-        constraints: nlp.num_constraints(),
+        degree: planner.degree().get(),
+        nodes_per_phase: planner.degree().node_count(),
+        variables: planner.num_variables(),
+        constraints: planner.num_constraints(),
         cold_ms: median(&mut cold_ms),
         cold_iterations: median(&mut cold_it),
         warm_ms: median(&mut warm_ms),
@@ -184,7 +188,7 @@ pub fn run_report(
     mut progress: impl FnMut(&str),
 ) -> Result<BenchReport, PlanError> {
     let mut rows = Vec::new();
-    for &n in &settings.nodes {
+    for &n in &settings.degrees {
         progress(&format!("solves at N = {n}"));
         rows.push(solve_row(n, settings)?);
     }
@@ -201,7 +205,7 @@ pub fn run_report(
     let loop_wall = started.elapsed().as_secs_f64();
     let warm16 = rows
         .iter()
-        .find(|r| r.nodes == 16)
+        .find(|r| r.degree == 16)
         .map_or(f64::NAN, |r| r.warm_ms);
     Ok(BenchReport {
         solves: rows,
@@ -239,14 +243,24 @@ impl std::fmt::Display for BenchReport {
         )?;
         writeln!(
             f,
-            "  {:>3} {:>5} {:>5} | {:>9} {:>6} | {:>9} {:>9} {:>7} | {:>9}",
-            "N", "vars", "cons", "cold ms", "iter", "warm ms", "worst ms", "iter", "callbacks"
+            "  {:>3} {:>5} {:>5} {:>5} | {:>9} {:>6} | {:>9} {:>9} {:>7} | {:>9}",
+            "N",
+            "nodes",
+            "vars",
+            "cons",
+            "cold ms",
+            "iter",
+            "warm ms",
+            "worst ms",
+            "iter",
+            "callbacks"
         )?;
         for r in &self.solves {
             writeln!(
                 f,
-                "  {:>3} {:>5} {:>5} | {:>9.2} {:>6.0} | {:>9.2} {:>9.2} {:>7.1} | {:>8.1}%{}",
-                r.nodes,
+                "  {:>3} {:>5} {:>5} {:>5} | {:>9.2} {:>6.0} | {:>9.2} {:>9.2} {:>7.1} | {:>8.1}%{}",
+                r.degree,
+                r.nodes_per_phase,
                 r.variables,
                 r.constraints,
                 r.cold_ms,

@@ -21,6 +21,52 @@ pub enum CglError {
     DegreeTooSmall(usize),
 }
 
+/// The polynomial degree `N` of a CGL transcription: every phase has `N + 1` nodes
+/// `τ_0 … τ_N`, and the state and control are polynomials of degree `N`.
+///
+/// Degree and node count differ by one, and mixing them up once made every `nodes = N` scenario
+/// solve degree `N + 1`. So the planner takes a `Degree`, and the two constructors say which of
+/// the two numbers they are given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Degree(usize);
+
+impl Degree {
+    /// The degree `n` (`n + 1` nodes).
+    ///
+    /// # Errors
+    /// [`CglError::DegreeTooSmall`] if `n < MIN_DEGREE`.
+    pub fn new(n: usize) -> Result<Self, CglError> {
+        if n < MIN_DEGREE {
+            return Err(CglError::DegreeTooSmall(n));
+        }
+        Ok(Self(n))
+    }
+
+    /// The degree of a transcription with `count` nodes per phase, `count − 1`.
+    ///
+    /// # Errors
+    /// [`CglError::DegreeTooSmall`] if `count < MIN_DEGREE + 1`.
+    pub fn from_node_count(count: usize) -> Result<Self, CglError> {
+        Self::new(count.saturating_sub(1))
+    }
+
+    /// `N`.
+    pub fn get(self) -> usize {
+        self.0
+    }
+
+    /// The number of nodes per phase, `N + 1`.
+    pub fn node_count(self) -> usize {
+        self.0 + 1
+    }
+}
+
+impl std::fmt::Display for Degree {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
 /// CGL nodes of degree `N` on `[0, 1]` with their differentiation matrix, barycentric weights and
 /// Clenshaw–Curtis quadrature weights (all computed once in [`Cgl::new`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -108,6 +154,15 @@ impl Cgl {
             bary,
             quad,
         })
+    }
+
+    /// The CGL nodes and operators of `degree`.
+    pub fn with_degree(degree: Degree) -> Cgl {
+        match Cgl::new(degree.get()) {
+            Ok(c) => c,
+            // A `Degree` is at least MIN_DEGREE by construction, the only error of `new`.
+            Err(_) => unreachable!("a Degree is never below MIN_DEGREE"),
+        }
     }
 
     /// The polynomial degree `N` (the number of nodes is `N + 1`).

@@ -16,7 +16,7 @@ use crate::planner::{Budget, Plan, Planner, SolveMode};
 use crate::realtime::{BackgroundOptimizer, PlanRequest};
 use crate::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
 use crate::world::World;
-use crate::PlanError;
+use crate::{Degree, PlanError};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -262,8 +262,14 @@ pub struct Summary {
     pub constraint_variant: String,
     /// Cost.
     pub cost: String,
-    /// Nodes per phase N.
-    pub nodes: usize,
+    /// Polynomial degree N of every phase (`transcription.nodes`).
+    pub degree: usize,
+    /// Nodes per phase, N + 1.
+    pub nodes_per_phase: usize,
+    /// Variables of the NLP.
+    pub variables: usize,
+    /// Constraints of the NLP.
+    pub constraints: usize,
     /// Ipopt's linear solver (`mumps` or `builtin`).
     pub linear_solver: String,
     /// APF on.
@@ -417,11 +423,24 @@ fn clip(u: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
 }
 
 /// `u_opt` from a plan at loop time `t`.
-pub fn planned_command(plan: &Trajectory, t: f64, mode: UOptMode) -> [f64; 3] {
+///
+/// `adopted_at` is the time the control loop took the plan over (only [`UOptMode::Adopted`]
+/// reads it): a plan solved from the state at its start time arrives a latency later, so
+/// `elapsed` skips the part of it that was flown while it was being solved, `initial` holds
+/// its first command, and `adopted` replays it from its start as if it had been solved now.
+pub fn planned_command(plan: &Trajectory, t: f64, mode: UOptMode, adopted_at: f64) -> [f64; 3] {
     match mode {
         UOptMode::Elapsed => plan.control(t),
         UOptMode::Initial => plan.control(plan.start_time()),
+        UOptMode::Adopted => plan.control(plan.start_time() + (t - adopted_at).max(0.0)),
     }
+}
+
+/// The plan the control loop follows and the loop time at which it took it over.
+#[derive(Debug, Clone)]
+struct Adopted {
+    plan: Arc<Plan>,
+    at: f64,
 }
 
 /// The command the UAV receives: `u_opt` plus the APF correction of the observed obstacles
@@ -514,7 +533,7 @@ fn run_simulated(
     };
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
-    let mut current: Option<Arc<Plan>> = None;
+    let mut current: Option<Adopted> = None;
     // A solve in flight: its record, when it becomes available, its plan, and the goal it was made for.
     let mut in_flight: Option<(SolveRecord, f64, Option<Plan>, [f64; 3])> = None;
     let mut next_progress = 0.0;
@@ -535,7 +554,7 @@ fn run_simulated(
                     if config.record_plans {
                         r.plan = Some(Arc::new(plan.trajectory.clone()));
                     }
-                    current = Some(plan);
+                    current = Some(Adopted { plan, at: t });
                 }
                 rec.solve(r);
             }
@@ -593,7 +612,10 @@ fn run_simulated(
                     if config.record_plans {
                         record.plan = Some(Arc::new(plan.trajectory.clone()));
                     }
-                    current = Some(Arc::new(plan));
+                    current = Some(Adopted {
+                        plan: Arc::new(plan),
+                        at: t,
+                    });
                 }
                 rec.solve(record);
             } else {
@@ -602,7 +624,7 @@ fn run_simulated(
         }
 
         // The control step: newest plan + APF, clipped.
-        let plan = current.as_deref().filter(|_| !targets.done);
+        let plan = current.as_ref().filter(|_| !targets.done);
         let u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
         world.step(u_cmd, dt);
 
@@ -622,7 +644,15 @@ fn run_simulated(
     if let Some((record, ..)) = in_flight.take() {
         rec.solve(record);
     }
-    let summary = summarize(scenario, config, &rec, config.duration_s, wall.elapsed());
+    let size = ProblemSize::of(&planner);
+    let summary = summarize(
+        scenario,
+        config,
+        size,
+        &rec,
+        config.duration_s,
+        wall.elapsed(),
+    );
     Ok(RunResult {
         summary,
         steps: rec.steps,
@@ -653,10 +683,14 @@ fn run_realtime(
         deadline: Some(Duration::from_secs_f64(scenario.solver.max_time_s)),
         ..Budget::default()
     };
+    let size = ProblemSize::of(&planner);
     let optimizer = BackgroundOptimizer::start(planner, budget);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
-    let mut current: Option<Arc<Plan>> = first.converged().then(|| Arc::new(first));
+    let mut current: Option<Adopted> = first.converged().then(|| Adopted {
+        plan: Arc::new(first),
+        at: 0.0,
+    });
     let start = Instant::now();
     let mut next_progress = 0.0;
     let mut last_u_cmd = scenario.uav.start;
@@ -693,13 +727,14 @@ fn run_realtime(
             goal: targets.current(),
         });
         if let Some(p) = optimizer.newest_plan() {
-            if p.goal == targets.current() {
-                current = Some(p);
+            let newer = current.as_ref().is_none_or(|c| !Arc::ptr_eq(&c.plan, &p));
+            if newer && p.goal == targets.current() {
+                current = Some(Adopted { plan: p, at: t });
             }
         }
         let plan = current
-            .as_deref()
-            .filter(|p| !targets.done && p.goal == targets.current());
+            .as_ref()
+            .filter(|a| !targets.done && a.plan.goal == targets.current());
         last_u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
@@ -713,7 +748,7 @@ fn run_realtime(
     for record in optimizer.stop() {
         rec.solve(record);
     }
-    let summary = summarize(scenario, config, &rec, elapsed.as_secs_f64(), elapsed);
+    let summary = summarize(scenario, config, size, &rec, elapsed.as_secs_f64(), elapsed);
     Ok(RunResult {
         summary,
         steps: rec.steps,
@@ -729,7 +764,7 @@ fn run_realtime(
 fn control_step(
     rec: &mut Recorder,
     world: &World,
-    plan: Option<&Plan>,
+    plan: Option<&Adopted>,
     targets: &Targets,
     x_meas: [f64; 3],
     t: f64,
@@ -738,7 +773,7 @@ fn control_step(
 ) -> [f64; 3] {
     let b = &world.scenario().bounds;
     let u_opt = match plan {
-        Some(p) => planned_command(&p.trajectory, t, config.u_opt),
+        Some(a) => planned_command(&a.plan.trajectory, t, config.u_opt, a.at),
         None if targets.done => targets.current(),
         None => x_meas,
     };
@@ -768,9 +803,28 @@ fn control_step(
     u_cmd
 }
 
+/// The size of the NLP a run solved, for its summary.
+#[derive(Debug, Clone, Copy)]
+struct ProblemSize {
+    degree: Degree,
+    variables: usize,
+    constraints: usize,
+}
+
+impl ProblemSize {
+    fn of(planner: &Planner) -> Self {
+        Self {
+            degree: planner.degree(),
+            variables: planner.num_variables(),
+            constraints: planner.num_constraints(),
+        }
+    }
+}
+
 fn summarize(
     scenario: &Scenario,
     config: &LoopConfig,
+    size: ProblemSize,
     rec: &Recorder,
     run_time: f64,
     wall: Duration,
@@ -788,7 +842,6 @@ fn summarize(
     };
     let times: Vec<f64> = rec.times_ms.iter().map(|&v| f64::from(v)).collect();
     let iters: Vec<f64> = rec.iterations.iter().map(|&v| f64::from(v)).collect();
-    let tr = &scenario.transcription;
     Summary {
         scenario: scenario.name.clone(),
         collisions: rec.collisions,
@@ -818,7 +871,10 @@ fn summarize(
         predictor: config.predictor.as_str().into(),
         constraint_variant: scenario.effective_constraint().as_str().into(),
         cost: scenario.effective_cost().as_str().into(),
-        nodes: tr.nodes,
+        degree: size.degree.get(),
+        nodes_per_phase: size.degree.node_count(),
+        variables: size.variables,
+        constraints: size.constraints,
         linear_solver: scenario.solver.linear_solver.as_str().into(),
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),

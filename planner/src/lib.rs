@@ -35,6 +35,7 @@ pub mod scenario;
 pub mod transcription;
 pub mod world;
 
+pub use crate::cgl::Degree;
 pub use crate::planner::{Attempt, Budget, Plan, Planner, SolveMode, SolverConfig};
 pub use error::PlanError;
 pub use plan::{Clearance, Trajectory};

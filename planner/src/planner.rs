@@ -1,7 +1,7 @@
 //! The receding-horizon planner: created once, re-solved with a new start, moved obstacles and
 //! maybe a new goal; warm-started from the previous solution shifted by the elapsed time.
 
-use crate::cgl::Cgl;
+use crate::cgl::{Cgl, Degree};
 use crate::obstacle::ObstacleModel;
 use crate::plan::{Clearance, Phase, Trajectory};
 use crate::scenario::{HessianKind, LinearSolverKind, PredictorKind, Scenario};
@@ -142,6 +142,7 @@ impl Plan {
 /// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
 #[derive(Debug, Clone)]
 pub struct Planner {
+    degree: Degree,
     data: ProblemData,
     transcription: Transcription,
     cold: Solver,
@@ -150,11 +151,14 @@ pub struct Planner {
 }
 
 impl Planner {
-    /// A planner for `data` with `nodes − 1 = N`.
-    pub fn new(nodes: usize, data: ProblemData, config: &SolverConfig) -> Result<Self, PlanError> {
+    /// A planner for `data` whose phases are polynomials of `degree` (`degree + 1` nodes each).
+    pub fn new(
+        degree: Degree,
+        data: ProblemData,
+        config: &SolverConfig,
+    ) -> Result<Self, PlanError> {
         validate_data(&data)?;
-        let cgl = Cgl::new(nodes)
-            .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
+        let cgl = Cgl::with_degree(degree);
         let mut transcription = Transcription::new(cgl, &data)?;
         let mode = match config.hessian {
             HessianKind::Exact => HessianMode::Exact,
@@ -182,6 +186,7 @@ impl Planner {
             .with_linear_solver(linear)?
             .with_warm_options(config.warm_options.clone())?;
         Ok(Self {
+            degree,
             data,
             transcription,
             cold,
@@ -194,11 +199,25 @@ impl Planner {
     /// predicted with the experiment's predictor.
     pub fn from_scenario(scenario: &Scenario) -> Result<Self, PlanError> {
         let data = problem_data(scenario, 0.0, scenario.effective_predictor());
-        Self::new(
-            scenario.transcription.nodes + 1,
-            data,
-            &solver_config(scenario),
-        )
+        // `transcription.nodes` is the degree N (N + 1 nodes), as everywhere else.
+        let degree = Degree::new(scenario.transcription.nodes)
+            .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
+        Self::new(degree, data, &solver_config(scenario))
+    }
+
+    /// The polynomial degree `N` of every phase (`N + 1` nodes).
+    pub fn degree(&self) -> Degree {
+        self.degree
+    }
+
+    /// The NLP's number of variables, `phases · (6 (N + 1) + 2)`.
+    pub fn num_variables(&self) -> usize {
+        self.transcription.nlp().num_variables()
+    }
+
+    /// The NLP's number of constraints (collocation, continuity, obstacles and the rest).
+    pub fn num_constraints(&self) -> usize {
+        self.transcription.nlp().num_constraints()
     }
 
     /// The problem the next solve works on.

@@ -30,6 +30,28 @@ pub const MAX_START_OUTSIDE_BOX: f64 = 1.0;
 /// Largest supported number of nodes per phase.
 pub const MAX_NODES: usize = 200;
 
+/// Largest number of route waypoints (`uav.waypoints`; one NLP phase each).
+pub const MAX_WAYPOINTS: usize = 100;
+
+/// Largest number of points of an obstacle's waypoint motion.
+pub const MAX_OBSTACLE_POINTS: usize = 1000;
+
+/// Largest control rate (Hz).
+pub const MAX_CONTROL_RATE_HZ: f64 = 10_000.0;
+
+/// Largest number of control steps of a run, `duration_s × control_rate_hz` (e.g. 46 h at 60 Hz).
+pub const MAX_CONTROL_STEPS: f64 = 1e7;
+
+/// Largest number of control steps the estimator window (and the command delay) may span,
+/// `estimator_window_s × control_rate_hz` (their histories hold one entry per step).
+pub const MAX_HISTORY_STEPS: f64 = 1e5;
+
+/// Largest standard deviation of the position noise (m).
+pub const MAX_POSITION_NOISE_M: f64 = 10.0;
+
+/// Largest speed of an obstacle and of the UAV's start velocity (m/s).
+pub const MAX_SPEED: f64 = 1_000.0;
+
 /// Errors of loading, validating or editing a scenario.
 #[derive(Debug, Error)]
 pub enum ScenarioError {
@@ -125,7 +147,16 @@ pub struct Uav {
     /// Autopilot gains `K = (Kx, Ky, Kz)` (1/s), each > 0. Default `[1.0, 1.0, 1.0]`.
     #[serde(default = "default_gains")]
     pub gains: [f64; 3],
-    /// Velocity of the UAV at the start (m/s). Default zero (hovering).
+    /// Measured velocity of the UAV at the start of the plan (m/s), `|v| ≤` [`MAX_SPEED`].
+    /// Default zero (hovering).
+    ///
+    /// The state of the first-order model is the position only, so the velocity enters the
+    /// problem through [`Bounds::initial_speed`]: with that bound set, the plan's first velocity
+    /// is bounded around the measured one, `|ẋ(t_0) − start_velocity| ≤ initial_speed` per axis
+    /// (within the velocity box), which is what the bound is for ("to prevent abrupt
+    /// accelerations"). Without `initial_speed` it has no effect. Only single solves use it
+    /// (`uavtraj solve`, batch `run = "solve"`): the closed loop starts at rest and rejects a
+    /// non-zero value.
     #[serde(default)]
     pub start_velocity: [f64; 3],
 }
@@ -151,7 +182,9 @@ pub struct Bounds {
     pub velocity_lower: [f64; 3],
     /// Upper velocity bound `v_U` (m/s); must be ≥ 0 per axis.
     pub velocity_upper: [f64; 3],
-    /// Optional per-axis bound on the initial speed `|ẋ(t_0)|` (m/s), each ≥ 0. Default: none.
+    /// Optional per-axis bound on the change of velocity at the start, `|ẋ(t_0) − v_0|` (m/s),
+    /// each ≥ 0, where `v_0` is [`Uav::start_velocity`] (zero by default, so the bound is on the
+    /// initial speed `|ẋ(t_0)|`). Default: none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_speed: Option<[f64; 3]>,
 }
@@ -326,8 +359,12 @@ pub enum UOptMode {
     Elapsed,
     /// `u(0)`, as the paper does (`"initial"`).
     Initial,
+    /// `u` at the time elapsed since the control loop adopted the plan (`"adopted"`): the
+    /// plan's `t = 0` is the moment it arrives, so its first command is the paper's `u(0)`, but
+    /// taken at the present time of the newest plan instead of held at its start.
+    Adopted,
 }
-toml_names!(UOptMode { Elapsed => "elapsed", Initial => "initial" });
+toml_names!(UOptMode { Elapsed => "elapsed", Initial => "initial", Adopted => "adopted" });
 
 /// Pseudospectral transcription settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

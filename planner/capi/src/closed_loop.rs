@@ -51,7 +51,8 @@ pub struct UavtrajLoop {
     radii: Vec<f64>,
     estimators: Vec<ObstacleEstimator>,
     goal: [f64; 3],
-    current: Option<Arc<Plan>>,
+    /// The plan the command follows and the `t` of the first command that used it.
+    current: Option<(Arc<Plan>, f64)>,
     observed: Option<Vec<[f64; 3]>>,
     last_t: Option<f64>,
     observations: usize,
@@ -66,15 +67,22 @@ impl UavtrajLoop {
         }
     }
 
-    /// The newest plan for the current goal (adopting a newer one from the optimizer).
-    fn plan(&mut self) -> Option<&Arc<Plan>> {
+    /// The newest plan for the current goal and when it was adopted (adopting a newer one from
+    /// the optimizer at `t`).
+    fn plan(&mut self, t: f64) -> Option<(&Arc<Plan>, f64)> {
         if let Some(p) = self.optimizer.as_ref().and_then(|o| o.newest_plan()) {
-            let newer = self.current.as_ref().is_none_or(|c| !Arc::ptr_eq(c, &p));
+            let newer = self
+                .current
+                .as_ref()
+                .is_none_or(|(c, _)| !Arc::ptr_eq(c, &p));
             if newer && p.goal == self.goal {
-                self.current = Some(p);
+                self.current = Some((p, t));
             }
         }
-        self.current.as_ref().filter(|p| p.goal == self.goal)
+        self.current
+            .as_ref()
+            .filter(|(p, _)| p.goal == self.goal)
+            .map(|(p, at)| (p, *at))
     }
 
     fn models(&self, velocities: Option<&[f64]>) -> Result<Vec<ObstacleModel>, CapiError> {
@@ -155,7 +163,11 @@ pub unsafe extern "C" fn uavtraj_loop_start(
                 .map(|&r| ObstacleEstimator::new(window, r))
                 .collect(),
             goal,
-            current,
+            // A plan solved before the loop started is adopted at its own start time.
+            current: current.map(|p| {
+                let at = p.trajectory.start_time();
+                (p, at)
+            }),
             observed: None,
             last_t: None,
             observations: 0,
@@ -275,7 +287,9 @@ pub unsafe extern "C" fn uavtraj_loop_command(
         // SAFETY: forwarded contract.
         let out = unsafe { ffi::output(u_out, 3, 3, "u_out") }?;
         let mode = h.settings.u_opt;
-        let u_opt = h.plan().map(|p| planned_command(&p.trajectory, t, mode));
+        let u_opt = h
+            .plan(t)
+            .map(|(p, at)| planned_command(&p.trajectory, t, mode, at));
         let observed = h.observed.as_ref().ok_or_else(|| {
             CapiError::NotReady("push an observation before asking for a command".into())
         })?;
@@ -323,7 +337,8 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
             return Err(CapiError::NullPointer("out"));
         }
         let last = h.last_record();
-        let plan = h.plan().cloned();
+        let now = h.last_t.unwrap_or(0.0);
+        let plan = h.plan(now).map(|(p, _)| p.clone());
         let solves = match &h.optimizer {
             Some(o) => o.solves(),
             None => h.records.len(),
@@ -366,7 +381,8 @@ pub unsafe extern "C" fn uavtraj_loop_stop(lp: *mut UavtrajLoop) -> UavtrajStatu
     guard(|| {
         // SAFETY: forwarded contract.
         let h = unsafe { ffi::handle(lp, "loop") }?;
-        h.plan();
+        // Adopt the newest plan before the optimizer goes, at the loop's latest time.
+        h.plan(h.last_t.unwrap_or(0.0));
         if let Some(o) = h.optimizer.take() {
             h.records = o.stop();
         }

@@ -29,10 +29,10 @@ pub use crate::error::{
 };
 pub use crate::planner::{
     uavtraj_planner_clearance, uavtraj_planner_create_from_file, uavtraj_planner_create_from_toml,
-    uavtraj_planner_free, uavtraj_planner_obstacle_count, uavtraj_planner_result,
-    uavtraj_planner_sample, uavtraj_planner_set_goal, uavtraj_planner_set_obstacles,
-    uavtraj_planner_set_start, uavtraj_planner_solve, UavtrajPlanner, UavtrajResult,
-    UavtrajSolveMode,
+    uavtraj_planner_free, uavtraj_planner_obstacle_count, uavtraj_planner_problem_size,
+    uavtraj_planner_result, uavtraj_planner_sample, uavtraj_planner_set_goal,
+    uavtraj_planner_set_obstacles, uavtraj_planner_set_start, uavtraj_planner_solve,
+    UavtrajPlanner, UavtrajProblemSize, UavtrajResult, UavtrajSolveMode,
 };
 
 use std::ffi::c_char;

@@ -47,6 +47,22 @@ pub struct UavtrajResult {
     pub obstacle_count: usize,
 }
 
+/// The size of a planner's NLP (`uavtraj_planner_problem_size`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UavtrajProblemSize {
+    /// Polynomial degree N of every phase: the scenario's `transcription.nodes`.
+    pub degree: usize,
+    /// Nodes per phase, N + 1.
+    pub nodes_per_phase: usize,
+    /// Phases (one per leg: start, waypoints, goal).
+    pub phases: usize,
+    /// Variables of the NLP, `phases · (6 (N + 1) + 2)`.
+    pub variables: usize,
+    /// Constraints of the NLP.
+    pub constraints: usize,
+}
+
 /// What a closed loop started from this planner needs from its scenario.
 #[derive(Debug, Clone)]
 pub(crate) struct LoopSettings {
@@ -67,13 +83,23 @@ pub struct UavtrajPlanner {
     pub(crate) settings: LoopSettings,
     pub(crate) radii: Vec<f64>,
     pub(crate) plan: Option<Plan>,
+    /// Kept apart from `planner`, which a closed loop takes.
+    pub(crate) size: UavtrajProblemSize,
 }
 
 impl UavtrajPlanner {
     fn from_scenario(s: &Scenario) -> Result<Self, CapiError> {
         let planner = Planner::from_scenario(s)?;
         let radii = planner.data().obstacles.iter().map(|o| o.radius).collect();
+        let size = UavtrajProblemSize {
+            degree: planner.degree().get(),
+            nodes_per_phase: planner.degree().node_count(),
+            phases: planner.data().phases(),
+            variables: planner.num_variables(),
+            constraints: planner.num_constraints(),
+        };
         Ok(Self {
+            size,
             planner: Some(planner),
             settings: LoopSettings {
                 predictor: s.effective_predictor(),
@@ -420,6 +446,24 @@ pub unsafe extern "C" fn uavtraj_planner_obstacle_count(
         let h = unsafe { ffi::handle(planner, "planner") }?;
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, h.radii.len(), "out") }
+    })
+}
+
+/// The size of the planner's NLP: degree N, nodes per phase (N + 1), phases, variables and
+/// constraints. Stays readable after the planner moved into a loop. Errors: `NULL_POINTER`.
+///
+/// # Safety
+/// `planner` must be NULL or a live handle; `out` NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_planner_problem_size(
+    planner: *mut UavtrajPlanner,
+    out: *mut UavtrajProblemSize,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(planner, "planner") }?;
+        // SAFETY: forwarded contract.
+        unsafe { ffi::write(out, h.size, "out") }
     })
 }
 

@@ -130,11 +130,13 @@ fn closed(scenario: &Scenario) -> Outcome {
 
 fn solve(scenario: &Scenario) -> Outcome {
     let begun = std::time::Instant::now();
-    let plan = Planner::from_scenario(scenario)
-        .and_then(|mut p| p.solve(SolveMode::Cold, &Budget::default()));
+    let plan = Planner::from_scenario(scenario).and_then(|mut p| {
+        let plan = p.solve(SolveMode::Cold, &Budget::default())?;
+        Ok((plan, p))
+    });
     match plan {
         Err(e) => Outcome::failed(e.to_string()),
-        Ok(plan) => {
+        Ok((plan, planner)) => {
             let clearance = plan.min_clearance();
             let ms = plan.solve_time().as_secs_f64() * 1e3;
             let converged = plan.converged();
@@ -158,6 +160,10 @@ fn solve(scenario: &Scenario) -> Outcome {
                     "objective": plan.objective,
                     "constraint_violation": plan.constraint_violation,
                     "min_clearance_m": finite(clearance),
+                    "degree": planner.degree().get(),
+                    "nodes": planner.degree().node_count(),
+                    "variables": planner.num_variables(),
+                    "constraints": planner.num_constraints(),
                 })),
                 timing: Some(Timing {
                     wall_time_s: begun.elapsed().as_secs_f64(),

@@ -1,7 +1,7 @@
 //! Options shared by the subcommands that take a scenario.
 
 use clap::Args;
-use planner::scenario::{ConstraintVariant, Scenario};
+use planner::scenario::{ConstraintVariant, CostKind, Scenario};
 use std::path::PathBuf;
 
 /// Which scenario, and overrides of its most used fields.
@@ -12,12 +12,18 @@ pub struct ScenarioArgs {
     /// Select exactly the paper's choices (eq. 5 constraint, pure-time cost, u(0) command).
     #[arg(long)]
     pub paper: bool,
-    /// Nodes per phase N (overrides transcription.nodes).
-    #[arg(long)]
+    /// Polynomial degree N per phase, i.e. N + 1 nodes (overrides transcription.nodes).
+    #[arg(long, visible_alias = "degree", value_name = "N")]
     pub nodes: Option<usize>,
     /// Obstacle constraint: paper, paper-squared or segment (overrides transcription.constraint).
     #[arg(long, value_parser = parse_variant)]
     pub constraint: Option<ConstraintVariant>,
+    /// Cost: time or regularized (overrides transcription.cost).
+    #[arg(long, value_parser = parse_cost)]
+    pub cost: Option<CostKind>,
+    /// CPU-time cap of each solve, seconds (overrides solver.max_time_s).
+    #[arg(long)]
+    pub max_time: Option<f64>,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
@@ -32,6 +38,14 @@ fn parse_linear(s: &str) -> Result<planner::scenario::LinearSolverKind, String> 
         "mumps" => Ok(planner::scenario::LinearSolverKind::Mumps),
         "builtin" => Ok(planner::scenario::LinearSolverKind::Builtin),
         other => Err(format!("unknown linear solver `{other}` (mumps, builtin)")),
+    }
+}
+
+fn parse_cost(s: &str) -> Result<CostKind, String> {
+    match s {
+        "time" => Ok(CostKind::Time),
+        "regularized" => Ok(CostKind::Regularized),
+        other => Err(format!("unknown cost `{other}` (time, regularized)")),
     }
 }
 
@@ -61,6 +75,12 @@ impl ScenarioArgs {
         }
         if let Some(v) = self.constraint {
             s.transcription.constraint = v;
+        }
+        if let Some(c) = self.cost {
+            s.transcription.cost = c;
+        }
+        if let Some(t) = self.max_time {
+            s.solver.max_time_s = t;
         }
         if self.lbfgs {
             s.solver.hessian = planner::scenario::HessianKind::Lbfgs;
