@@ -116,3 +116,58 @@ fn bad_experiment_values_give_named_errors() {
         other => panic!("{other:?}"),
     }
 }
+
+/// Which time of the newest plan each `u_opt` mode commands, over 3 s of the lab with a fixed
+/// 0.1 s latency: a plan started at `s` is adopted at `a = s + 0.1`; at a later `t` `elapsed`
+/// commands its `u(t)`, `initial` its `u(s)`, and `adopted` its `u(s + t − a) = u(t − 0.1)`.
+#[test]
+fn each_u_opt_mode_commands_its_time_of_the_newest_plan() {
+    use planner::scenario::UOptMode;
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 8;
+    s.experiment.duration_s = 3.0;
+    let latency = s.experiment.latency_s;
+    for (mode, lag) in [
+        (UOptMode::Elapsed, None),
+        (UOptMode::Initial, None),
+        (UOptMode::Adopted, Some(latency)),
+    ] {
+        let mut config = lab_config(&s);
+        config.u_opt = mode;
+        config.record_plans = true;
+        let r = run(&s, &config, None).unwrap();
+        let adopted: Vec<_> = r
+            .solves
+            .iter()
+            .filter_map(|rec| rec.plan.as_ref().map(|p| (rec.available_at, p.clone())))
+            .collect();
+        assert!(adopted.len() > 10, "{mode:?}: {} plans", adopted.len());
+        let mut checked = 0;
+        for step in &r.steps {
+            // The plan in force: the last one adopted at or before this step.
+            let Some((at, plan)) = adopted.iter().rev().find(|(a, _)| *a <= step.t + 1e-9) else {
+                continue;
+            };
+            let start = plan.start_time();
+            let expected = match mode {
+                UOptMode::Elapsed => plan.control(step.t),
+                UOptMode::Initial => plan.control(start),
+                UOptMode::Adopted => {
+                    // The first plan is solved before the loop and adopted at its start.
+                    let lag = if *at == start { 0.0 } else { lag.unwrap() };
+                    plan.control(step.t - lag)
+                }
+            };
+            for a in 0..3 {
+                assert!(
+                    (step.u_opt[a] - expected[a]).abs() < 1e-12,
+                    "{mode:?} at t = {}: {:?} vs {expected:?}",
+                    step.t,
+                    step.u_opt
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 150, "{mode:?}: {checked} steps");
+    }
+}

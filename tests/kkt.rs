@@ -534,3 +534,33 @@ fn eight_threads_plan_the_lab_at_once_like_one_thread_alone() {
         assert_eq!(seq.len(), alone.len());
     }
 }
+
+/// The built-in solver's counters, read through the `ipopt` crate, describe the solve that ran:
+/// one analysis per `IpoptSolve`, at least one factorization and one triangular solve per
+/// iteration (factorizations rejected by the inertia test get no solve). (`KktCounters` mirrors `hsl::counters::Counters`; a
+/// layout mismatch would show here as nonsense counts. This file must not use the `hsl` rlib:
+/// linked in, its `ma27*_` would be exported by the test binary and Ipopt would call those
+/// instead of `libhsl.so`'s.)
+#[test]
+fn the_builtin_counters_describe_a_solve() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 8;
+    // Loads the library (its counters are readable from then on).
+    cold_plan(&s, &LinearSolver::Builtin);
+    std::thread::spawn(move || {
+        let before = ipopt::builtin_counters().expect("the built-in solver is loaded");
+        let plan = cold_plan(&s, &LinearSolver::Builtin);
+        let d = ipopt::builtin_counters().unwrap().since(&before);
+        let iterations = plan.iterations() as u64;
+        assert_eq!(d.analyses, 1, "{d:?}");
+        assert!(
+            d.factorizations > iterations,
+            "{d:?} vs {iterations} iterations"
+        );
+        assert!(d.solves >= iterations, "{d:?}");
+        assert!(d.pivoted <= d.factorizations, "{d:?}");
+        assert!(d.factorization_ns > 0 && d.solve_ns > 0, "{d:?}");
+    })
+    .join()
+    .unwrap();
+}

@@ -5,7 +5,7 @@
 
 use crate::apf::{correction, ApfSettings};
 use crate::closed_loop::{run, LoopConfig};
-use crate::planner::{Budget, Planner, SolveMode};
+use crate::planner::{Budget, Plan, Planner, SolveMode};
 use crate::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
 use crate::PlanError;
 use serde::Serialize;
@@ -70,6 +70,106 @@ pub struct SolveRow {
     pub callback_share: f64,
     /// Warm re-solves that did not converge.
     pub warm_failures: usize,
+    /// Where the time of a cold solve goes (mean over the repeats).
+    pub cold_split: TimeSplit,
+    /// Where the time of a warm re-solve goes (mean over the sequence).
+    pub warm_split: TimeSplit,
+}
+
+/// Where the time of a solve goes, mean per solve. The linear solver's parts come from the
+/// built-in solver's per-thread counters (`ipopt::builtin_counters`); with MUMPS they are not
+/// available, and everything outside our callbacks counts as Ipopt.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TimeSplit {
+    /// Whole solve, ms.
+    pub total_ms: f64,
+    /// Factorizations of the KKT matrix, ms.
+    pub factorization_ms: f64,
+    /// Triangular solves with the factors, ms.
+    pub triangular_ms: f64,
+    /// Symbolic analyses (one per solve), ms.
+    pub analysis_ms: f64,
+    /// Our function and derivative evaluations, ms.
+    pub callbacks_ms: f64,
+    /// The rest: Ipopt's own work (and the planner's set-up around the solve), ms.
+    pub ipopt_ms: f64,
+    /// Iterations per solve.
+    pub iterations: f64,
+    /// Factorizations per iteration (inertia correction adds factorizations).
+    pub factorizations_per_iteration: f64,
+    /// Share of the factorizations that took the pivoted path.
+    pub pivoted_share: f64,
+    /// The linear solver's counters were available (built-in solver).
+    pub counted: bool,
+}
+
+/// Sums solves into a [`TimeSplit`].
+#[derive(Debug, Default)]
+struct SplitSum {
+    solves: usize,
+    total: f64,
+    callbacks: f64,
+    iterations: f64,
+    kkt: Option<ipopt::KktCounters>,
+}
+
+impl SplitSum {
+    /// Solves `f` (one `planner.solve`) with the counters read around it.
+    fn measure(&mut self, f: impl FnOnce() -> Result<Plan, PlanError>) -> Result<Plan, PlanError> {
+        let before = ipopt::builtin_counters();
+        let plan = f()?;
+        let after = ipopt::builtin_counters();
+        self.solves += 1;
+        self.total += plan.solve_time().as_secs_f64();
+        self.callbacks += plan.callback_time().as_secs_f64();
+        self.iterations += f64::from(plan.total_iterations());
+        // The library is loaded by the first built-in solve: count from then on (its analysis
+        // and first factorizations happened before `before` could be read, so skip that solve).
+        if let (Some(b), Some(a)) = (before, after) {
+            let d = a.since(&b);
+            let sum = self.kkt.get_or_insert_with(Default::default);
+            sum.analyses += d.analyses;
+            sum.factorizations += d.factorizations;
+            sum.pivoted += d.pivoted;
+            sum.solves += d.solves;
+            sum.analysis_ns += d.analysis_ns;
+            sum.factorization_ns += d.factorization_ns;
+            sum.solve_ns += d.solve_ns;
+        }
+        Ok(plan)
+    }
+
+    fn split(&self) -> TimeSplit {
+        let n = self.solves.max(1) as f64;
+        let ms = |ns: u64| ns as f64 * 1e-6 / n;
+        let (total, callbacks) = (self.total * 1e3 / n, self.callbacks * 1e3 / n);
+        let iterations = self.iterations / n;
+        match self.kkt {
+            Some(k) => {
+                let (fact, tri, an) = (ms(k.factorization_ns), ms(k.solve_ns), ms(k.analysis_ns));
+                TimeSplit {
+                    total_ms: total,
+                    factorization_ms: fact,
+                    triangular_ms: tri,
+                    analysis_ms: an,
+                    callbacks_ms: callbacks,
+                    ipopt_ms: (total - fact - tri - an - callbacks).max(0.0),
+                    iterations,
+                    factorizations_per_iteration: k.factorizations as f64
+                        / (iterations * n).max(1.0),
+                    pivoted_share: k.pivoted as f64 / (k.factorizations as f64).max(1.0),
+                    counted: true,
+                }
+            }
+            None => TimeSplit {
+                total_ms: total,
+                callbacks_ms: callbacks,
+                ipopt_ms: (total - callbacks).max(0.0),
+                iterations,
+                ..TimeSplit::default()
+            },
+        }
+    }
 }
 
 /// The whole report.
@@ -117,8 +217,12 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
     let mut cold_it = Vec::new();
     let mut planner = Planner::from_scenario(&s)?;
     let mut first = None;
+    // One cold solve first, unmeasured, so that the linear solver's library is loaded and its
+    // counters readable for every measured solve.
+    planner.solve(SolveMode::Cold, &Budget::default())?;
+    let mut cold_split = SplitSum::default();
     for _ in 0..settings.cold_repeats.max(1) {
-        let plan = planner.solve(SolveMode::Cold, &Budget::default())?;
+        let plan = cold_split.measure(|| planner.solve(SolveMode::Cold, &Budget::default()))?;
         cold_ms.push(plan.solve_time().as_secs_f64() * 1e3);
         cold_it.push(plan.iterations() as f64);
         first = Some(plan);
@@ -126,11 +230,12 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
     let mut plan = first.ok_or_else(|| PlanError::Internal("no cold solve".into()))?;
     let (mut warm_ms, mut warm_it, mut cb, mut total, mut failures) =
         (Vec::new(), Vec::new(), 0.0, 0.0, 0);
+    let mut warm_split = SplitSum::default();
     for k in 1..=settings.warm_steps {
         let t = 0.1 * k as f64;
         planner.set_start(plan.trajectory.position(t), t)?;
         planner.set_obstacles(vec![s.prediction_at(0, t, predictor)])?;
-        let next = planner.solve(SolveMode::Warm, &Budget::default())?;
+        let next = warm_split.measure(|| planner.solve(SolveMode::Warm, &Budget::default()))?;
         warm_ms.push(next.solve_time().as_secs_f64() * 1e3);
         warm_it.push(next.total_iterations() as f64);
         cb += next.callback_time().as_secs_f64();
@@ -154,6 +259,8 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
         warm_iterations: warm_it.iter().sum::<f64>() / warm_it.len().max(1) as f64,
         callback_share: if total > 0.0 { cb / total } else { 0.0 },
         warm_failures: failures,
+        cold_split: cold_split.split(),
+        warm_split: warm_split.split(),
     })
 }
 
@@ -275,6 +382,55 @@ impl std::fmt::Display for BenchReport {
                     String::new()
                 }
             )?;
+        }
+        writeln!(
+            f,
+            "  where a solve's time goes (mean per solve, ms; KKT parts from the built-in solver's counters)"
+        )?;
+        writeln!(
+            f,
+            "  {:>3} {:>4} | {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} | {:>6} {:>8} {:>8}",
+            "N",
+            "",
+            "total",
+            "factor",
+            "solves",
+            "analyse",
+            "callbacks",
+            "ipopt",
+            "iter",
+            "fact/it",
+            "pivoted"
+        )?;
+        for r in &self.solves {
+            for (name, s) in [("cold", &r.cold_split), ("warm", &r.warm_split)] {
+                let kkt = |v: f64| {
+                    if s.counted {
+                        format!("{v:8.2}")
+                    } else {
+                        format!("{:>8}", "-")
+                    }
+                };
+                writeln!(
+                    f,
+                    "  {:>3} {:>4} | {:8.2} {} {} {} {:9.2} {:8.2} | {:6.1} {} {}",
+                    r.degree,
+                    name,
+                    s.total_ms,
+                    kkt(s.factorization_ms),
+                    kkt(s.triangular_ms),
+                    kkt(s.analysis_ms),
+                    s.callbacks_ms,
+                    s.ipopt_ms,
+                    s.iterations,
+                    kkt(s.factorizations_per_iteration),
+                    if s.counted {
+                        format!("{:7.0}%", 100.0 * s.pivoted_share)
+                    } else {
+                        format!("{:>8}", "-")
+                    },
+                )?;
+            }
         }
         writeln!(
             f,

@@ -25,8 +25,9 @@
 //!
 //! # State and threads
 //! All the state of a factorization lives in the caller's arrays `A`, `IW`, `IKEEP` (layouts
-//! below); the library has no global or static data, allocates only scratch space freed before
-//! each call returns, and can run on any number of threads at once. Every entry point catches
+//! below); the library has no shared global or static data (only per-thread [`counters`]),
+//! allocates only scratch space freed before each call returns, and can run on any number of
+//! threads at once. Every entry point catches
 //! panics: nothing unwinds into the caller (`INFO(1) = -99`, or a NaN solution from `ma27cd_`).
 //!
 //! # `INFO(1)` values
@@ -57,6 +58,7 @@
 
 #![warn(missing_docs)]
 
+pub mod counters;
 pub mod multifrontal;
 pub mod ordering;
 pub mod sparse;
@@ -64,6 +66,7 @@ pub mod sparse;
 use multifrontal::Supernodes;
 use sparse::UpperCsc;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Instant;
 
 /// Length of MA27's `ICNTL`.
 pub const ICNTL_LEN: usize = 30;
@@ -250,6 +253,8 @@ pub struct Factorization {
     pub la_used: usize,
     /// Integer storage used (`INFO(10)`).
     pub liw_used: usize,
+    /// The unpivoted attempt failed and the pivoted (multifrontal) path made the factors.
+    pub pivoted: bool,
 }
 
 /// Failure of [`factorize`]: an `INFO(1)` code and its `INFO(2)`.
@@ -341,11 +346,13 @@ pub fn factorize(
                 max_front: 0,
                 la_used: n + sym.nnz,
                 liw_used: liw_simplicial,
+                pivoted: false,
             });
         }
     }
     // A pivot failed the test: the multifrontal factorization with pivoting (the supernodes are
     // only worked out now, the simplicial path does not need them).
+    counters::record(|c| c.pivoted += 1);
     let sn = Supernodes::relaxed(&sym);
     let factors = multifrontal::factor(&mat, &sn, &tol, u_pivoted)
         .map_err(|rank| fail(flag::SINGULAR, rank))?;
@@ -373,6 +380,7 @@ pub fn factorize(
         max_front: factors.max_front,
         la_used: factors.reals.len(),
         liw_used: liw,
+        pivoted: true,
     })
 }
 
@@ -519,6 +527,7 @@ pub unsafe extern "C" fn ma27ad_(
     info: *mut i32,
     ops: *mut f64,
 ) {
+    let started = Instant::now();
     // SAFETY: INFO has 20 entries by the caller's contract.
     let info = unsafe { slice_mut(info, INFO_LEN as i64) };
     info.fill(0);
@@ -576,6 +585,10 @@ pub unsafe extern "C" fn ma27ad_(
         Ok(Err(code)) => info[0] = code,
         Err(_) => info[0] = flag::INTERNAL,
     }
+    counters::record(|c| {
+        c.analyses += 1;
+        c.analysis_ns += counters::elapsed_ns(started);
+    });
 }
 
 /// `MA27BD(N, NZ, IRN, ICN, A, LA, IW, LIW, IKEEP, NSTEPS, MAXFRT, IW1, ICNTL, CNTL, INFO)`:
@@ -604,6 +617,7 @@ pub unsafe extern "C" fn ma27bd_(
     cntl: *const f64,
     info: *mut i32,
 ) {
+    let started = Instant::now();
     // SAFETY: INFO has 20 entries by the caller's contract.
     let info = unsafe { slice_mut(info, INFO_LEN as i64) };
     info.fill(0);
@@ -654,6 +668,12 @@ pub unsafe extern "C" fn ma27bd_(
         }
         Err(_) => info[0] = flag::INTERNAL,
     }
+    let failed = info[0] != flag::OK;
+    counters::record(|c| {
+        c.factorizations += 1;
+        c.failed += u64::from(failed);
+        c.factorization_ns += counters::elapsed_ns(started);
+    });
 }
 
 /// `MA27CD(N, A, LA, IW, LIW, W, MAXFRT, RHS, IW1, NSTEPS, ICNTL, CNTL)`: solves with the
@@ -677,6 +697,7 @@ pub unsafe extern "C" fn ma27cd_(
     _icntl: *const i32,
     _cntl: *const f64,
 ) {
+    let started = Instant::now();
     // SAFETY: scalars are valid pointers by the caller's contract.
     let (n, la, liw, maxfrt) = unsafe { (scalar(n), scalar(la), scalar(liw), scalar(maxfrt)) };
     // SAFETY: RHS has N entries by the caller's contract.
@@ -700,6 +721,24 @@ pub unsafe extern "C" fn ma27cd_(
     if result.is_err() {
         rhs.fill(f64::NAN);
     }
+    counters::record(|c| {
+        c.solves += 1;
+        c.solve_ns += counters::elapsed_ns(started);
+    });
+}
+
+/// Copies the calling thread's [`counters::Counters`] into `*out` (nothing when `out` is null).
+///
+/// # Safety
+/// `out` must be null or valid for one write of a `Counters`.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_kkt_counters(out: *mut counters::Counters) {
+    let _ = catch_unwind(|| {
+        if !out.is_null() {
+            // SAFETY: not null and writable by the caller's contract.
+            unsafe { out.write(counters::current()) };
+        }
+    });
 }
 
 /// Marker that tells this library from a real HSL `libhsl.so`: returns a NUL-terminated

@@ -588,3 +588,48 @@ fn the_multifrontal_factorization_alone_has_the_exact_inertia() {
         "delayed {delayed}, 2×2 {two_by_two}"
     );
 }
+
+#[test]
+fn the_thread_counters_count_each_call_and_the_pivoted_path() {
+    use hsl::counters::{current, Counters};
+    // Runs on its own thread: the counters are per thread, so other tests cannot disturb them.
+    std::thread::spawn(|| {
+        assert_eq!(current(), Counters::default());
+        // SPD: the unpivoted path; [[0,1],[1,0]]: no 1×1 pivot exists, so the pivoted path.
+        let mut spd = Triplets::new(2);
+        spd.push(0, 0, 4.0);
+        spd.push(1, 1, 3.0);
+        spd.push(1, 0, 1.0);
+        let mut swap = Triplets::new(2);
+        swap.push(1, 0, 1.0);
+        swap.push(0, 0, 0.0);
+        swap.push(1, 1, 0.0);
+        let (a1, a2) = (analyse(&spd), analyse(&swap));
+        let f1 = factor(&spd, &a1, 5.0);
+        let f2 = factor(&swap, &a2, 5.0);
+        let mut b = [1.0, 1.0];
+        solve(&f1, &a1, &mut b);
+        solve(&f2, &a2, &mut b);
+        solve(&f2, &a2, &mut b);
+        let c = current();
+        assert_eq!(
+            (c.analyses, c.factorizations, c.pivoted, c.failed, c.solves),
+            (2, 2, 1, 0, 3)
+        );
+        assert!(c.factorization_ns > 0 && c.solve_ns > 0 && c.analysis_ns > 0);
+        // A singular matrix counts as failed (and as pivoted: the unpivoted attempt failed).
+        let mut zero = Triplets::new(2);
+        zero.push(0, 0, 0.0);
+        zero.push(1, 1, 0.0);
+        let a3 = analyse(&zero);
+        let f3 = factor(&zero, &a3, 5.0);
+        assert_eq!(f3.info[0], -5);
+        let d = current().since(&c);
+        assert_eq!(
+            (d.analyses, d.factorizations, d.pivoted, d.failed),
+            (1, 1, 1, 1)
+        );
+    })
+    .join()
+    .unwrap();
+}

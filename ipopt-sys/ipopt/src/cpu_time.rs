@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 /// CPU time consumed by the calling thread so far, or `None` where the clock is unavailable.
-pub(crate) fn thread_cpu_time() -> Option<Duration> {
+pub fn thread_cpu_time() -> Option<Duration> {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,

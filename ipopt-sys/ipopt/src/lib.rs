@@ -35,9 +35,11 @@ mod status;
 pub mod test_problems;
 
 pub use callbacks::EvalCounts;
+pub use cpu_time::thread_cpu_time;
 pub use error::{EvalError, SolveError};
 pub use linear_solver::{
-    builtin_library_path, LinearSolver, BUILTIN_LIBRARY_ENV, BUILTIN_LIBRARY_NAME,
+    builtin_counters, builtin_library_path, KktCounters, LinearSolver, BUILTIN_LIBRARY_ENV,
+    BUILTIN_LIBRARY_NAME,
 };
 pub use options::{OptionValue, Options};
 pub use problem::{Index, Problem};

@@ -117,10 +117,68 @@ pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
     })
 }
 
+/// Counts and times of the built-in KKT solver's calls on the calling thread (the layout of
+/// `uavtraj-kkt`'s `counters::Counters`); subtract two readings of [`builtin_counters`] to
+/// split a solve's time.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct KktCounters {
+    /// Analyses (`ma27ad_`).
+    pub analyses: u64,
+    /// Factorizations (`ma27bd_`).
+    pub factorizations: u64,
+    /// Factorizations that took the pivoted (multifrontal) path.
+    pub pivoted: u64,
+    /// Factorizations that ended in an error (singular and the like).
+    pub failed: u64,
+    /// Triangular solves (`ma27cd_`).
+    pub solves: u64,
+    /// Time in analyses, nanoseconds.
+    pub analysis_ns: u64,
+    /// Time in factorizations, nanoseconds.
+    pub factorization_ns: u64,
+    /// Time in triangular solves, nanoseconds.
+    pub solve_ns: u64,
+}
+
+impl KktCounters {
+    /// The work done between `earlier` and `self`.
+    pub fn since(&self, earlier: &KktCounters) -> KktCounters {
+        KktCounters {
+            analyses: self.analyses.saturating_sub(earlier.analyses),
+            factorizations: self.factorizations.saturating_sub(earlier.factorizations),
+            pivoted: self.pivoted.saturating_sub(earlier.pivoted),
+            failed: self.failed.saturating_sub(earlier.failed),
+            solves: self.solves.saturating_sub(earlier.solves),
+            analysis_ns: self.analysis_ns.saturating_sub(earlier.analysis_ns),
+            factorization_ns: self
+                .factorization_ns
+                .saturating_sub(earlier.factorization_ns),
+            solve_ns: self.solve_ns.saturating_sub(earlier.solve_ns),
+        }
+    }
+}
+
+type CountersFn = unsafe extern "C" fn(*mut KktCounters);
+
+/// The calling thread's [`KktCounters`] when the built-in solver's library is loaded (a solve
+/// with [`LinearSolver::Builtin`] has run in this process) and has them; `None` otherwise.
+pub fn builtin_counters() -> Option<KktCounters> {
+    let f = LOADED.get()?.counters?;
+    let mut out = KktCounters::default();
+    // SAFETY: `f` is `uavtraj_kkt_counters` of the library kept loaded in `LOADED`, whose
+    // signature is `fn(*mut Counters)` with `Counters` laid out as `KktCounters`; `out` is valid
+    // for one write.
+    unsafe { f(&mut out) };
+    Some(out)
+}
+
 /// The HSL library this process has loaded.
 #[derive(Debug)]
 struct Loaded {
     path: PathBuf,
+    /// `uavtraj_kkt_counters` of the built-in solver (valid while `_library` is loaded).
+    counters: Option<CountersFn>,
     /// Kept open for the life of the process (Ipopt holds pointers into it).
     _library: Library,
 }
@@ -222,8 +280,18 @@ fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
             )));
         }
     }
+    let counters = if builtin {
+        // SAFETY: `uavtraj_kkt_counters` has this signature in uavtraj-kkt; only its address is
+        // read here, and the library stays loaded with it (`Loaded::_library`).
+        unsafe { library.get::<CountersFn>(b"uavtraj_kkt_counters\0") }
+            .ok()
+            .map(|f| *f)
+    } else {
+        None
+    };
     Ok(Loaded {
         path: path.to_path_buf(),
+        counters,
         _library: library,
     })
 }

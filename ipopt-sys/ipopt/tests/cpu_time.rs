@@ -2,14 +2,18 @@
 //! own clock), so parallel solves and busy neighbours cannot end a solve early.
 
 use ipopt::test_problems::Hs071;
-use ipopt::{Control, IterationInfo, Options, Solver, Start, Status};
-use std::time::{Duration, Instant};
+use ipopt::{thread_cpu_time, Control, IterationInfo, Options, Solver, Start, Status};
+use std::time::Duration;
 
+/// Burns `d` of this thread's CPU time. (Burning wall time instead made the counts depend on how
+/// busy the machine was: under load 60 ms of wall time are less CPU, and the solve ran on.)
 fn burn(d: Duration) {
-    let start = Instant::now();
+    let start = thread_cpu_time().expect("thread clock");
     let mut acc = 1u64;
-    while start.elapsed() < d {
-        acc = acc.wrapping_mul(6364136223846793005).wrapping_add(1);
+    while thread_cpu_time().expect("thread clock") - start < d {
+        for _ in 0..1000 {
+            acc = acc.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
     }
     std::hint::black_box(acc);
 }
