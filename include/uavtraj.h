@@ -11,8 +11,12 @@
  * Thread safety:
  *  - A handle (UavtrajPlanner, UavtrajLoop) may be used from any thread, but from one thread at a
  *    time: calls on the same handle must not overlap. Different handles are independent.
- *  - Solves are serialized process-wide (Ipopt/MUMPS are not thread-safe): a solve waits while
- *    another planner's solve, or a loop's background solve, runs in the same process.
+ *  - With MUMPS (UAVTRAJ_LINEAR_SOLVER_MUMPS, or a real HSL library) solves are serialized
+ *    process-wide (Ipopt/MUMPS are not thread-safe): a solve waits while another planner's
+ *    solve, or a loop's background solve, runs in the same process. With the built-in solver
+ *    (UAVTRAJ_LINEAR_SOLVER_BUILTIN: libhsl.so found through UAVTRAJ_HSL_LIB, or next to
+ *    libuavtraj.so or the executable) solves run in parallel. UavtrajResult::linear_solver and
+ *    UavtrajLoopStats::linear_solver say which one a planner uses.
  *  - A UavtrajLoop runs its own optimizer thread; uavtraj_loop_command never waits for a solve.
  *  - The last-error message is per thread; the pointer from uavtraj_last_error() is valid until
  *    the next call into this library on the same thread.
@@ -129,6 +133,35 @@ typedef int32_t UavtrajStatus;
 #endif // __cplusplus
 
 /**
+ * Ipopt's linear solver behind a planner (`UavtrajResult::linear_solver`).
+ */
+enum UavtrajLinearSolver
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : int32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * MUMPS, compiled into Debian's Ipopt (solves serialized process-wide).
+   */
+  UAVTRAJ_LINEAR_SOLVER_MUMPS = 0,
+  /**
+   * The workspace's built-in sparse LDLᵀ (`libhsl.so`), thread-safe.
+   */
+  UAVTRAJ_LINEAR_SOLVER_BUILTIN = 1,
+  /**
+   * A real HSL library named by the user.
+   */
+  UAVTRAJ_LINEAR_SOLVER_HSL = 2,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum UavtrajLinearSolver UavtrajLinearSolver;
+#else
+typedef int32_t UavtrajLinearSolver;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * How `uavtraj_planner_solve` starts (pass the value as its `int32_t mode`).
  */
 enum UavtrajSolveMode
@@ -213,6 +246,10 @@ typedef struct UavtrajLoopStats {
    * Maneuver time T of that plan (`NAN` when there is none).
    */
   double plan_duration;
+  /**
+   * The linear solver behind the loop's solves.
+   */
+  UavtrajLinearSolver linear_solver;
 } UavtrajLoopStats;
 
 /**
@@ -260,6 +297,11 @@ typedef struct UavtrajResult {
    * Number of obstacles (the length `uavtraj_planner_clearance` needs).
    */
   size_t obstacle_count;
+  /**
+   * The linear solver Ipopt used (the built-in one is found through `UAVTRAJ_HSL_LIB` or as
+   * `libhsl.so` next to `libuavtraj.so` or the executable; otherwise MUMPS).
+   */
+  UavtrajLinearSolver linear_solver;
 } UavtrajResult;
 
 /**

@@ -32,8 +32,9 @@ pub enum LinearSolver {
     /// LDLᵀ without global state, so solves using it run in parallel without the lock.
     ///
     /// Its library is found through [`BUILTIN_LIBRARY_ENV`], else as [`BUILTIN_LIBRARY_NAME`]
-    /// next to the current executable or in one of its three parent directories (cargo puts it
-    /// in `target/<profile>/`, test binaries in `target/<profile>/deps/`; build it with
+    /// next to the current executable, or next to the shared library this crate is linked into
+    /// (`libuavtraj.so` for C programs), or in one of their three parent directories (cargo puts
+    /// it in `target/<profile>/`, test binaries in `target/<profile>/deps/`; build it with
     /// `cargo build -p uavtraj-kkt`). It has no MC19, so `linear_system_scaling` is set to `none`
     /// (asking for `mc19` with it is an error).
     Builtin,
@@ -73,9 +74,33 @@ fn unavailable(message: String) -> SolveError {
     SolveError::LinearSolverUnavailable(message)
 }
 
+/// The file of the loaded object (executable or shared library) that holds `addr`, by `dladdr`.
+fn object_of(addr: *const std::ffi::c_void) -> Option<PathBuf> {
+    // SAFETY: an all-zero Dl_info is a valid value to be overwritten (pointers null).
+    let mut info: libc::Dl_info = unsafe { std::mem::zeroed() };
+    // SAFETY: dladdr only reads the address and writes into `info`.
+    let found = unsafe { libc::dladdr(addr, &mut info) } != 0;
+    if !found || info.dli_fname.is_null() {
+        return None;
+    }
+    // SAFETY: dli_fname is a NUL-terminated path owned by the dynamic loader, valid while the
+    // object stays loaded (it holds this very function).
+    let name = unsafe { CStr::from_ptr(info.dli_fname) };
+    let path = PathBuf::from(std::ffi::OsStr::from_bytes(name.to_bytes()));
+    // The main program may be reported by its bare name: resolve it through the file system.
+    path.canonicalize().ok()
+}
+
+/// The object this crate's code is linked into: the executable for a Rust program,
+/// `libuavtraj.so` for a C program that links the C API.
+fn this_object() -> Option<PathBuf> {
+    object_of(builtin_library_path as *const std::ffi::c_void)
+}
+
 /// Where the built-in solver's library is: [`BUILTIN_LIBRARY_ENV`] if set, else the first
-/// [`BUILTIN_LIBRARY_NAME`] found next to the current executable or up to three directories up,
-/// or in a `deps/` folder there (where `cargo test` leaves it).
+/// [`BUILTIN_LIBRARY_NAME`] found next to the current executable or next to the shared library
+/// holding this crate (`libuavtraj.so`), or up to three directories up from either, or in a
+/// `deps/` folder there (where `cargo test` leaves it).
 pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
     if let Some(p) = std::env::var_os(BUILTIN_LIBRARY_ENV) {
         let p = PathBuf::from(p);
@@ -91,19 +116,26 @@ pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
     let exe = std::env::current_exe()
         .map_err(|e| unavailable(format!("cannot locate the current executable: {e}")))?;
     // `cargo build` uplifts the library next to the binaries (`target/<profile>/`), but `cargo
-    // test` leaves it in `target/<profile>/deps/` only: look in both.
-    let searched: Vec<PathBuf> = exe
-        .parent()
-        .into_iter()
-        .flat_map(Path::ancestors)
-        .take(4)
-        .flat_map(|d| {
-            [
+    // test` leaves it in `target/<profile>/deps/` only: look in both. A C program finds it next
+    // to `libuavtraj.so`, wherever the program itself is.
+    let mut searched: Vec<PathBuf> = Vec::new();
+    for object in std::iter::once(exe).chain(this_object()) {
+        for d in object
+            .parent()
+            .into_iter()
+            .flat_map(Path::ancestors)
+            .take(4)
+        {
+            for p in [
                 d.join(BUILTIN_LIBRARY_NAME),
                 d.join("deps").join(BUILTIN_LIBRARY_NAME),
-            ]
-        })
-        .collect();
+            ] {
+                if !searched.contains(&p) {
+                    searched.push(p);
+                }
+            }
+        }
+    }
     searched.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         unavailable(format!(
             "the built-in KKT solver library {BUILTIN_LIBRARY_NAME} was not found (looked in {}); \
@@ -219,6 +251,20 @@ fn ensure_loaded(path: &Path, builtin: bool) -> Result<(), SolveError> {
     check_same(LOADED.get_or_init(|| loaded), &path)
 }
 
+/// A handle of the loaded libipopt (the object defining `IpoptSolve`), or of the global scope
+/// when it cannot be found that way.
+fn ipopt_library() -> Library {
+    let libipopt = object_of(ipopt_sys::IpoptSolve as *const std::ffi::c_void);
+    if let Some(path) = libipopt {
+        // SAFETY: RTLD_NOLOAD only returns a handle of an object that is already loaded (this
+        // one is: it holds IpoptSolve); no initializer runs.
+        if let Ok(l) = unsafe { Library::open(Some(&path), RTLD_NOW | libc::RTLD_NOLOAD) } {
+            return l;
+        }
+    }
+    Library::this()
+}
+
 fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
     let shown = path.display();
     // SAFETY: loading runs the library's initializers; an HSL library (ours is plain Rust
@@ -252,8 +298,11 @@ fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
         }
     }
     // Register it with Ipopt's HSL loader now, once, so that no solve ever runs the loader
-    // (which writes process-wide function pointers) concurrently with another.
-    let this = Library::this();
+    // (which writes process-wide function pointers) concurrently with another. The loader's
+    // symbols are looked up in libipopt itself: when this crate lives in a library opened with
+    // RTLD_LOCAL (Python's ctypes does that), libipopt's symbols are not in the global scope
+    // that `Library::this()` searches.
+    let this = ipopt_library();
     // SAFETY: LSL_loadHSL has this signature in Ipopt 3.11's HSLLoader.
     let load_hsl = unsafe { this.get::<LoadHsl>(b"LSL_loadHSL\0") }.map_err(|_| {
         unavailable("this Ipopt has no HSL loader (LSL_loadHSL): it cannot use MA27".into())

@@ -3,7 +3,7 @@
 
 use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
-use crate::planner::{LoopSettings, UavtrajPlanner};
+use crate::planner::{LoopSettings, UavtrajLinearSolver, UavtrajPlanner};
 use planner::closed_loop::{command, planned_command, SolveRecord};
 use planner::estimator::ObstacleEstimator;
 use planner::obstacle::{ObstacleModel, Prediction};
@@ -40,6 +40,8 @@ pub struct UavtrajLoopStats {
     pub plan_start_time: f64,
     /// Maneuver time T of that plan (`NAN` when there is none).
     pub plan_duration: f64,
+    /// The linear solver behind the loop's solves.
+    pub linear_solver: UavtrajLinearSolver,
 }
 
 /// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
@@ -364,6 +366,7 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
                 .as_ref()
                 .map_or(f64::NAN, |p| p.trajectory.start_time()),
             plan_duration: plan.as_ref().map_or(f64::NAN, |p| p.duration()),
+            linear_solver: h.settings.linear_solver,
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, s, "out") }

@@ -32,7 +32,7 @@ pub use crate::planner::{
     uavtraj_planner_free, uavtraj_planner_obstacle_count, uavtraj_planner_problem_size,
     uavtraj_planner_result, uavtraj_planner_sample, uavtraj_planner_set_goal,
     uavtraj_planner_set_obstacles, uavtraj_planner_set_start, uavtraj_planner_solve,
-    UavtrajPlanner, UavtrajProblemSize, UavtrajResult, UavtrajSolveMode,
+    UavtrajLinearSolver, UavtrajPlanner, UavtrajProblemSize, UavtrajResult, UavtrajSolveMode,
 };
 
 use std::ffi::c_char;

@@ -20,6 +20,28 @@ pub enum UavtrajSolveMode {
     Warm = 1,
 }
 
+/// Ipopt's linear solver behind a planner (`UavtrajResult::linear_solver`).
+#[repr(i32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UavtrajLinearSolver {
+    /// MUMPS, compiled into Debian's Ipopt (solves serialized process-wide).
+    Mumps = 0,
+    /// The workspace's built-in sparse LDLᵀ (`libhsl.so`), thread-safe.
+    Builtin = 1,
+    /// A real HSL library named by the user.
+    Hsl = 2,
+}
+
+impl From<&ipopt::LinearSolver> for UavtrajLinearSolver {
+    fn from(l: &ipopt::LinearSolver) -> Self {
+        match l {
+            ipopt::LinearSolver::Mumps => Self::Mumps,
+            ipopt::LinearSolver::Builtin => Self::Builtin,
+            ipopt::LinearSolver::Hsl(_) => Self::Hsl,
+        }
+    }
+}
+
 /// The result of the last solve of a planner (`uavtraj_planner_result`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,6 +67,9 @@ pub struct UavtrajResult {
     pub solve_time_s: f64,
     /// Number of obstacles (the length `uavtraj_planner_clearance` needs).
     pub obstacle_count: usize,
+    /// The linear solver Ipopt used (the built-in one is found through `UAVTRAJ_HSL_LIB` or as
+    /// `libhsl.so` next to `libuavtraj.so` or the executable; otherwise MUMPS).
+    pub linear_solver: UavtrajLinearSolver,
 }
 
 /// The size of a planner's NLP (`uavtraj_planner_problem_size`).
@@ -72,6 +97,7 @@ pub(crate) struct LoopSettings {
     pub apf: Option<ApfSettings>,
     pub control_box: ([f64; 3], [f64; 3]),
     pub max_time_s: f64,
+    pub linear_solver: UavtrajLinearSolver,
 }
 
 /// A receding-horizon planner (opaque). Create it with `uavtraj_planner_create_from_toml` or
@@ -90,6 +116,7 @@ pub struct UavtrajPlanner {
 impl UavtrajPlanner {
     fn from_scenario(s: &Scenario) -> Result<Self, CapiError> {
         let planner = Planner::from_scenario(s)?;
+        let linear_solver = UavtrajLinearSolver::from(&planner.linear_solver());
         let radii = planner.data().obstacles.iter().map(|o| o.radius).collect();
         let size = UavtrajProblemSize {
             degree: planner.degree().get(),
@@ -108,6 +135,7 @@ impl UavtrajPlanner {
                 apf: s.effective_apf(),
                 control_box: (s.bounds.control_lower, s.bounds.control_upper),
                 max_time_s: s.solver.max_time_s,
+                linear_solver,
             },
             radii,
             plan: None,
@@ -426,6 +454,7 @@ pub unsafe extern "C" fn uavtraj_planner_result(
             min_clearance: p.min_clearance(),
             solve_time_s: p.solve_time().as_secs_f64(),
             obstacle_count: p.clearance.len(),
+            linear_solver: h.settings.linear_solver,
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, r, "out") }

@@ -164,3 +164,54 @@ fn c_example_is_clean_under_valgrind() {
         "{out}"
     );
 }
+
+/// A C program that links `libuavtraj.so` (here: opens it with `dlopen(RTLD_LOCAL)`, as Python's
+/// ctypes does) gets the built-in linear solver without `UAVTRAJ_HSL_LIB`: it is found next to
+/// `libuavtraj.so`, and Ipopt's HSL loader is reached through libipopt itself. Before, the
+/// search looked only next to the executable (C programs silently got MUMPS), and with
+/// RTLD_LOCAL every create failed with "this Ipopt has no HSL loader".
+#[test]
+fn a_c_program_finds_the_builtin_solver_next_to_libuavtraj() {
+    assert!(have("cc"), "`cc` is needed (scripts/ensure-deps installs it)");
+    let dir = lib_dir();
+    assert!(
+        dir.join("libhsl.so").exists() || dir.join("deps/libhsl.so").exists(),
+        "no libhsl.so beside {}: `cargo test --workspace` builds it (uavtraj-kkt)",
+        dir.display()
+    );
+    let build = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dlopen-local");
+    std::fs::create_dir_all(&build).unwrap();
+    let exe = build.join("dlopen_local");
+    let o = Command::new("cc")
+        .args(["-O1", "-Wall", "-Wextra", "-Werror", "-std=gnu11", "-I"])
+        .arg(root().join("include"))
+        .arg("-o")
+        .arg(&exe)
+        .arg(root().join("examples/c/dlopen_local.c"))
+        .arg("-ldl")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    // The built-in solver is asked for by name: if it is not found, the create fails.
+    let lab = std::fs::read_to_string(scenario())
+        .unwrap()
+        .replace("[solver]\n", "[solver]\nlinear_solver = \"builtin\"\n")
+        .replace("nodes = 16", "nodes = 8");
+    assert!(lab.contains("linear_solver = \"builtin\""));
+    let toml = build.join("lab-builtin.toml");
+    std::fs::write(&toml, lab).unwrap();
+    let o = Command::new(&exe)
+        .arg(dir.join("libuavtraj.so"))
+        .arg(&toml)
+        .env_remove("UAVTRAJ_HSL_LIB")
+        .current_dir(&build)
+        .output()
+        .unwrap();
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    // UAVTRAJ_LINEAR_SOLVER_BUILTIN = 1.
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("converged 1 linear_solver 1 "),
+        "{out}"
+    );
+}
