@@ -9,8 +9,9 @@
 # The program links the shared library with an rpath to LIBDIR, so it runs without
 # LD_LIBRARY_PATH. Compile and link flags come from the generated uavtraj.pc through pkg-config,
 # as any C project would use them: PKG_CONFIG_PATH=$(BUILD) pkg-config --cflags --libs uavtraj.
-# Static linking needs Ipopt and the system libraries: -luavtraj -lipopt -lm -ldl -lpthread -lgcc_s
-# (pkg-config --static --libs uavtraj).
+# Static linking needs Ipopt and the system libraries: pkg-config --libs uavtraj-static gives
+# libuavtraj.a -lipopt -lm -ldl -lpthread -lgcc_s (`--static --libs uavtraj` would still pick
+# libuavtraj.so, which sits beside the archive).
 
 ROOT := $(abspath $(CURDIR)/../..)
 CARGO ?= cargo
@@ -40,8 +41,8 @@ ifneq ($(strip $(CARGO)),)
 endif
 	@test -f $(LIBDIR)/libuavtraj.so || { echo "no $(LIBDIR)/libuavtraj.so: build it with cargo or set LIBDIR" >&2; exit 1; }
 
-pc: $(BUILD)/uavtraj.pc
-$(BUILD)/uavtraj.pc: uavtraj.pc.in $(INCLUDEDIR)/uavtraj.h
+pc: $(BUILD)/uavtraj.pc $(BUILD)/uavtraj-static.pc
+$(BUILD)/%.pc: %.pc.in $(INCLUDEDIR)/uavtraj.h
 	mkdir -p $(BUILD)
 	sed -e 's|@PREFIX@|$(ROOT)|' -e 's|@LIBDIR@|$(LIBDIR)|' -e 's|@INCLUDEDIR@|$(INCLUDEDIR)|' \
 	    -e 's|@VERSION@|$(VERSION)|' $< > $@
@@ -50,9 +51,9 @@ $(BUILD)/lab: lab.c lib $(BUILD)/uavtraj.pc
 	$(CC) $(CFLAGS) $$($(PC) --cflags uavtraj) -o $@ lab.c \
 	    $$($(PC) --libs uavtraj) -Wl,-rpath,$(LIBDIR) -lm
 
-$(BUILD)/lab-static: lab.c lib $(BUILD)/uavtraj.pc
-	$(CC) $(CFLAGS) $$($(PC) --cflags uavtraj) -o $@ lab.c \
-	    $(LIBDIR)/libuavtraj.a -lipopt -lm -ldl -lpthread -lgcc_s
+$(BUILD)/lab-static: lab.c lib $(BUILD)/uavtraj-static.pc
+	$(CC) $(CFLAGS) $$($(PC) --cflags uavtraj-static) -o $@ lab.c \
+	    $$($(PC) --libs uavtraj-static)
 
 lab-static: $(BUILD)/lab-static
 

@@ -215,3 +215,40 @@ fn a_c_program_finds_the_builtin_solver_next_to_libuavtraj() {
         "{out}"
     );
 }
+
+/// `libuavtraj.so` has a SONAME, and the static recipe (`pkg-config --libs uavtraj-static`, the
+/// Makefile's `lab-static`) gives a program that does not need `libuavtraj.so` at all. Before,
+/// the library had no SONAME, and `pkg-config --static --libs uavtraj` linked the shared library
+/// into a binary without an rpath.
+#[test]
+fn the_library_has_a_soname_and_static_linking_needs_no_shared_library() {
+    assert!(have("readelf"), "`readelf` (binutils) is needed");
+    let so = lib_dir().join("libuavtraj.so");
+    let o = Command::new("readelf").arg("-d").arg(&so).output().unwrap();
+    let dynamic = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        dynamic.contains("Library soname: [libuavtraj.so]"),
+        "{dynamic}"
+    );
+    assert!(
+        lib_dir().join("libuavtraj.a").exists(),
+        "no libuavtraj.a beside {}",
+        so.display()
+    );
+    let build = Path::new(env!("CARGO_TARGET_TMPDIR")).join("c-example-static");
+    let o = Command::new("make")
+        .arg("-C")
+        .arg(root().join("examples/c"))
+        .arg("lab-static")
+        .arg("CARGO=")
+        .arg(format!("LIBDIR={}", lib_dir().display()))
+        .arg(format!("BUILD={}", build.display()))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let exe = build.join("lab-static");
+    let o = Command::new("readelf").arg("-d").arg(&exe).output().unwrap();
+    let needed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(needed.contains("libipopt"), "{needed}");
+    assert!(!needed.contains("libuavtraj"), "{needed}");
+}
