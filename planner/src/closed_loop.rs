@@ -465,6 +465,17 @@ pub fn run(
 ) -> Result<RunResult, PlanError> {
     scenario.validate()?;
     config.validate()?;
+    if scenario.uav.start_velocity != [0.0; 3] {
+        // The loop's UAV starts at rest, and re-solves have no velocity measurement.
+        return Err(PlanError::invalid(
+            "uav.start_velocity",
+            format!(
+                "the closed loop starts at rest and needs [0, 0, 0], got {:?} (only single \
+                 solves use a start velocity)",
+                scenario.uav.start_velocity
+            ),
+        ));
+    }
     match config.clock {
         Clock::Simulated => run_simulated(scenario, config, progress),
         Clock::RealTime => run_realtime(scenario, config, progress),

@@ -283,7 +283,7 @@ impl Planner {
         self.transcription.update(&self.data)?;
         let mut attempts = Vec::new();
         let warm_start = match mode {
-            SolveMode::Warm => self.shifted_warm_start(),
+            SolveMode::Warm => self.warm_start_point(),
             SolveMode::Cold => None,
         };
         let mut failed_warm = None;
@@ -363,7 +363,11 @@ impl Planner {
     }
 
     /// The previous converged plan shifted to the new start time, with its multipliers.
-    fn shifted_warm_start(&self) -> Option<Iterate> {
+    /// The point the next warm solve starts from: the last converged plan's polynomials evaluated
+    /// on the new nodes of `[t0, T_prev]` (DESIGN §4), the start node pinned to the measured
+    /// state, with that plan's multipliers. `None` when there is no plan to shift (none yet, a
+    /// new goal, or the plan has run out), and the warm solve then starts cold.
+    pub fn warm_start_point(&self) -> Option<Iterate> {
         let prev = self.last_good.as_ref()?;
         if prev.goal != self.data.goal || prev.trajectory.phases.len() != self.data.phases() {
             return None;
@@ -492,6 +496,7 @@ pub fn problem_data(scenario: &Scenario, t: f64, predictor: PredictorKind) -> Pr
         control_box: (b.control_lower, b.control_upper),
         velocity_box: (b.velocity_lower, b.velocity_upper),
         initial_speed: b.initial_speed,
+        start_velocity: scenario.uav.start_velocity,
         obstacles: (0..scenario.obstacles.len())
             .map(|k| scenario.prediction_at(k, t, predictor))
             .collect(),

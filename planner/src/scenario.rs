@@ -784,6 +784,31 @@ impl Check {
         }
         Ok(())
     }
+    /// A span of `seconds` at `rate_hz` that a history holds one entry per step of.
+    fn history(field: &str, seconds: f64, rate_hz: f64) -> Result<(), ScenarioError> {
+        if seconds * rate_hz <= MAX_HISTORY_STEPS {
+            Ok(())
+        } else {
+            Err(invalid(
+                field,
+                format!(
+                    "{seconds} s spans {:e} control steps at experiment.control_rate_hz = \
+                     {rate_hz}, above the supported {MAX_HISTORY_STEPS:e}",
+                    seconds * rate_hz
+                ),
+            ))
+        }
+    }
+    fn speed(field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v <= MAX_SPEED {
+            Ok(())
+        } else {
+            Err(invalid(
+                field,
+                format!("a speed of {v:e} m/s is above the supported {MAX_SPEED} m/s"),
+            ))
+        }
+    }
     fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
         Check::finite(field, v)?;
         if v > 0.0 {
@@ -839,6 +864,95 @@ impl Check {
     }
 }
 
+/// Checks every 3-vector of a scenario document: exactly three numbers, each finite (serde's
+/// fixed-size arrays would take the first three elements of a longer array and drop the rest).
+/// Fields that are missing or not arrays are left to the schema.
+fn check_vectors(doc: &toml::Value) -> Result<(), ScenarioError> {
+    if let Some(uav) = doc.get("uav") {
+        for key in ["start", "goal", "gains", "start_velocity"] {
+            vec3(uav.get(key), &format!("uav.{key}"))?;
+        }
+        if let Some(toml::Value::Array(ws)) = uav.get("waypoints") {
+            if ws.len() > MAX_WAYPOINTS {
+                return Err(invalid(
+                    "uav.waypoints",
+                    format!("at most {MAX_WAYPOINTS} waypoints, got {}", ws.len()),
+                ));
+            }
+            for (i, w) in ws.iter().enumerate() {
+                vec3(Some(w), &format!("uav.waypoints[{i}]"))?;
+            }
+        }
+    }
+    if let Some(b) = doc.get("bounds") {
+        for key in [
+            "position_lower",
+            "position_upper",
+            "control_lower",
+            "control_upper",
+            "velocity_lower",
+            "velocity_upper",
+            "initial_speed",
+        ] {
+            vec3(b.get(key), &format!("bounds.{key}"))?;
+        }
+    }
+    if let Some(toml::Value::Array(obstacles)) = doc.get("obstacles") {
+        for (k, o) in obstacles.iter().enumerate() {
+            for key in ["position", "velocity", "center"] {
+                vec3(o.get(key), &format!("obstacles[{k}].{key}"))?;
+            }
+            if let Some(toml::Value::Array(points)) = o.get("points") {
+                if points.len() > MAX_OBSTACLE_POINTS {
+                    return Err(invalid(
+                        format!("obstacles[{k}].points"),
+                        format!("at most {MAX_OBSTACLE_POINTS} points, got {}", points.len()),
+                    ));
+                }
+                for (i, p) in points.iter().enumerate() {
+                    vec3(Some(p), &format!("obstacles[{k}].points[{i}]"))?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One 3-vector of [`check_vectors`].
+fn vec3(value: Option<&toml::Value>, field: &str) -> Result<(), ScenarioError> {
+    let Some(toml::Value::Array(a)) = value else {
+        return Ok(());
+    };
+    if a.len() != 3 {
+        return Err(invalid(
+            field,
+            format!(
+                "must be exactly 3 numbers [x, y, z], got {} element(s)",
+                a.len()
+            ),
+        ));
+    }
+    for (i, x) in a.iter().enumerate() {
+        match x {
+            toml::Value::Integer(_) => {}
+            toml::Value::Float(f) if f.is_finite() => {}
+            toml::Value::Float(f) => {
+                return Err(invalid(
+                    format!("{field}[{i}]"),
+                    format!("must be finite, got {f}"),
+                ))
+            }
+            other => {
+                return Err(invalid(
+                    format!("{field}[{i}]"),
+                    format!("must be a number, got the {} {other}", other.type_str()),
+                ))
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Euclidean distance from `p` to the box `[l, u]` (0 inside).
 fn distance_to_box(p: &[f64; 3], l: &[f64; 3], u: &[f64; 3]) -> f64 {
     let d = [0, 1, 2].map(|a| (l[a] - p[a]).max(0.0).max(p[a] - u[a]));
@@ -888,6 +1002,10 @@ impl Scenario {
     /// [`ScenarioError::Parse`] for TOML or schema errors (unknown keys included),
     /// [`ScenarioError::Invalid`] for values [`Scenario::validate`] rejects.
     pub fn from_toml_str(text: &str) -> Result<Scenario, ScenarioError> {
+        // The document tree first, for the checks serde cannot make (the lengths of 3-vectors);
+        // then the typed scenario from the text, whose schema errors carry line and column.
+        let doc: toml::Table = toml::from_str(text)?;
+        check_vectors(&toml::Value::Table(doc))?;
         let s: Scenario = toml::from_str(text)?;
         s.validate()?;
         Ok(s)
@@ -911,6 +1029,7 @@ impl Scenario {
     /// # Errors
     /// As [`Scenario::from_toml_str`].
     pub fn from_toml_value(value: toml::Value) -> Result<Scenario, ScenarioError> {
+        check_vectors(&value)?;
         let s: Scenario = value.try_into()?;
         s.validate()?;
         Ok(s)
@@ -1040,7 +1159,13 @@ impl Scenario {
     /// room to move where a leg must move; a goal or waypoint outside the position or control box;
     /// a start more than [`MAX_START_OUTSIDE_BOX`] outside the position box; identical consecutive
     /// route points; a route point inside an obstacle's sphere at `t = 0`; waypoint motion with
-    /// fewer than two points, identical consecutive points or a non-positive speed.
+    /// fewer than two points, identical consecutive points or a non-positive speed; a start
+    /// velocity whose initial-speed interval misses the velocity box. Resource limits: more than
+    /// [`MAX_WAYPOINTS`] waypoints or [`MAX_OBSTACLE_POINTS`] obstacle points, a control rate
+    /// above [`MAX_CONTROL_RATE_HZ`], a run of no control step or of more than
+    /// [`MAX_CONTROL_STEPS`], an estimator window or command delay of more than
+    /// [`MAX_HISTORY_STEPS`] steps, a position noise above [`MAX_POSITION_NOISE_M`], an obstacle
+    /// or start speed above [`MAX_SPEED`].
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_uav()?;
         self.validate_bounds()?;
@@ -1056,10 +1181,21 @@ impl Scenario {
         for (i, w) in u.waypoints.iter().enumerate() {
             Check::finite3(&format!("uav.waypoints[{i}]"), w)?;
         }
+        if u.waypoints.len() > MAX_WAYPOINTS {
+            return Err(invalid(
+                "uav.waypoints",
+                format!(
+                    "at most {MAX_WAYPOINTS} waypoints, got {}",
+                    u.waypoints.len()
+                ),
+            ));
+        }
         for (a, k) in u.gains.iter().enumerate() {
             Check::positive(&format!("uav.gains[{a}]"), *k)?;
         }
-        Check::finite3("uav.start_velocity", &u.start_velocity)
+        Check::finite3("uav.start_velocity", &u.start_velocity)?;
+        Check::speed("uav.start_velocity", norm(u.start_velocity))?;
+        Ok(())
     }
 
     fn validate_bounds(&self) -> Result<(), ScenarioError> {
@@ -1128,6 +1264,14 @@ impl Scenario {
                 ObstacleMotion::Line { position, velocity } => {
                     Check::finite3(&f("position"), position)?;
                     Check::finite3(&f("velocity"), velocity)?;
+                    // ‖v‖ of huge finite components overflows to inf: compare it scaled.
+                    let big = velocity.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    let speed = if big > 0.0 {
+                        big * norm(velocity.map(|x| x / big))
+                    } else {
+                        0.0
+                    };
+                    Check::speed(&f("velocity"), speed)?;
                 }
                 ObstacleMotion::Circle {
                     center,
@@ -1139,12 +1283,19 @@ impl Scenario {
                     Check::nonnegative(&f("circle_radius"), *circle_radius)?;
                     Check::finite(&f("angular_speed"), *angular_speed)?;
                     Check::finite(&f("phase"), *phase)?;
+                    Check::speed(&f("angular_speed"), (circle_radius * angular_speed).abs())?;
                 }
                 ObstacleMotion::Waypoints {
                     points,
                     speed,
                     cyclic,
                 } => {
+                    if points.len() > MAX_OBSTACLE_POINTS {
+                        return Err(invalid(
+                            f("points"),
+                            format!("at most {MAX_OBSTACLE_POINTS} points, got {}", points.len()),
+                        ));
+                    }
                     if points.len() < 2 {
                         return Err(invalid(
                             f("points"),
@@ -1171,6 +1322,7 @@ impl Scenario {
                         }
                     }
                     Check::positive(&f("speed"), *speed)?;
+                    Check::speed(&f("speed"), *speed)?;
                 }
             }
         }
@@ -1202,17 +1354,87 @@ impl Scenario {
         let e = &self.experiment;
         Check::positive("experiment.duration_s", e.duration_s)?;
         Check::positive("experiment.control_rate_hz", e.control_rate_hz)?;
+        if e.control_rate_hz > MAX_CONTROL_RATE_HZ {
+            return Err(invalid(
+                "experiment.control_rate_hz",
+                format!(
+                    "at most {MAX_CONTROL_RATE_HZ} Hz, got {}",
+                    e.control_rate_hz
+                ),
+            ));
+        }
+        let steps = (e.duration_s * e.control_rate_hz).round();
+        if steps < 1.0 {
+            return Err(invalid(
+                "experiment.duration_s",
+                format!(
+                    "{} s at {} Hz gives no control step (the run needs at least one: \
+                     duration_s ≥ 0.5 / control_rate_hz = {} s)",
+                    e.duration_s,
+                    e.control_rate_hz,
+                    0.5 / e.control_rate_hz
+                ),
+            ));
+        }
+        if steps > MAX_CONTROL_STEPS {
+            return Err(invalid(
+                "experiment.duration_s",
+                format!(
+                    "{} s at {} Hz is {steps:e} control steps, above the supported \
+                     {MAX_CONTROL_STEPS:e}",
+                    e.duration_s, e.control_rate_hz
+                ),
+            ));
+        }
         Check::positive("experiment.goal_tolerance_m", e.goal_tolerance_m)?;
         Check::nonnegative("experiment.latency_s", e.latency_s)?;
         Check::positive("experiment.estimator_window_s", e.estimator_window_s)?;
+        Check::history(
+            "experiment.estimator_window_s",
+            e.estimator_window_s,
+            e.control_rate_hz,
+        )?;
         Check::positive("experiment.apf_alpha", e.apf_alpha)?;
         Check::nonnegative("experiment.apf_eta", e.apf_eta)?;
         Check::nonnegative("experiment.position_noise_m", e.position_noise_m)?;
-        Check::nonnegative("experiment.command_delay_s", e.command_delay_s)
+        if e.position_noise_m > MAX_POSITION_NOISE_M {
+            return Err(invalid(
+                "experiment.position_noise_m",
+                format!(
+                    "at most {MAX_POSITION_NOISE_M} m, got {:e}",
+                    e.position_noise_m
+                ),
+            ));
+        }
+        Check::nonnegative("experiment.command_delay_s", e.command_delay_s)?;
+        Check::history(
+            "experiment.command_delay_s",
+            e.command_delay_s,
+            e.control_rate_hz,
+        )
     }
 
     fn validate_route(&self) -> Result<(), ScenarioError> {
         let b = &self.bounds;
+        // The first velocity is bounded to [v0 − s, v0 + s] ∩ [v_L, v_U]: it must not be empty.
+        if let Some(s) = &b.initial_speed {
+            for a in 0..3 {
+                let (v0, s) = (self.uav.start_velocity[a], s[a]);
+                if v0 - s > b.velocity_upper[a] || v0 + s < b.velocity_lower[a] {
+                    return Err(invalid(
+                        format!("uav.start_velocity[{a}]"),
+                        format!(
+                            "{v0} m/s: with bounds.initial_speed[{a}] = {s} the first velocity \
+                             must lie in [{}, {}], which misses the velocity box [{}, {}]",
+                            v0 - s,
+                            v0 + s,
+                            b.velocity_lower[a],
+                            b.velocity_upper[a]
+                        ),
+                    ));
+                }
+            }
+        }
         let mut named: Vec<(String, [f64; 3])> = vec![("uav.start".into(), self.uav.start)];
         for (i, w) in self.uav.waypoints.iter().enumerate() {
             named.push((format!("uav.waypoints[{i}]"), *w));

@@ -46,8 +46,11 @@ pub struct ProblemData {
     pub control_box: ([f64; 3], [f64; 3]),
     /// Velocity box.
     pub velocity_box: ([f64; 3], [f64; 3]),
-    /// Optional per-axis bound on `|ẋ(t_0)|`.
+    /// Optional per-axis bound on `|ẋ(t_0) − start_velocity|` (within the velocity box).
     pub initial_speed: Option<[f64; 3]>,
+    /// Measured UAV velocity at the solve's start: the centre of the `initial_speed` bound (no
+    /// effect without it). Zero: the bound is on the initial speed `|ẋ(t_0)|`.
+    pub start_velocity: [f64; 3],
     /// Obstacles with their predictions.
     pub obstacles: Vec<ObstacleModel>,
     /// Gate sharpness δ.
@@ -369,8 +372,8 @@ impl Transcription {
             for (a, &row) in self.first_velocity_rows.iter().enumerate() {
                 let (mut vl, mut vu) = (data.velocity_box.0[a], data.velocity_box.1[a]);
                 if let Some(s) = data.initial_speed {
-                    vl = vl.max(-s[a]);
-                    vu = vu.min(s[a]);
+                    vl = vl.max(data.start_velocity[a] - s[a]);
+                    vu = vu.min(data.start_velocity[a] + s[a]);
                 }
                 lo[row] = vl;
                 hi[row] = vu;

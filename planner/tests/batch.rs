@@ -1,5 +1,6 @@
 //! End-to-end tests of `uavtraj batch`: determinism over --jobs and shards, kill and resume, SPEC
-//! errors before any run, failed runs recorded, the thread and process executors.
+//! errors (and invalid swept values) before any run, failed runs recorded, the thread and
+//! process executors.
 
 use planner::batch::{read_results, RunRecord};
 use std::path::{Path, PathBuf};
@@ -241,7 +242,7 @@ fn failed_runs_are_recorded_and_the_batch_goes_on() {
         &spec,
         format!(
             "run = \"solve\"\nbase = \"{}\"\n\
-             [[sweep]]\npath = \"obstacles[0].radius\"\nvalues = [0.5, -1.0]\n\
+             [[sweep]]\npath = \"obstacles[0].radius\"\nvalues = [0.5, 0.4]\n\
              [[sweep]]\npath = \"solver.max_iterations\"\nvalues = [2, 500]\n",
             scenarios().join("lab.toml").display()
         ),
@@ -252,23 +253,45 @@ fn failed_runs_are_recorded_and_the_batch_goes_on() {
     let r = records(&out);
     assert_eq!(r.len(), 4);
     let reason = |i: usize| r[i].outcome.error.clone().unwrap_or_default();
-    // radius 0.5: 2 iterations do not converge, 500 do.
-    assert!(
-        !r[0].outcome.ok && reason(0).contains("did not converge"),
-        "{:?}",
-        r[0]
-    );
-    assert!(r[0].outcome.metrics.is_some());
-    assert!(r[1].outcome.ok, "{:?}", r[1]);
-    // radius −1: the scenario is invalid; the reason names the field.
-    for i in [2, 3] {
-        assert!(!r[i].outcome.ok);
-        assert!(reason(i).contains("obstacles[0].radius"), "{}", reason(i));
+    // 2 iterations do not converge, 500 do.
+    for i in [0, 2] {
+        assert!(
+            !r[i].outcome.ok && reason(i).contains("did not converge"),
+            "{:?}",
+            r[i]
+        );
+        assert!(r[i].outcome.metrics.is_some());
+    }
+    for i in [1, 3] {
+        assert!(r[i].outcome.ok, "{:?}", r[i]);
     }
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["overall"]["succeeded"], 1);
+    assert_eq!(summary["overall"]["succeeded"], 2);
     assert_eq!(summary["overall"]["runs"], 4);
+}
+
+#[test]
+fn invalid_swept_values_refuse_the_batch_before_any_run() {
+    let d = tmp("invalid-values");
+    let spec = d.join("invalid.batch.toml");
+    std::fs::write(
+        &spec,
+        "run = \"solve\"\n[[sweep]]\npath = \"obstacles[0].radius\"\nvalues = [0.5, -1.0]\n",
+    )
+    .unwrap();
+    let out = d.join("out");
+    let o = Command::new(BIN)
+        .args(["batch", s(&spec), "--out", s(&out)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("run 1") && err.contains("obstacles[0].radius"),
+        "{err}"
+    );
+    assert!(!out.join("results.ndjson").exists());
 }
 
 #[test]

@@ -172,7 +172,10 @@ fn c_example_is_clean_under_valgrind() {
 /// RTLD_LOCAL every create failed with "this Ipopt has no HSL loader".
 #[test]
 fn a_c_program_finds_the_builtin_solver_next_to_libuavtraj() {
-    assert!(have("cc"), "`cc` is needed (scripts/ensure-deps installs it)");
+    assert!(
+        have("cc"),
+        "`cc` is needed (scripts/ensure-deps installs it)"
+    );
     let dir = lib_dir();
     assert!(
         dir.join("libhsl.so").exists() || dir.join("deps/libhsl.so").exists(),
@@ -247,7 +250,11 @@ fn the_library_has_a_soname_and_static_linking_needs_no_shared_library() {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let exe = build.join("lab-static");
-    let o = Command::new("readelf").arg("-d").arg(&exe).output().unwrap();
+    let o = Command::new("readelf")
+        .arg("-d")
+        .arg(&exe)
+        .output()
+        .unwrap();
     let needed = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(needed.contains("libipopt"), "{needed}");
     assert!(!needed.contains("libuavtraj"), "{needed}");

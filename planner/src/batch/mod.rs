@@ -32,7 +32,7 @@ pub use executor::{
 };
 pub use record::{execute, read_results, Metrics, Outcome, ResultsFile, RunRecord, Timing};
 pub use spec::{
-    BatchMeta, BatchSpec, Distribution, Job, McParam, MonteCarlo, RunKind, Shard, Sweep,
+    BatchMeta, BatchSpec, Distribution, Job, McParam, MonteCarlo, RunKind, Shard, Sweep, MAX_RUNS,
 };
 
 use thiserror::Error;
@@ -71,6 +71,27 @@ pub enum BatchError {
         /// 1-based line number.
         line: usize,
         /// The JSON error.
+        reason: String,
+    },
+    /// A run of the batch has an invalid scenario (a swept or drawn value the scenario check
+    /// rejects): the batch is refused before any run starts.
+    #[error("run {index}{} is invalid: {reason}", if params.is_empty() { String::new() } else { format!(" ({params})") })]
+    InvalidRun {
+        /// Run index.
+        index: usize,
+        /// Its swept and drawn values, `path=value, …` (empty without any).
+        params: String,
+        /// The scenario error, naming the field.
+        reason: String,
+    },
+    /// A record of the results file to resume is not a run of this batch.
+    #[error(
+        "results.ndjson, record {record}: {reason}; refusing to resume (choose another --out)"
+    )]
+    ForeignRecord {
+        /// 1-based position of the record in the file.
+        record: usize,
+        /// What is wrong with it.
         reason: String,
     },
     /// Files to be combined or resumed come from different SPECs.

@@ -49,7 +49,8 @@ pub struct Timing {
 /// What executing a run produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Outcome {
-    /// The run finished as intended (closed loop: it ran; solve: it converged).
+    /// The run finished as intended (closed loop: it ran and flew at least one plan, see
+    /// [`plan_never_adopted`]; solve: it converged).
     pub ok: bool,
     /// Why not, if not.
     pub error: Option<String>,
@@ -97,6 +98,34 @@ pub(crate) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "unknown panic".into())
 }
 
+/// Whether a closed-loop run never flew a plan: every optimizer slot failed or was dropped (or
+/// there was none), so the UAV only ever hovered with the APF. Its clearance and collision
+/// count say nothing about the planner, and such a run must not look like a success.
+pub fn plan_never_adopted(s: &closed_loop::Summary) -> bool {
+    s.solve_failures + s.solves_dropped >= s.solves
+}
+
+/// Why a closed-loop run never flew a plan (see [`plan_never_adopted`]), with the final Ipopt
+/// statuses counted.
+pub fn no_plan_reason(s: &closed_loop::Summary) -> String {
+    let statuses: Vec<String> = s
+        .statuses
+        .iter()
+        .map(|(k, n)| format!("{n} × {k}"))
+        .collect();
+    format!(
+        "no plan was ever adopted: {} of {} solves failed, {} dropped ({})",
+        s.solve_failures,
+        s.solves,
+        s.solves_dropped,
+        if statuses.is_empty() {
+            "no solve".to_string()
+        } else {
+            statuses.join(", ")
+        }
+    )
+}
+
 fn closed(scenario: &Scenario) -> Outcome {
     let mut config = LoopConfig::from_scenario(scenario);
     config.clock = Clock::Simulated;
@@ -105,9 +134,10 @@ fn closed(scenario: &Scenario) -> Outcome {
         Err(e) => Outcome::failed(e.to_string()),
         Ok(r) => {
             let s = &r.summary;
+            let no_plan = plan_never_adopted(s);
             Outcome {
-                ok: true,
-                error: None,
+                ok: !no_plan,
+                error: no_plan.then(|| no_plan_reason(s)),
                 metrics: Some(Metrics {
                     collisions: s.collisions,
                     min_clearance_m: finite(s.min_clearance_m),

@@ -33,6 +33,9 @@ use serde_json::Value as Json;
 use super::{fnv1a64, BatchError};
 use crate::scenario::{set_path, Scenario};
 
+/// Largest number of runs of a batch (sweep lengths times Monte Carlo replicates).
+pub const MAX_RUNS: usize = 1_000_000;
+
 /// What each run of a batch does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -126,8 +129,32 @@ pub struct Job {
     pub draws: BTreeMap<String, f64>,
     /// Monte Carlo replicate index, if the batch has Monte Carlo draws.
     pub replicate: Option<usize>,
-    /// The run's scenario, or why it is invalid (the run then fails without executing).
+    /// The run's scenario, or why it is invalid ([`Job::check`]; `uavtraj batch` then refuses
+    /// the whole batch before any run starts).
     pub scenario: Result<Scenario, String>,
+}
+
+impl Job {
+    /// The run's scenario, checked before any run of the batch starts (swept and drawn values
+    /// included).
+    ///
+    /// # Errors
+    /// [`BatchError::InvalidRun`] if it is invalid, naming the run's index, its parameters and
+    /// the scenario error (which names the field).
+    pub fn check(&self) -> Result<&Scenario, BatchError> {
+        self.scenario.as_ref().map_err(|reason| {
+            let mut params: Vec<String> = Vec::new();
+            if !self.sweep.is_empty() {
+                params.push(self.group.clone());
+            }
+            params.extend(self.draws.iter().map(|(p, x)| format!("{p}={x}")));
+            BatchError::InvalidRun {
+                index: self.index,
+                params: params.join(", "),
+                reason: reason.clone(),
+            }
+        })
+    }
 }
 
 /// A deterministic slice of a batch: runs with `index % count == index_1based - 1`.
@@ -265,6 +292,12 @@ fn range_values(r: &RangeFile, field: &str) -> Result<Vec<toml::Value>, BatchErr
             format!("the range is empty: count must be ≥ 1, got {}", r.count),
         ));
     }
+    if r.count as u64 > MAX_RUNS as u64 {
+        return Err(BatchError::spec(
+            format!("{field}.count"),
+            format!("at most {MAX_RUNS} values, got {}", r.count),
+        ));
+    }
     let count = r.count as usize;
     let endpoint = r.endpoint.unwrap_or(true);
     if count > 1 && endpoint && start == stop {
@@ -333,6 +366,15 @@ fn param(p: &ParamFile, field: &str) -> Result<Distribution, BatchError> {
                     format!("high = {high} is below low = {low}"),
                 ));
             }
+            if !(high - low).is_finite() {
+                return Err(BatchError::spec(
+                    format!("{field}.high"),
+                    format!(
+                        "draws from [{low:e}, {high:e}] are not finite numbers (high − low \
+                         overflows)"
+                    ),
+                ));
+            }
             Ok(Distribution::Uniform { low, high })
         }
         "normal" => {
@@ -343,6 +385,16 @@ fn param(p: &ParamFile, field: &str) -> Result<Distribution, BatchError> {
                 return Err(BatchError::spec(
                     format!("{field}.std"),
                     format!("must be ≥ 0, got {std}"),
+                ));
+            }
+            // The largest |z| of the Box–Muller draw is √(−2 ln 2⁻⁵³) < 9.
+            if !(mean.abs() + 9.0 * std).is_finite() {
+                return Err(BatchError::spec(
+                    format!("{field}.std"),
+                    format!(
+                        "draws of mean {mean:e} ± 9 × std {std:e} are not finite numbers \
+                         (they overflow)"
+                    ),
                 ));
             }
             Ok(Distribution::Normal { mean, std })
@@ -439,9 +491,12 @@ impl BatchSpec {
 
     /// Parses and checks SPEC text; a relative `base` path is taken relative to `dir`.
     ///
-    /// Every check happens here, before any run: the base scenario must be valid, every path
-    /// (overrides, sweeps, Monte Carlo) must name a scenario field, ranges and value lists must
-    /// not be empty, counts must be ≥ 1 and distributions well-formed.
+    /// Every check of the SPEC itself happens here, before any run: the base scenario must be
+    /// valid, every path (overrides, sweeps, Monte Carlo) must name a scenario field, ranges and
+    /// value lists must not be empty, counts must be ≥ 1, the batch at most [`MAX_RUNS`] runs,
+    /// and distributions well-formed with finite draws. Each run's scenario (the swept and drawn
+    /// values in it) is checked by [`Job::check`], which `uavtraj batch` calls for every run
+    /// before the first one starts.
     ///
     /// # Errors
     /// [`BatchError::Parse`] for TOML/schema errors (unknown keys included), [`BatchError::Spec`]
@@ -538,6 +593,12 @@ impl BatchSpec {
                         format!("must be ≥ 1, got {}", mc.count),
                     ));
                 }
+                if mc.count as u64 > MAX_RUNS as u64 {
+                    return Err(BatchError::spec(
+                        "monte_carlo.count",
+                        format!("at most {MAX_RUNS} replicates, got {}", mc.count),
+                    ));
+                }
                 let seed = mc.seed.unwrap_or(0);
                 if seed < 0 {
                     return Err(BatchError::spec(
@@ -579,8 +640,35 @@ impl BatchSpec {
             monte_carlo,
             base_doc: doc,
         };
-        if spec.run_count() == 0 {
-            return Err(BatchError::spec("sweep", "the batch has no runs"));
+        // The product of the sweep lengths and the replicates, without overflow.
+        let total = spec
+            .sweeps
+            .iter()
+            .map(|s| s.values.len())
+            .chain(std::iter::once(spec.replicates()))
+            .try_fold(1usize, |n, k| n.checked_mul(k).filter(|&n| n <= MAX_RUNS));
+        match total {
+            None => {
+                let product: f64 = spec
+                    .sweeps
+                    .iter()
+                    .map(|s| s.values.len() as f64)
+                    .product::<f64>()
+                    * spec.replicates() as f64;
+                return Err(BatchError::spec(
+                    if spec.sweeps.is_empty() {
+                        "monte_carlo.count"
+                    } else {
+                        "sweep"
+                    },
+                    format!(
+                        "the batch has {product:e} runs (the sweep lengths times the Monte Carlo \
+                         count), more than the supported {MAX_RUNS}"
+                    ),
+                ));
+            }
+            Some(0) => return Err(BatchError::spec("sweep", "the batch has no runs")),
+            Some(_) => {}
         }
         Ok(spec)
     }
@@ -634,6 +722,52 @@ impl BatchSpec {
     /// # Panics
     /// If `index` is out of range.
     pub fn job(&self, index: usize) -> Job {
+        self.build_job(index, true)
+    }
+
+    /// The stable id of run `index` (`< run_count()`), as [`BatchSpec::job`] gives it, without
+    /// building its scenario.
+    ///
+    /// # Panics
+    /// If `index` is out of range.
+    pub fn run_id(&self, index: usize) -> String {
+        self.build_job(index, false).id
+    }
+
+    /// Checks that records read back from a results file (for `--resume`) belong to this batch:
+    /// each index is a run of it and each id is that run's id.
+    ///
+    /// # Errors
+    /// [`BatchError::ForeignRecord`] for the first record that does not.
+    pub fn check_records<'a>(
+        &self,
+        records: impl IntoIterator<Item = &'a super::RunRecord>,
+    ) -> Result<(), BatchError> {
+        let total = self.run_count();
+        for (n, r) in records.into_iter().enumerate() {
+            let bad = |reason: String| BatchError::ForeignRecord {
+                record: n + 1,
+                reason,
+            };
+            if r.index >= total {
+                return Err(bad(format!(
+                    "run index {} is out of range: this batch has {total} runs (0..{total})",
+                    r.index
+                )));
+            }
+            let id = self.run_id(r.index);
+            if r.id != id {
+                return Err(bad(format!(
+                    "run {} has id {}, but run {} of this SPEC has id {id} (a record of another \
+                     batch, or an edited one)",
+                    r.index, r.id, r.index
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn build_job(&self, index: usize, build: bool) -> Job {
         assert!(index < self.run_count(), "run index {index} out of range");
         let reps = self.replicates();
         let mut grid = index / reps;
@@ -642,13 +776,22 @@ impl BatchSpec {
             picks[i] = grid % s.values.len();
             grid /= s.values.len();
         }
-        let mut doc = self.base_doc.clone();
+        let mut doc = if build {
+            self.base_doc.clone()
+        } else {
+            toml::Value::Table(toml::Table::new())
+        };
         let mut errors = Vec::new();
         let mut sweep = BTreeMap::new();
         let mut group = Vec::new();
         for (s, &k) in self.sweeps.iter().zip(&picks) {
             let v = &s.values[k];
-            if let Err(e) = set_path(&mut doc, &s.path, v.clone()) {
+            let set = if build {
+                set_path(&mut doc, &s.path, v.clone())
+            } else {
+                Ok(())
+            };
+            if let Err(e) = set {
                 errors.push(e.to_string());
             }
             let j = to_json(v);
@@ -659,14 +802,28 @@ impl BatchSpec {
         let replicate = self.monte_carlo.as_ref().map(|mc| {
             for (k, p) in mc.params.iter().enumerate() {
                 let x = draw(mc.seed, index, k, p.dist);
-                if let Err(e) = set_path(&mut doc, &p.path, toml::Value::Float(x)) {
+                if !x.is_finite() {
+                    errors.push(format!(
+                        "monte_carlo.param[{k}] (`{}`): the draw {x} is not a finite number",
+                        p.path
+                    ));
+                    continue;
+                }
+                let set = if build {
+                    set_path(&mut doc, &p.path, toml::Value::Float(x))
+                } else {
+                    Ok(())
+                };
+                if let Err(e) = set {
                     errors.push(e.to_string());
                 }
                 draws.insert(p.path.clone(), x);
             }
             index % reps
         });
-        let scenario = if errors.is_empty() {
+        let scenario = if !build {
+            Err("not built".into())
+        } else if errors.is_empty() {
             Scenario::from_toml_value(doc).map_err(|e| e.to_string())
         } else {
             Err(errors.join("; "))
@@ -784,11 +941,21 @@ mod tests {
     }
 
     #[test]
-    fn invalid_values_fail_the_run_not_the_spec() {
+    fn invalid_values_are_found_per_run() {
         let s = spec("[[sweep]]\npath = \"obstacles[0].radius\"\nvalues = [0.5, -1.0]").unwrap();
-        assert!(s.job(0).scenario.is_ok());
+        assert!(s.job(0).scenario.is_ok() && s.job(0).check().is_ok());
         let e = s.job(1).scenario.unwrap_err();
         assert!(e.contains("obstacles[0].radius"), "{e}");
+        match s.job(1).check() {
+            Err(e @ BatchError::InvalidRun { index: 1, .. }) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains("obstacles[0].radius=-1.0") && msg.contains("must be > 0"),
+                    "{msg}"
+                );
+            }
+            other => panic!("expected InvalidRun for run 1, got {other:?}"),
+        }
     }
 
     #[test]

@@ -15,7 +15,13 @@
 //! solver; `--executor threads` with a MUMPS run is an error. Both compute a run with
 //! [`planner::batch::answer`], so they write the same records; the choice is printed in the
 //! header line and recorded as `executor` in `batch.json` and `summary.json` (`meta`).
+//!
+//! Before anything is written, every selected run's scenario is checked ([`Job::check`]: a swept
+//! or drawn value the scenario check rejects refuses the batch), and with `--resume` every record
+//! already in `results.ndjson` must be a run of this SPEC ([`BatchSpec::check_records`]). The
+//! batch exits 1 when every recorded run failed.
 
+use crate::common::{outln, StdoutError};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::batch::{
@@ -48,7 +54,7 @@ pub struct BatchArgs {
     #[arg(long, required = true)]
     pub out: Option<PathBuf>,
     /// Parallel runs: worker processes or threads (default: the number of cores).
-    #[arg(long, short)]
+    #[arg(long, short, allow_negative_numbers = true)]
     pub jobs: Option<usize>,
     /// Where runs execute: `threads` (a thread pool in this process; every run must use the
     /// built-in linear solver, MUMPS is not thread-safe), `processes` (worker processes), or
@@ -163,6 +169,10 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         .into_iter()
         .map(|i| spec.job(i))
         .collect();
+    // Every run's scenario (swept and drawn values included) is valid, or nothing runs.
+    for job in &selected {
+        job.check()?;
+    }
     // The executor depends on the SPEC and shard alone (not on what is already done), and a
     // refused --executor threads writes nothing.
     let decision = choose_executor(
@@ -177,6 +187,11 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
 
     std::fs::create_dir_all(out).map_err(io(out))?;
     let existing = read_results(&results_path)?;
+    if args.resume {
+        // Records of another SPEC, or with an index or id this SPEC does not have, are refused.
+        spec.check_records(&existing.records)
+            .map_err(|e| format!("{}: {e}", results_path.display()))?;
+    }
     if let Some(old) = read_meta(out)? {
         if old.fingerprint != meta.fingerprint && (args.resume || !existing.records.is_empty()) {
             return Err(BatchError::Mismatch(format!(
@@ -303,14 +318,27 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
     let records = dedup(read_results(&results_path)?.records);
     let summary = aggregate(&meta, &records);
     let written = write_outputs(out, &summary, &records)?;
-    print_table(&summary);
-    println!(
+    print_table(&summary)?;
+    outln!(
         "  {} failed in this invocation; wrote {}/{{results.ndjson, batch.json, {}}}",
         failed,
         out.display(),
         written.join(", ")
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(verdict(&summary))
+}
+
+/// Exit code of a batch: 1 when it recorded runs and every one of them failed, else 0.
+fn verdict(s: &planner::batch::BatchSummary) -> ExitCode {
+    if s.recorded_runs > 0 && s.overall.succeeded == 0 {
+        eprintln!(
+            "uavtraj batch: every one of the {} recorded runs failed",
+            s.recorded_runs
+        );
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
 }
 
 struct WorkerProc {
@@ -481,15 +509,23 @@ impl Reporter {
     }
 }
 
-fn print_table(s: &planner::batch::BatchSummary) {
+fn print_table(s: &planner::batch::BatchSummary) -> Result<(), StdoutError> {
     let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
-    println!(
+    outln!(
         "uavtraj batch: {} ({} of {} runs recorded)",
-        s.meta.name, s.recorded_runs, s.meta.total_runs
+        s.meta.name,
+        s.recorded_runs,
+        s.meta.total_runs
     );
-    println!(
+    outln!(
         "  {:<44} {:>5} {:>7} {:>7} {:>9} {:>9} {:>9}",
-        "group", "runs", "ok", "coll", "clr min", "clr p5", "solve ms"
+        "group",
+        "runs",
+        "ok",
+        "coll",
+        "clr min",
+        "clr p5",
+        "solve ms"
     );
     let shown = s.groups.len().min(40);
     for g in s
@@ -502,7 +538,7 @@ fn print_table(s: &planner::batch::BatchSummary) {
         if name.chars().count() > 44 {
             name = name.chars().take(43).collect::<String>() + "…";
         }
-        println!(
+        outln!(
             "  {:<44} {:>5} {:>6.0}% {:>6}% {:>9} {:>9} {:>9}",
             name,
             g.runs,
@@ -515,8 +551,9 @@ fn print_table(s: &planner::batch::BatchSummary) {
         );
     }
     if s.groups.len() > shown {
-        println!("  … {} more groups in summary.csv", s.groups.len() - shown);
+        outln!("  … {} more groups in summary.csv", s.groups.len() - shown);
     }
+    Ok(())
 }
 
 fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
@@ -563,8 +600,8 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
     std::fs::write(&p, text).map_err(io(&p))?;
     let summary = aggregate(&meta, &records);
     let written = write_outputs(out, &summary, &records)?;
-    print_table(&summary);
-    println!(
+    print_table(&summary)?;
+    outln!(
         "  merged {} folders: {} distinct runs ({} missing); wrote {}/{{results.ndjson, batch.json, {}}}",
         dirs.len(),
         records.len(),
@@ -572,5 +609,5 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
         out.display(),
         written.join(", ")
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(verdict(&summary))
 }

@@ -2,7 +2,90 @@
 
 use clap::Args;
 use planner::scenario::{ConstraintVariant, CostKind, Scenario};
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// `println!` that returns [`StdoutError`] from the enclosing function instead of panicking when
+/// standard output cannot be written (a full disk, a closed pipe).
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::common::write_stdout(format_args!($($arg)*))?
+    };
+}
+pub(crate) use outln;
+
+/// Standard output could not be written.
+#[derive(Debug)]
+pub struct StdoutError(pub std::io::Error);
+
+impl std::fmt::Display for StdoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write to standard output: {}", self.0)
+    }
+}
+
+impl std::error::Error for StdoutError {}
+
+/// Writes one line to standard output (see [`outln!`]).
+pub fn write_stdout(args: std::fmt::Arguments<'_>) -> Result<(), StdoutError> {
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(StdoutError)
+}
+
+/// A file system error with the path it happened on.
+#[derive(Debug)]
+pub struct PathError {
+    /// What was being done, e.g. `cannot create folder`.
+    pub what: &'static str,
+    /// The file or folder.
+    pub path: PathBuf,
+    /// The cause.
+    pub source: std::io::Error,
+}
+
+impl std::fmt::Display for PathError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} {}: {}", self.what, self.path.display(), self.source)
+    }
+}
+
+impl std::error::Error for PathError {}
+
+/// Maps an IO error on `path` to a [`PathError`].
+pub fn at_path<'a>(
+    what: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(std::io::Error) -> PathError + 'a {
+    move |source| PathError {
+        what,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A scenario name made safe as one file name: characters other than ASCII letters, digits, `-`,
+/// `_` and `.` become `_`, a leading `.` becomes `_` (no `..`, no hidden folder, no separator),
+/// at most 100 characters; `None` if nothing is left.
+pub fn safe_file_name(name: &str) -> Option<String> {
+    let mut s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(100)
+        .collect();
+    if s.starts_with('.') {
+        s.replace_range(0..1, "_");
+    }
+    (!s.is_empty()).then_some(s)
+}
 
 /// Which scenario, and overrides of its most used fields.
 #[derive(Debug, Args)]
@@ -13,7 +96,12 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub paper: bool,
     /// Polynomial degree N per phase, i.e. N + 1 nodes (overrides transcription.nodes).
-    #[arg(long, visible_alias = "degree", value_name = "N")]
+    #[arg(
+        long,
+        visible_alias = "degree",
+        value_name = "N",
+        allow_negative_numbers = true
+    )]
     pub nodes: Option<usize>,
     /// Obstacle constraint: paper, paper-squared or segment (overrides transcription.constraint).
     #[arg(long, value_parser = parse_variant)]
@@ -22,7 +110,7 @@ pub struct ScenarioArgs {
     #[arg(long, value_parser = parse_cost)]
     pub cost: Option<CostKind>,
     /// CPU-time cap of each solve, seconds (overrides solver.max_time_s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_time: Option<f64>,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
@@ -92,7 +180,7 @@ impl ScenarioArgs {
         Ok(s)
     }
 
-    /// A short name for output folders.
+    /// A short name for reports: the scenario's name, else the file stem, else `lab`.
     pub fn name(&self, s: &Scenario) -> String {
         if s.name.is_empty() {
             self.scenario
@@ -103,5 +191,12 @@ impl ScenarioArgs {
         } else {
             s.name.clone()
         }
+    }
+
+    /// The name of the default output folder `out/<name>`: [`ScenarioArgs::name`] made a safe
+    /// file name ([`safe_file_name`]), so that a free-text name such as `../../x` or `/tmp/x`
+    /// cannot write outside `out/`.
+    pub fn folder_name(&self, s: &Scenario) -> String {
+        safe_file_name(&self.name(s)).unwrap_or_else(|| "scenario".into())
     }
 }

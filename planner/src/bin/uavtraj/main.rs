@@ -4,6 +4,10 @@
 //!   `--json`, `--out DIR` (trajectory CSV and SVG top view), `--check-derivatives`.
 //! * `uavtraj batch SPEC --out DIR` — sweeps and Monte Carlo batches in worker processes, or in
 //!   threads when every run uses the built-in linear solver (`--executor`).
+//!
+//! Exit codes: 0 success; 1 a result to check (a collision, a solve that did not converge, a
+//! batch whose every run failed); 2 an error (bad input, IO); 3 `run` never adopted a plan
+//! (every solve failed); 141 standard output was closed.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -11,6 +15,7 @@ use std::process::ExitCode;
 mod batch;
 mod bench;
 mod common;
+mod peer;
 mod run;
 mod solve;
 
@@ -34,6 +39,10 @@ enum Command {
     /// Sweeps and Monte Carlo batches in parallel worker processes or threads, resumable and
     /// shardable (`batch SPEC.toml --out DIR`, `batch merge DIR... --out DIR`).
     Batch(batch::BatchArgs),
+    /// The receding-horizon sequence with its per-step problems and starting points as JSON, for
+    /// the peer benchmark (`scripts/bench-peer`).
+    #[command(hide = true)]
+    PeerSequence(peer::SequenceArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,17 +52,36 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Batch(args) => batch::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::PeerSequence(args) => peer::run_sequence(args),
     };
     match result {
         Ok(code) => code,
-        Err(e) => {
-            eprintln!("uavtraj: error: {e}");
-            let mut source = std::error::Error::source(&*e);
-            while let Some(s) = source {
-                eprintln!("  caused by: {s}");
-                source = s.source();
-            }
-            ExitCode::from(2)
+        Err(e) => report(&*e),
+    }
+}
+
+/// Prints an error and its causes once each (a cause whose text the message already holds, as
+/// for TOML and IO errors, is not repeated); a closed standard output ends quietly.
+fn report(e: &(dyn std::error::Error + 'static)) -> ExitCode {
+    use std::io::Write;
+    if let Some(out) = e.downcast_ref::<common::StdoutError>() {
+        if out.0.kind() == std::io::ErrorKind::BrokenPipe {
+            // The reader went away (`uavtraj … | head`): nothing to say, and nowhere to say it.
+            return ExitCode::from(141);
         }
     }
+    let mut err = std::io::stderr().lock();
+    let mut shown = e.to_string();
+    let _ = writeln!(err, "uavtraj: error: {shown}");
+    let mut source = e.source();
+    while let Some(s) = source {
+        let text = s.to_string();
+        if !shown.contains(&text) {
+            let _ = writeln!(err, "  caused by: {text}");
+            shown.push('\n');
+            shown.push_str(&text);
+        }
+        source = s.source();
+    }
+    ExitCode::from(2)
 }

@@ -1,7 +1,8 @@
 //! `uavtraj run`: the paper's closed-loop lab experiment.
 
-use crate::common::ScenarioArgs;
+use crate::common::{at_path, outln, ScenarioArgs};
 use clap::Args;
+use planner::batch::record::{no_plan_reason, plan_never_adopted};
 use planner::closed_loop::{self, Clock, LoopConfig, RunResult};
 use planner::report::{create_file, draw_histogram, draw_lines, draw_top_view, TopView};
 use planner::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
@@ -24,10 +25,14 @@ pub struct RunArgs {
     #[arg(long)]
     pub no_apf: bool,
     /// Run length, seconds (overrides experiment.duration_s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Fixed optimizer latency, seconds (overrides experiment.latency_s and sets latency = fixed).
-    #[arg(long, conflicts_with = "measured_latency")]
+    #[arg(
+        long,
+        conflicts_with = "measured_latency",
+        allow_negative_numbers = true
+    )]
     pub latency: Option<f64>,
     /// Each solve becomes available after its own measured wall time.
     #[arg(long)]
@@ -36,14 +41,31 @@ pub struct RunArgs {
     #[arg(long, value_parser = parse_predictor)]
     pub predictor: Option<PredictorKind>,
     /// Evaluate u_opt at the plan's start, u(0), as the paper does (default: at the elapsed time).
-    #[arg(long)]
+    /// The same as `--u-opt initial`.
+    #[arg(long, conflicts_with = "u_opt")]
     pub u0: bool,
+    /// Where u_opt is taken on the newest plan: elapsed (time since its solve started), initial
+    /// (u(0), the paper's literal reading) or adopted (time since the loop adopted it, so the
+    /// plan starts from u(0) when it arrives). Overrides experiment.u_opt.
+    #[arg(long, value_parser = parse_u_opt, value_name = "MODE")]
+    pub u_opt: Option<UOptMode>,
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
     /// Keep only the summary (no trajectory.csv, no plots): constant memory for long runs.
     #[arg(long)]
     pub summary_only: bool,
+}
+
+fn parse_u_opt(s: &str) -> Result<UOptMode, String> {
+    match s {
+        "elapsed" => Ok(UOptMode::Elapsed),
+        "initial" => Ok(UOptMode::Initial),
+        "adopted" => Ok(UOptMode::Adopted),
+        o => Err(format!(
+            "unknown u_opt mode `{o}` (elapsed, initial, adopted)"
+        )),
+    }
 }
 
 fn parse_predictor(s: &str) -> Result<PredictorKind, String> {
@@ -77,8 +99,19 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     }
     scenario.validate()?;
     let mut config = LoopConfig::from_scenario(&scenario);
+    // `--paper` fixes the predictor and the APF in the scenario (`effective_*`); a flag given
+    // beside it is still what the user asked for, so it wins over the paper's choice.
+    if let Some(p) = args.predictor {
+        config.predictor = p;
+    }
+    if args.no_apf {
+        config.apf = None;
+    }
     if args.u0 {
         config.u_opt = UOptMode::Initial;
+    }
+    if let Some(m) = args.u_opt {
+        config.u_opt = m;
     }
     config.clock = if args.realtime {
         Clock::RealTime
@@ -92,8 +125,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| Path::new("out").join(&name));
-    std::fs::create_dir_all(&out)?;
+        .unwrap_or_else(|| Path::new("out").join(args.scenario.folder_name(&scenario)));
+    std::fs::create_dir_all(&out).map_err(at_path("cannot create folder", &out))?;
 
     let terminal = std::io::stderr().is_terminal();
     let mut progress = |t: f64, d: f64, legs: usize, collisions: usize| {
@@ -107,76 +140,122 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         eprintln!();
     }
     let s = &result.summary;
+    // A run that never flew a plan only hovered with the APF: its clearance says nothing.
+    let no_plan = plan_never_adopted(s);
+    let verdict = if no_plan {
+        "no_plan"
+    } else if s.collisions > 0 {
+        "collision"
+    } else {
+        "ok"
+    };
+    let mut summary_json = serde_json::to_value(s)?;
+    if let Some(m) = summary_json.as_object_mut() {
+        m.insert("verdict".into(), verdict.into());
+    }
 
+    let summary_path = out.join("summary.json");
     std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(s)? + "\n",
-    )?;
+        &summary_path,
+        serde_json::to_string_pretty(&summary_json)? + "\n",
+    )
+    .map_err(at_path("cannot write", &summary_path))?;
     if !args.summary_only {
         write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
         plots(&out, &scenario, &result)?;
     }
 
     if args.json {
-        println!("{}", serde_json::to_string_pretty(s)?);
+        outln!("{}", serde_json::to_string_pretty(&summary_json)?);
     } else {
-        let ok = |b: bool| if b { "ok" } else { "CHECK" };
-        println!(
+        let ok = |b: bool| {
+            if no_plan {
+                "NO PLAN"
+            } else if b {
+                "ok"
+            } else {
+                "CHECK"
+            }
+        };
+        outln!(
             "uavtraj run: {name} ({:?} clock, {} s)",
-            s.clock, s.sim_time_s
+            s.clock,
+            s.sim_time_s
         );
-        println!("  {:<22} {:>12}   paper / target", "metric", "value");
-        println!(
+        outln!("  {:<22} {:>12}   paper / target", "metric", "value");
+        outln!(
             "  {:<22} {:>12}   0 ({})",
             "collisions",
             s.collisions,
             ok(s.collisions == 0)
         );
-        println!(
+        outln!(
             "  {:<22} {:>12.4}   ≥ 0",
-            "min clearance [m]", s.min_clearance_m
+            "min clearance [m]",
+            s.min_clearance_m
         );
-        println!("  {:<22} {:>12}", "legs completed", s.legs_completed);
-        println!(
+        outln!("  {:<22} {:>12}", "legs completed", s.legs_completed);
+        outln!(
             "  {:<22} {:>12.2}   ≈ 9 s (Fig. 7)",
-            "mean leg time [s]", s.mean_leg_time_s
+            "mean leg time [s]",
+            s.mean_leg_time_s
         );
-        println!(
+        outln!(
             "  {:<22} {:>12}   ({} warm, {} cold retries, {} dropped)",
-            "solves", s.solves, s.warm_solves, s.cold_retries, s.solves_dropped
+            "solves",
+            s.solves,
+            s.warm_solves,
+            s.cold_retries,
+            s.solves_dropped
         );
-        println!("  {:<22} {:>12}", "solve failures", s.solve_failures);
-        println!(
+        outln!("  {:<22} {:>12}", "solve failures", s.solve_failures);
+        outln!(
             "  {:<22} {:>12}   median {:.2} / p95 {:.2} / max {:.2}",
-            "solve time [ms]", "", s.solve_time_ms.median, s.solve_time_ms.p95, s.solve_time_ms.max
+            "solve time [ms]",
+            "",
+            s.solve_time_ms.median,
+            s.solve_time_ms.p95,
+            s.solve_time_ms.max
         );
-        println!(
+        outln!(
             "  {:<22} {:>12.1}   ≈ 10 Hz",
-            "optimizer rate [Hz]", s.optimizer_hz
+            "optimizer rate [Hz]",
+            s.optimizer_hz
         );
-        println!(
+        outln!(
             "  {:<22} {:>12.1}   ≈ 60 Hz",
-            "control rate [Hz]", s.control_hz
+            "control rate [Hz]",
+            s.control_hz
         );
-        println!(
+        outln!(
             "  {:<22} {:>12.4}",
-            "max APF correction [m]", s.apf_max_correction_m
+            "max APF correction [m]",
+            s.apf_max_correction_m
         );
-        println!("  {:<22} {:>12.2}", "wall time [s]", s.wall_time_s);
-        println!(
+        outln!("  {:<22} {:>12.2}", "wall time [s]", s.wall_time_s);
+        outln!(
             "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, linear solver {}, APF {}",
             s.latency_model,
             s.latency_s,
             s.predictor,
             s.constraint_variant,
             s.cost,
-            s.nodes,
+            s.degree,
             s.linear_solver,
             if s.apf { "on" } else { "off" }
         );
-        println!("  wrote {}/{{summary.json, trajectory.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
+        if no_plan {
+            outln!("  verdict: NO PLAN, {}", no_plan_reason(s));
+        }
+        outln!("  wrote {}/{{summary.json, trajectory.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
     }
-    Ok(if s.collisions == 0 {
+    if no_plan {
+        eprintln!("uavtraj run: {}", no_plan_reason(s));
+    }
+    // 1: collisions; 3: no plan was ever adopted (every solve failed or was dropped).
+    Ok(if no_plan {
+        ExitCode::from(3)
+    } else if s.collisions == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -185,6 +264,11 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
 
 fn write_trajectory_csv(path: &Path, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
     let mut f = create_file(path)?;
+    write_steps(&mut f, r).map_err(at_path("cannot write", path))?;
+    Ok(())
+}
+
+fn write_steps(f: &mut impl Write, r: &RunResult) -> std::io::Result<()> {
     let n = r.steps.first().map_or(0, |s| s.obstacles.len());
     let mut header = String::from("t,x,y,z,u_opt_x,u_opt_y,u_opt_z,u_cmd_x,u_cmd_y,u_cmd_z");
     for k in 0..n {

@@ -1,6 +1,6 @@
 //! `uavtraj solve`.
 
-use crate::common::ScenarioArgs;
+use crate::common::{at_path, outln, ScenarioArgs};
 use autodiff::{check_derivatives, CheckSettings};
 use clap::Args;
 use planner::report::{draw_top_view, write_plan_csv, TopView};
@@ -24,12 +24,23 @@ pub struct SolveArgs {
     /// and at the solution, and report the worst errors.
     #[arg(long)]
     pub check_derivatives: bool,
+    /// With `--json`: add an `iterates` object with the NLP's layout, node times, bounds, problem
+    /// data, the initial point and the solution (for the peer benchmark, `scripts/bench-peer`).
+    #[arg(long, requires = "json")]
+    pub emit_iterates: bool,
 }
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let scenario = args.scenario.load()?;
     let mut planner = Planner::from_scenario(&scenario)?;
     let plan = planner.solve(SolveMode::Cold, &Budget::default())?;
+    // The cold solve started from the fresh guess, which is still the NLP's starting point.
+    let emitted = if args.emit_iterates {
+        let initial = crate::peer::initial_point(&mut planner);
+        Some(crate::peer::iterates_json(&planner, &initial, &plan)?)
+    } else {
+        None
+    };
 
     let mut checks = Vec::new();
     if args.check_derivatives {
@@ -43,7 +54,6 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         checks.push(("solution", at_solution));
     }
 
-    let tr = &scenario.transcription;
     if args.json {
         let clearance: Vec<_> = plan
             .clearance
@@ -63,52 +73,63 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "min_clearance_m": plan.min_clearance(),
             "solve_time_ms": plan.solve_time().as_secs_f64() * 1e3,
             "callback_time_ms": plan.callback_time().as_secs_f64() * 1e3,
-            "nodes": tr.nodes,
+            "degree": planner.degree().get(),
+            "nodes": planner.degree().node_count(),
+            "variables": planner.num_variables(),
+            "constraints": planner.num_constraints(),
             "constraint": scenario.effective_constraint().as_str(),
             "cost": scenario.effective_cost().as_str(),
         });
+        if let Some(iterates) = emitted {
+            out["iterates"] = iterates;
+        }
         if !checks.is_empty() {
             out["derivative_check"] = json!(checks
                 .iter()
                 .map(|(at, r)| json!({"at": at, "worst_rel_error": r.worst_rel_error(), "report": r.to_string()}))
                 .collect::<Vec<_>>());
         }
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("scenario      {}", args.scenario.name(&scenario));
-        println!(
-            "problem       N = {}, {} phase(s), {} obstacle(s), constraint {}, cost {}",
-            tr.nodes,
+        outln!("scenario      {}", args.scenario.name(&scenario));
+        outln!(
+            "problem       degree N = {} ({} nodes per phase), {} phase(s), {} obstacle(s), {} variables, {} constraints, constraint {}, cost {}",
+            planner.degree(),
+            planner.degree().node_count(),
             plan.trajectory.phases.len(),
             plan.obstacles.len(),
+            planner.num_variables(),
+            planner.num_constraints(),
             scenario.effective_constraint().as_str(),
             scenario.effective_cost().as_str()
         );
-        println!(
+        outln!(
             "status        {} after {} iterations",
             plan.status,
             plan.iterations()
         );
-        println!("T             {:.4} s", plan.duration());
-        println!(
+        outln!("T             {:.4} s", plan.duration());
+        outln!(
             "solve time    {:.2} ms ({:.2} ms in our callbacks)",
             plan.solve_time().as_secs_f64() * 1e3,
             plan.callback_time().as_secs_f64() * 1e3
         );
-        println!("violation     {:.2e}", plan.constraint_violation);
+        outln!("violation     {:.2e}", plan.constraint_violation);
         for c in &plan.clearance {
-            println!(
+            outln!(
                 "clearance     obstacle {}: min ‖x(t) − p(t)‖ − R = {:+.4} m at t = {:.3} s",
-                c.obstacle, c.min_margin_m, c.time_s
+                c.obstacle,
+                c.min_margin_m,
+                c.time_s
             );
         }
         for (at, report) in &checks {
-            println!("derivatives at the {at}:\n{report}");
+            outln!("derivatives at the {at}:\n{report}");
         }
     }
 
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir)?;
+        std::fs::create_dir_all(dir).map_err(at_path("cannot create folder", dir))?;
         write_plan_csv(
             &dir.join("trajectory.csv"),
             &plan.trajectory,
@@ -159,7 +180,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         };
         draw_top_view(&dir.join("plan.svg"), &view)?;
         if !args.json {
-            println!(
+            outln!(
                 "wrote         {}/trajectory.csv, {}/plan.svg",
                 dir.display(),
                 dir.display()
