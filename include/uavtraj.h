@@ -302,6 +302,12 @@ typedef struct UavtrajResult {
    * `libhsl.so` next to `libuavtraj.so` or the executable; otherwise MUMPS).
    */
   UavtrajLinearSolver linear_solver;
+  /**
+   * Converged and the clearance certificate holds (`min_clearance` ≥ −0.1 mm, after up to 3
+   * re-solves with inflated obstacles). Converged but not certified: the plan cuts a sphere
+   * between its nodes, so `uavtraj_planner_solve` returned `OK` for a plan to use with care.
+   */
+  bool certified;
 } UavtrajResult;
 
 /**

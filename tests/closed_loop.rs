@@ -15,6 +15,10 @@ fn the_150_s_lab_with_a_fixed_10_hz_optimizer_has_no_collision() {
     assert_eq!(r.collisions, 0, "{r:#?}");
     assert!(r.legs_completed >= 12, "{r:#?}");
     assert_eq!(r.solve_failures, 0, "{r:#?}");
+    // Every adopted plan's certificate holds (292 of 1501 needed a refinement when this was
+    // written): no plan cut the predicted sphere between its nodes.
+    assert_eq!(r.uncertified_solves, 0, "{r:#?}");
+    assert!(r.refined_solves > 0, "{r:#?}");
     assert!(r.min_clearance_m >= 0.0, "{r:#?}");
     assert!((r.optimizer_hz - 10.0).abs() < 0.5, "{}", r.optimizer_hz);
     assert!((r.control_hz - 60.0).abs() < 1e-9, "{}", r.control_hz);

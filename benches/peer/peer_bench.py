@@ -508,7 +508,11 @@ def main(argv=None) -> int:
         if not cases:
             print(f"no case matches {a.cases!r} (see --list)", file=sys.stderr)
             return 2
-    extra = ["--linear-solver", a.linear_solver] if a.linear_solver else []
+    # Our certificate refinement re-solves with inflated radii when a plan cuts a sphere between
+    # nodes: a different NLP from CasADi's. Off here, so both sides solve the same problem.
+    extra = ["--max-refinements", "0"]
+    if a.linear_solver:
+        extra += ["--linear-solver", a.linear_solver]
     if a.our_max_time is not None:
         extra += ["--max-time", str(a.our_max_time)]
     warm_options = OUR_WARM_OPTIONS if a.casadi_warm == "ours" else None

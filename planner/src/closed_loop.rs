@@ -149,6 +149,10 @@ pub struct SolveRecord {
     pub status: String,
     /// A new plan came out of the slot.
     pub converged: bool,
+    /// That plan's clearance certificate holds (see [`Plan::certified`]).
+    pub certified: bool,
+    /// Re-solves with inflated obstacles made to certify it.
+    pub refinements: usize,
     /// Started warm.
     pub warm: bool,
     /// A failed warm solve was retried cold.
@@ -171,6 +175,8 @@ impl SolveRecord {
             available_at,
             status: plan.status.name().to_owned(),
             converged: plan.converged(),
+            certified: plan.certified,
+            refinements: plan.refinements(),
             warm: plan.attempts.first().is_some_and(|a| a.warm),
             retried_cold: plan.retried_cold(),
             iterations: plan.total_iterations(),
@@ -234,6 +240,11 @@ pub struct Summary {
     pub warm_solves: usize,
     /// Warm solves that failed and were retried cold.
     pub cold_retries: usize,
+    /// Converged solves whose certificate needed re-solves with inflated obstacles.
+    pub refined_solves: usize,
+    /// Converged solves whose plan still cut a sphere between nodes (adopted all the same: it
+    /// is the optimizer's best answer, and the APF acts on top of it).
+    pub uncertified_solves: usize,
     /// Every final Ipopt status, counted.
     pub statuses: BTreeMap<String, usize>,
     /// Wall time per solve, milliseconds.
@@ -334,6 +345,8 @@ struct Recorder {
     dropped: usize,
     warm: usize,
     cold_retries: usize,
+    refined: usize,
+    uncertified: usize,
     statuses: BTreeMap<String, usize>,
     times_ms: Vec<f32>,
     iterations: Vec<f32>,
@@ -378,6 +391,8 @@ impl Recorder {
         }
         self.warm += usize::from(r.warm);
         self.cold_retries += usize::from(r.retried_cold);
+        self.refined += usize::from(r.converged && r.refinements > 0);
+        self.uncertified += usize::from(r.converged && !r.certified);
         *self.statuses.entry(r.status.clone()).or_insert(0) += 1;
         if r.status != INJECTED {
             self.times_ms.push(r.solve_time_ms as f32);
@@ -589,6 +604,8 @@ fn run_simulated(
                         available_at: t,
                         status: INJECTED.into(),
                         converged: false,
+                        certified: false,
+                        refinements: 0,
                         warm: false,
                         retried_cold: false,
                         iterations: 0,
@@ -865,6 +882,8 @@ fn summarize(
         solves_dropped: rec.dropped,
         warm_solves: rec.warm,
         cold_retries: rec.cold_retries,
+        refined_solves: rec.refined,
+        uncertified_solves: rec.uncertified,
         statuses: rec.statuses.clone(),
         solve_time_ms: Percentiles::of(&times),
         iterations: Percentiles::of(&iters),

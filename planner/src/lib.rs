@@ -36,6 +36,6 @@ pub mod transcription;
 pub mod world;
 
 pub use crate::cgl::Degree;
-pub use crate::planner::{Attempt, Budget, Plan, Planner, SolveMode, SolverConfig};
+pub use crate::planner::{Attempt, Budget, Outcome, Plan, Planner, SolveMode, SolverConfig};
 pub use error::PlanError;
 pub use plan::{Clearance, Trajectory};

@@ -34,6 +34,9 @@ pub struct SolverConfig {
     pub warm_options: Options,
     /// The linear solver.
     pub linear_solver: ipopt::LinearSolver,
+    /// Re-solves with inflated obstacles that make a plan's certificate hold (see
+    /// [`Plan::certified`]); 0 only checks it. Default [`MAX_REFINEMENTS`].
+    pub max_refinements: usize,
 }
 
 /// How a solve should start.
@@ -63,6 +66,9 @@ pub struct Budget {
 pub struct Attempt {
     /// Started warm.
     pub warm: bool,
+    /// A re-solve with inflated obstacles that makes the certificate hold
+    /// (see [`Plan::certified`]), warm from the previous attempt's solution.
+    pub refinement: bool,
     /// Ipopt's status.
     pub status: Status,
     /// Iterations.
@@ -95,12 +101,59 @@ pub struct Plan {
     pub iterate: Iterate,
     /// The goal this plan flies to.
     pub goal: [f64; 3],
+    /// Converged and its clearance certificate holds: the dense polynomial keeps every
+    /// obstacle's radius, to [`CERTIFICATE_TOLERANCE_M`]. A converged plan that is not certified
+    /// cuts a sphere between its nodes even after `solver.max_refinements` refinements (or starts
+    /// inside one); it is still the optimizer's best answer, but not a clean success.
+    pub certified: bool,
+}
+
+/// How far the certificate may dip below zero and still hold, metres (solver tolerance, not
+/// safety margin: 0.1 mm).
+pub const CERTIFICATE_TOLERANCE_M: f64 = 1e-4;
+
+/// Re-solves at most this many times, by default, to make a converged plan's certificate hold
+/// (`solver.max_refinements`).
+pub const MAX_REFINEMENTS: usize = 3;
+
+/// Each refinement inflates an obstacle by its dip plus this much, metres, so that the next
+/// plan clears the true radius with a little room (1 mm).
+pub const REFINEMENT_MARGIN_M: f64 = 1e-3;
+
+/// What a solve produced, for reports: `failed`, `converged_not_certified` or `certified`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Ipopt did not converge.
+    Failed,
+    /// Converged, but the plan cuts a sphere between its nodes (see [`Plan::certified`]).
+    ConvergedNotCertified,
+    /// Converged and certified.
+    Certified,
+}
+
+impl Outcome {
+    /// The name used in JSON and tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Failed => "failed",
+            Self::ConvergedNotCertified => "converged_not_certified",
+            Self::Certified => "certified",
+        }
+    }
 }
 
 impl Plan {
     /// Ipopt converged (to the full or the acceptable tolerance).
     pub fn converged(&self) -> bool {
         self.status.is_success()
+    }
+    /// Failed, converged but not certified, or certified.
+    pub fn outcome(&self) -> Outcome {
+        match (self.converged(), self.certified) {
+            (false, _) => Outcome::Failed,
+            (true, false) => Outcome::ConvergedNotCertified,
+            (true, true) => Outcome::Certified,
+        }
     }
     /// Total duration `Σ T_p`, seconds.
     pub fn duration(&self) -> f64 {
@@ -122,13 +175,20 @@ impl Plan {
     pub fn callback_time(&self) -> Duration {
         self.attempts.iter().map(|a| a.callback_time).sum()
     }
-    /// The final attempt started warm.
+    /// The final attempt (refinements aside) started warm.
     pub fn warm(&self) -> bool {
-        self.attempts.last().is_some_and(|a| a.warm)
+        self.attempts
+            .iter()
+            .rfind(|a| !a.refinement)
+            .is_some_and(|a| a.warm)
     }
     /// A warm attempt failed and the plan comes from its cold retry.
     pub fn retried_cold(&self) -> bool {
-        self.attempts.len() > 1
+        self.attempts.iter().filter(|a| !a.refinement).count() > 1
+    }
+    /// Re-solves with inflated obstacles that tried to make the certificate hold.
+    pub fn refinements(&self) -> usize {
+        self.attempts.iter().filter(|a| a.refinement).count()
     }
     /// The smallest clearance margin over all obstacles (∞ without obstacles).
     pub fn min_clearance(&self) -> f64 {
@@ -143,6 +203,7 @@ impl Plan {
 #[derive(Debug, Clone)]
 pub struct Planner {
     degree: Degree,
+    max_refinements: usize,
     data: ProblemData,
     transcription: Transcription,
     cold: Solver,
@@ -187,6 +248,7 @@ impl Planner {
             .with_warm_options(config.warm_options.clone())?;
         Ok(Self {
             degree,
+            max_refinements: config.max_refinements,
             data,
             transcription,
             cold,
@@ -292,6 +354,7 @@ impl Planner {
             attempts.push(attempt(&sol, true));
             if sol.status.is_success() {
                 let plan = self.make_plan(sol, attempts);
+                let plan = self.certify(plan, budget)?;
                 self.last_good = Some(plan.clone());
                 return Ok(plan);
             }
@@ -312,9 +375,66 @@ impl Planner {
             }
         };
         let plan = self.make_plan(sol, attempts);
+        let plan = self.certify(plan, budget)?;
         if plan.converged() {
             self.last_good = Some(plan.clone());
         }
+        Ok(plan)
+    }
+
+    /// Whether a converged plan's certificate holds for every obstacle.
+    fn holds(plan: &Plan) -> bool {
+        plan.clearance
+            .iter()
+            .all(|c| c.min_margin_m >= -CERTIFICATE_TOLERANCE_M)
+    }
+
+    /// Makes a converged plan's clearance certificate hold, if it can: the constraints bind only
+    /// at the nodes and on straight segments, so the polynomial between nodes may cut a sphere.
+    /// Each round inflates every cut obstacle by its dip (plus [`REFINEMENT_MARGIN_M`]) and
+    /// re-solves warm from the plan, up to `max_refinements` rounds; the certificate is always
+    /// measured against the true radii. Obstacles the start already lies inside (their radius is
+    /// shrunk for this solve) are not inflated: no plan can be certified there. A refinement that
+    /// does not converge leaves the best plan so far, marked not certified.
+    fn certify(&mut self, mut plan: Plan, budget: &Budget) -> Result<Plan, PlanError> {
+        plan.certified = plan.converged() && Self::holds(&plan);
+        if !plan.converged() || plan.certified {
+            return Ok(plan);
+        }
+        let radii = self.data.effective_radii();
+        let mut inflated = self.data.clone();
+        for _ in 0..self.max_refinements {
+            let mut grew = false;
+            for c in &plan.clearance {
+                let k = c.obstacle;
+                let shrunk = radii[k] < self.data.obstacles[k].radius;
+                if c.min_margin_m < -CERTIFICATE_TOLERANCE_M && !shrunk {
+                    inflated.obstacles[k].radius += -c.min_margin_m + REFINEMENT_MARGIN_M;
+                    grew = true;
+                }
+            }
+            if !grew {
+                break;
+            }
+            self.transcription.update(&inflated)?;
+            let sol = self.run(Start::Warm(&plan.iterate), true, budget)?;
+            let mut attempts = plan.attempts.clone();
+            attempts.push(Attempt {
+                refinement: true,
+                ..attempt(&sol, true)
+            });
+            if !sol.status.is_success() {
+                plan.attempts = attempts;
+                break;
+            }
+            // The certificate of `make_plan` is against `self.data`, the true radii.
+            plan = self.make_plan(sol, attempts);
+            if Self::holds(&plan) {
+                plan.certified = true;
+                break;
+            }
+        }
+        self.transcription.update(&self.data)?;
         Ok(plan)
     }
 
@@ -438,6 +558,7 @@ impl Planner {
             obstacles: self.data.obstacles.clone(),
             iterate: sol.iterate,
             goal: self.data.goal,
+            certified: false,
         }
     }
 }
@@ -445,6 +566,7 @@ impl Planner {
 fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     Attempt {
         warm,
+        refinement: false,
         status: sol.status,
         iterations: sol.stats.iterations,
         wall_time: sol.stats.wall_time,
@@ -478,6 +600,7 @@ pub fn solver_config(scenario: &Scenario) -> SolverConfig {
             LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
             LinearSolverKind::Builtin => ipopt::LinearSolver::Builtin,
         },
+        max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
     }
 }
 

@@ -202,6 +202,8 @@ fn failed(started: f64, available: f64, status: &str) -> SolveRecord {
         available_at: available,
         status: status.into(),
         converged: false,
+        certified: false,
+        refinements: 0,
         warm: false,
         retried_cold: false,
         iterations: 0,

@@ -458,6 +458,15 @@ pub struct SolverSettings {
     /// (see [`default_linear_solver`]), else `"mumps"`.
     #[serde(default = "default_linear_solver")]
     pub linear_solver: LinearSolverKind,
+    /// Re-solves with inflated obstacles that make a converged plan's clearance certificate hold
+    /// (0..=10; 0 only reports whether it holds). Default 3 (`planner::MAX_REFINEMENTS`).
+    #[serde(default = "default_max_refinements")]
+    pub max_refinements: u32,
+}
+
+/// Default number of certificate refinements: 3.
+pub fn default_max_refinements() -> u32 {
+    3
 }
 
 /// Default Hessian: [`HessianKind::Exact`].
@@ -505,6 +514,7 @@ impl Default for SolverSettings {
             max_iterations: default_max_iterations(),
             max_time_s: default_max_time_s(),
             warm_max_iterations: default_warm_max_iterations(),
+            max_refinements: default_max_refinements(),
             linear_solver: default_linear_solver(),
         }
     }
@@ -1347,6 +1357,12 @@ impl Scenario {
             return Err(invalid("solver.max_iterations", "must be ≥ 1"));
         }
         Check::positive("solver.max_time_s", s.max_time_s)?;
+        if s.max_refinements > 10 {
+            return Err(invalid(
+                "solver.max_refinements",
+                format!("must be in 0..=10, got {}", s.max_refinements),
+            ));
+        }
         if s.warm_max_iterations == 0 {
             return Err(invalid("solver.warm_max_iterations", "must be ≥ 1"));
         }

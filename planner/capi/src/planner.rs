@@ -70,6 +70,10 @@ pub struct UavtrajResult {
     /// The linear solver Ipopt used (the built-in one is found through `UAVTRAJ_HSL_LIB` or as
     /// `libhsl.so` next to `libuavtraj.so` or the executable; otherwise MUMPS).
     pub linear_solver: UavtrajLinearSolver,
+    /// Converged and the clearance certificate holds (`min_clearance` ≥ −0.1 mm, after up to 3
+    /// re-solves with inflated obstacles). Converged but not certified: the plan cuts a sphere
+    /// between its nodes, so `uavtraj_planner_solve` returned `OK` for a plan to use with care.
+    pub certified: bool,
 }
 
 /// The size of a planner's NLP (`uavtraj_planner_problem_size`).
@@ -455,6 +459,7 @@ pub unsafe extern "C" fn uavtraj_planner_result(
             solve_time_s: p.solve_time().as_secs_f64(),
             obstacle_count: p.clearance.len(),
             linear_solver: h.settings.linear_solver,
+            certified: p.certified,
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, r, "out") }

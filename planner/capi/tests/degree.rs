@@ -104,3 +104,43 @@ fn the_lab_through_the_c_api_has_the_closed_form_size() {
     let s = unsafe { uavtraj_planner_problem_size(null_mut(), null_mut()) };
     assert_eq!(s, UavtrajStatus::NullPointer);
 }
+
+/// `UavtrajResult::certified`: a static sphere of radius 1.9 m on the lab's route, whose N = 16
+/// plan cuts it by about 12 mm between nodes without refinement, is converged but not certified
+/// with `max_refinements = 0` and certified with the default refinements.
+#[test]
+fn the_c_result_says_whether_the_certificate_holds() {
+    let lab = include_str!("../../../scenarios/lab.toml");
+    let start = lab.find("\n[[obstacles]]").unwrap() + 1;
+    let end = lab.find("[transcription]").unwrap();
+    let sphere =
+        "[[obstacles]]\nradius = 1.9\nmotion = \"static\"\nposition = [0.0, 0.0, 0.75]\n\n";
+    let base = format!("{}{}{}", &lab[..start], sphere, &lab[end..]);
+    for (refinements, certified) in [(0, false), (3, true)] {
+        let text = base.replace(
+            "max_refinements = 3",
+            &format!("max_refinements = {refinements}"),
+        );
+        let p = planner(&text);
+        // SAFETY: live handle; `r` is a valid out pointer.
+        let r = unsafe {
+            assert_eq!(
+                uavtraj_planner_solve(p, 0),
+                UavtrajStatus::Ok,
+                "{}",
+                last_error()
+            );
+            let mut r = std::mem::zeroed::<UavtrajResult>();
+            assert_eq!(uavtraj_planner_result(p, &mut r), UavtrajStatus::Ok);
+            uavtraj_planner_free(p);
+            r
+        };
+        assert!(r.converged);
+        assert_eq!(r.certified, certified, "max_refinements = {refinements}");
+        if certified {
+            assert!(r.min_clearance >= -1e-4, "{}", r.min_clearance);
+        } else {
+            assert!(r.min_clearance < -5e-3, "{}", r.min_clearance);
+        }
+    }
+}

@@ -170,10 +170,19 @@ fn solve(scenario: &Scenario) -> Outcome {
             let clearance = plan.min_clearance();
             let ms = plan.solve_time().as_secs_f64() * 1e3;
             let converged = plan.converged();
+            let error = if !converged {
+                Some(format!("solver did not converge: {}", plan.status.name()))
+            } else if !plan.certified {
+                Some(format!(
+                    "converged, not certified: the plan cuts a sphere by {:.4} m between nodes",
+                    -clearance
+                ))
+            } else {
+                None
+            };
             Outcome {
-                ok: converged,
-                error: (!converged)
-                    .then(|| format!("solver did not converge: {}", plan.status.name())),
+                ok: error.is_none(),
+                error,
                 metrics: Some(Metrics {
                     collisions: usize::from(clearance < SOLVE_COLLISION_MARGIN_M),
                     min_clearance_m: finite(clearance),
@@ -185,6 +194,8 @@ fn solve(scenario: &Scenario) -> Outcome {
                 summary: Some(serde_json::json!({
                     "status": plan.status.name(),
                     "converged": converged,
+                    "certified": plan.certified,
+                    "outcome": plan.outcome().as_str(),
                     "T": plan.duration(),
                     "iterations": plan.iterations(),
                     "objective": plan.objective,

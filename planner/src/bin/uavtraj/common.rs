@@ -112,6 +112,11 @@ pub struct ScenarioArgs {
     /// CPU-time cap of each solve, seconds (overrides solver.max_time_s).
     #[arg(long, allow_negative_numbers = true)]
     pub max_time: Option<f64>,
+    /// Re-solves with inflated obstacles that make a plan's clearance certificate hold, 0..=10
+    /// (overrides solver.max_refinements; 0 solves the plain NLP and only reports the
+    /// certificate).
+    #[arg(long, value_name = "R")]
+    pub max_refinements: Option<u32>,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
@@ -169,6 +174,9 @@ impl ScenarioArgs {
         }
         if let Some(t) = self.max_time {
             s.solver.max_time_s = t;
+        }
+        if let Some(r) = self.max_refinements {
+            s.solver.max_refinements = r;
         }
         if self.lbfgs {
             s.solver.hessian = planner::scenario::HessianKind::Lbfgs;

@@ -210,6 +210,12 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         );
         outln!("  {:<22} {:>12}", "solve failures", s.solve_failures);
         outln!(
+            "  {:<22} {:>12}   ({} certified after refinement)",
+            "plans not certified",
+            s.uncertified_solves,
+            s.refined_solves
+        );
+        outln!(
             "  {:<22} {:>12}   median {:.2} / p95 {:.2} / max {:.2}",
             "solve time [ms]",
             "",

@@ -64,7 +64,11 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "scenario": args.scenario.name(&scenario),
             "status": plan.status.name(),
             "converged": plan.converged(),
+            "certified": plan.certified,
+            "outcome": plan.outcome().as_str(),
+            "refinements": plan.refinements(),
             "iterations": plan.iterations(),
+            "total_iterations": plan.total_iterations(),
             "T": plan.duration(),
             "phase_durations": plan.trajectory.phases.iter().map(|p| p.duration).collect::<Vec<_>>(),
             "objective": plan.objective,
@@ -104,9 +108,18 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             scenario.effective_cost().as_str()
         );
         outln!(
-            "status        {} after {} iterations",
+            "status        {} after {} iterations ({} in all attempts)",
             plan.status,
-            plan.iterations()
+            plan.iterations(),
+            plan.total_iterations()
+        );
+        outln!(
+            "outcome       {}{}",
+            plan.outcome().as_str(),
+            match plan.refinements() {
+                0 => String::new(),
+                r => format!(" after {r} refinement(s) with inflated obstacles"),
+            }
         );
         outln!("T             {:.4} s", plan.duration());
         outln!(
@@ -189,7 +202,8 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     }
 
     let failed_check = checks.iter().any(|(_, r)| !r.passes(1e-6));
-    Ok(if !plan.converged() || failed_check {
+    // A converged plan whose certificate does not hold is not a clean success either.
+    Ok(if !plan.certified || failed_check {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
