@@ -39,6 +39,24 @@ fn size(p: *mut UavtrajPlanner) -> UavtrajProblemSize {
     out
 }
 
+/// Solves `p` cold (asserting `OK`), frees it and returns its result.
+fn solve_and_free(p: *mut UavtrajPlanner) -> UavtrajResult {
+    // SAFETY: `p` is a live handle, freed once here; `r` is a valid out pointer, and an all-zero
+    // `UavtrajResult` is a valid value (numbers, bools false, enum 0 = MUMPS).
+    unsafe {
+        assert_eq!(
+            uavtraj_planner_solve(p, 0),
+            UavtrajStatus::Ok,
+            "{}",
+            last_error()
+        );
+        let mut r = std::mem::zeroed::<UavtrajResult>();
+        assert_eq!(uavtraj_planner_result(p, &mut r), UavtrajStatus::Ok);
+        uavtraj_planner_free(p);
+        r
+    }
+}
+
 #[test]
 fn the_c_api_solves_degree_n_to_the_lp_optimum() {
     let case = Case::binding_control_box();
@@ -54,19 +72,7 @@ fn the_c_api_solves_degree_n_to_the_lp_optimum() {
                 constraints: 6 * (n + 1),
             }
         );
-        // SAFETY: live handle; `r` is a valid out pointer.
-        let r = unsafe {
-            assert_eq!(
-                uavtraj_planner_solve(p, 0),
-                UavtrajStatus::Ok,
-                "{}",
-                last_error()
-            );
-            let mut r = std::mem::zeroed::<UavtrajResult>();
-            assert_eq!(uavtraj_planner_result(p, &mut r), UavtrajStatus::Ok);
-            uavtraj_planner_free(p);
-            r
-        };
+        let r = solve_and_free(p);
         let reference = minimum_time(&case, n);
         assert!(
             (r.duration - reference).abs() < 1e-6,
@@ -122,19 +128,7 @@ fn the_c_result_says_whether_the_certificate_holds() {
             &format!("max_refinements = {refinements}"),
         );
         let p = planner(&text);
-        // SAFETY: live handle; `r` is a valid out pointer.
-        let r = unsafe {
-            assert_eq!(
-                uavtraj_planner_solve(p, 0),
-                UavtrajStatus::Ok,
-                "{}",
-                last_error()
-            );
-            let mut r = std::mem::zeroed::<UavtrajResult>();
-            assert_eq!(uavtraj_planner_result(p, &mut r), UavtrajStatus::Ok);
-            uavtraj_planner_free(p);
-            r
-        };
+        let r = solve_and_free(p);
         assert!(r.converged);
         assert_eq!(r.certified, certified, "max_refinements = {refinements}");
         if certified {
