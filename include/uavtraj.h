@@ -387,7 +387,8 @@ UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner, struct UavtrajL
 
 /**
  * Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
- * followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`.
+ * followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
+ * (NaN or infinite, or outside the position or the control box).
  *
  * # Safety
  * `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads.
@@ -515,7 +516,8 @@ void uavtraj_planner_free(struct UavtrajPlanner *planner);
 /**
  * Sets the measured start state of the next solve: `position` (3 values, metres) at time `t0`
  * (seconds, the clock of the obstacle predictions). Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
- * (NaN or infinite), `NOT_READY` (planner moved into a loop).
+ * (NaN or infinite, or more than 1 m outside the position box, as the scenario check allows),
+ * `NOT_READY` (planner moved into a loop).
  *
  * # Safety
  * `planner` must be NULL or a live handle; `position` NULL or valid for 3 reads.
@@ -526,7 +528,8 @@ UavtrajStatus uavtraj_planner_set_start(struct UavtrajPlanner *planner,
 
 /**
  * Sets the goal of the next solve (3 values, metres); a new goal makes the next warm solve start
- * from a fresh guess. Errors as `uavtraj_planner_set_start`.
+ * from a fresh guess. Errors as `uavtraj_planner_set_start`, and `INVALID_ARGUMENT` for a goal
+ * outside the position or the control box (the scenario check's rule).
  *
  * # Safety
  * `planner` must be NULL or a live handle; `goal` NULL or valid for 3 reads.

@@ -182,7 +182,8 @@ pub unsafe extern "C" fn uavtraj_loop_start(
 }
 
 /// Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
-/// followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`.
+/// followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
+/// (NaN or infinite, or outside the position or the control box).
 ///
 /// # Safety
 /// `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads.
@@ -195,7 +196,9 @@ pub unsafe extern "C" fn uavtraj_loop_set_goal(
         // SAFETY: forwarded contract.
         let h = unsafe { ffi::handle(lp, "loop") }?;
         // SAFETY: forwarded contract.
-        h.goal = unsafe { ffi::vec3(goal, "goal") }?;
+        let g = unsafe { ffi::vec3(goal, "goal") }?;
+        h.settings.check_goal(g)?;
+        h.goal = g;
         Ok(())
     })
 }

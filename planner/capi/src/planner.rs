@@ -5,7 +5,7 @@ use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
 use planner::obstacle::{ObstacleModel, Prediction};
-use planner::scenario::{PredictorKind, Scenario, UOptMode};
+use planner::scenario::{PredictorKind, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
 use planner::{Budget, Plan, Planner, SolveMode};
 use std::ffi::{c_char, CStr};
 
@@ -100,6 +100,7 @@ pub(crate) struct LoopSettings {
     pub u_opt: UOptMode,
     pub apf: Option<ApfSettings>,
     pub control_box: ([f64; 3], [f64; 3]),
+    pub position_box: ([f64; 3], [f64; 3]),
     pub max_time_s: f64,
     pub linear_solver: UavtrajLinearSolver,
 }
@@ -138,6 +139,7 @@ impl UavtrajPlanner {
                 u_opt: s.effective_u_opt(),
                 apf: s.effective_apf(),
                 control_box: (s.bounds.control_lower, s.bounds.control_upper),
+                position_box: (s.bounds.position_lower, s.bounds.position_upper),
                 max_time_s: s.solver.max_time_s,
                 linear_solver,
             },
@@ -262,7 +264,8 @@ pub unsafe extern "C" fn uavtraj_planner_free(planner: *mut UavtrajPlanner) {
 
 /// Sets the measured start state of the next solve: `position` (3 values, metres) at time `t0`
 /// (seconds, the clock of the obstacle predictions). Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
-/// (NaN or infinite), `NOT_READY` (planner moved into a loop).
+/// (NaN or infinite, or more than 1 m outside the position box, as the scenario check allows),
+/// `NOT_READY` (planner moved into a loop).
 ///
 /// # Safety
 /// `planner` must be NULL or a live handle; `position` NULL or valid for 3 reads.
@@ -278,12 +281,14 @@ pub unsafe extern "C" fn uavtraj_planner_set_start(
         // SAFETY: forwarded contract.
         let x = unsafe { ffi::vec3(position, "position") }?;
         let t0 = ffi::finite(t0, "t0")?;
+        h.settings.check_start(x)?;
         Ok(h.planner_mut()?.set_start(x, t0)?)
     })
 }
 
 /// Sets the goal of the next solve (3 values, metres); a new goal makes the next warm solve start
-/// from a fresh guess. Errors as `uavtraj_planner_set_start`.
+/// from a fresh guess. Errors as `uavtraj_planner_set_start`, and `INVALID_ARGUMENT` for a goal
+/// outside the position or the control box (the scenario check's rule).
 ///
 /// # Safety
 /// `planner` must be NULL or a live handle; `goal` NULL or valid for 3 reads.
@@ -297,8 +302,48 @@ pub unsafe extern "C" fn uavtraj_planner_set_goal(
         let h = unsafe { ffi::handle(planner, "planner") }?;
         // SAFETY: forwarded contract.
         let g = unsafe { ffi::vec3(goal, "goal") }?;
+        h.settings.check_goal(g)?;
         Ok(h.planner_mut()?.set_goal(g)?)
     })
+}
+
+impl LoopSettings {
+    /// The scenario check's rule for a goal: inside the position and the control box (a goal
+    /// outside them cannot be reached, and the planner would only report failed solves).
+    pub(crate) fn check_goal(&self, g: [f64; 3]) -> Result<(), CapiError> {
+        for (name, (lo, hi)) in [
+            ("position box", self.position_box),
+            ("control box", self.control_box),
+        ] {
+            for a in 0..3 {
+                if !(lo[a]..=hi[a]).contains(&g[a]) {
+                    return Err(CapiError::invalid(format!(
+                        "goal[{a}] = {} lies outside the {name} [{}, {}]",
+                        g[a], lo[a], hi[a]
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The scenario check's rule for a start: at most `MAX_START_OUTSIDE_BOX` outside the
+    /// position box.
+    pub(crate) fn check_start(&self, x: [f64; 3]) -> Result<(), CapiError> {
+        let (lo, hi) = self.position_box;
+        let outside = (0..3)
+            .map(|a| (lo[a] - x[a]).max(x[a] - hi[a]).max(0.0))
+            .map(|d| d * d)
+            .sum::<f64>()
+            .sqrt();
+        if outside > MAX_START_OUTSIDE_BOX {
+            return Err(CapiError::invalid(format!(
+                "position {x:?} lies {outside:.3} m outside the position box (at most \
+                 {MAX_START_OUTSIDE_BOX} m allowed)"
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// The obstacle models of `count` obstacles from flat arrays.

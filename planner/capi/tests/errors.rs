@@ -170,6 +170,30 @@ fn nan_and_invalid_arguments() {
             UavtrajStatus::InvalidArgument,
             "goal[1]",
         );
+        // The scenario check's rules (lab.toml: position and control box z ∈ [0.5, 1.0], x, y ∈
+        // [−2, 2]; a start may lie at most 1 m outside the position box). They were accepted.
+        expect(
+            uavtraj_planner_set_goal(p, [0.0, 0.0, 1.2].as_ptr()),
+            UavtrajStatus::InvalidArgument,
+            "goal[2]",
+        );
+        expect(
+            uavtraj_planner_set_start(p, [3.2, 0.0, 0.75].as_ptr(), 0.0),
+            UavtrajStatus::InvalidArgument,
+            "outside the position box",
+        );
+        assert_eq!(
+            uavtraj_planner_set_start(p, [2.9, 0.0, 0.75].as_ptr(), 0.0),
+            UavtrajStatus::Ok,
+            "0.9 m outside is allowed: {}",
+            last_error()
+        );
+        assert_eq!(
+            uavtraj_planner_set_goal(p, [2.0, -2.0, 1.0].as_ptr()),
+            UavtrajStatus::Ok,
+            "a corner of the boxes is inside: {}",
+            last_error()
+        );
         let pos = [0.5, 0.0, 0.75];
         expect(
             uavtraj_planner_set_obstacles(p, 1, pos.as_ptr(), null(), [-0.5].as_ptr(), null()),
