@@ -75,6 +75,31 @@ pub struct LoopConfig {
     pub record: bool,
     /// Which clock.
     pub clock: Clock,
+    /// Set it (from a signal handler, another thread) to end the run at the next control step:
+    /// the result holds what was flown so far and its summary says `interrupted`.
+    pub stop: StopFlag,
+}
+
+/// A flag that ends a closed-loop run early ([`LoopConfig::stop`]); clones share the flag.
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<std::sync::atomic::AtomicBool>);
+
+impl StopFlag {
+    /// Asks the run to stop.
+    pub fn raise(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+    /// The run was asked to stop.
+    pub fn is_raised(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
+impl PartialEq for StopFlag {
+    /// Two flags are equal when they are the same flag.
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 impl LoopConfig {
@@ -96,6 +121,7 @@ impl LoopConfig {
             record_plans: false,
             record: true,
             clock: Clock::Simulated,
+            stop: StopFlag::default(),
         }
     }
 
@@ -289,6 +315,8 @@ pub struct Summary {
     pub u_opt: String,
     /// Random seed.
     pub seed: u64,
+    /// The run was stopped early ([`LoopConfig::stop`], Ctrl-C): `sim_time_s` is what was flown.
+    pub interrupted: bool,
 }
 
 impl Summary {
@@ -563,8 +591,13 @@ fn run_simulated(
     // A solve in flight: its record, when it becomes available, its plan, and the goal it was made for.
     let mut in_flight: Option<(SolveRecord, f64, Option<Plan>, [f64; 3])> = None;
     let mut next_progress = 0.0;
+    let mut flown = config.duration_s;
     for k in 0..steps {
         let t = k as f64 * dt;
+        if config.stop.is_raised() {
+            flown = t;
+            break;
+        }
         for (i, e) in est.iter_mut().enumerate() {
             e.observe(t, world.obstacle_position(i));
         }
@@ -673,14 +706,7 @@ fn run_simulated(
         rec.solve(record);
     }
     let size = ProblemSize::of(&planner);
-    let summary = summarize(
-        scenario,
-        config,
-        size,
-        &rec,
-        config.duration_s,
-        wall.elapsed(),
-    );
+    let summary = summarize(scenario, config, size, &rec, flown.max(dt), wall.elapsed());
     Ok(RunResult {
         summary,
         steps: rec.steps,
@@ -731,7 +757,7 @@ fn run_realtime(
             std::thread::sleep(due - now);
         }
         let t = start.elapsed().as_secs_f64();
-        if t >= config.duration_s {
+        if t >= config.duration_s || config.stop.is_raised() {
             break;
         }
         let step_dt = (t - world.time).max(0.0);
@@ -909,5 +935,6 @@ fn summarize(
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),
         seed: scenario.experiment.seed,
+        interrupted: config.stop.is_raised(),
     }
 }

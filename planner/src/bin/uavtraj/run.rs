@@ -135,6 +135,10 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let _ = std::io::stderr().flush();
         }
     };
+    // Ctrl-C (SIGINT) ends the run at the next control step; what was flown is written as
+    // usual, marked `interrupted`. (A second handler cannot be installed: ignore that case.)
+    let stop = config.stop.clone();
+    let _ = ctrlc::set_handler(move || stop.raise());
     let result = closed_loop::run(&scenario, &config, Some(&mut progress))?;
     if terminal {
         eprintln!();
@@ -258,8 +262,19 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     if no_plan {
         eprintln!("uavtraj run: {}", no_plan_reason(s));
     }
-    // 1: collisions; 3: no plan was ever adopted (every solve failed or was dropped).
-    Ok(if no_plan {
+    if s.interrupted {
+        eprintln!(
+            "uavtraj run: interrupted at t = {:.2} s of {} s; wrote what was flown to {}",
+            s.sim_time_s,
+            scenario.experiment.duration_s,
+            out.display()
+        );
+    }
+    // 130: interrupted (128 + SIGINT, the shell's convention); 1: collisions; 3: no plan was
+    // ever adopted (every solve failed or was dropped).
+    Ok(if s.interrupted {
+        ExitCode::from(130)
+    } else if no_plan {
         ExitCode::from(3)
     } else if s.collisions == 0 {
         ExitCode::SUCCESS
