@@ -126,15 +126,8 @@ impl SplitSum {
         // The library is loaded by the first built-in solve: count from then on (its analysis
         // and first factorizations happened before `before` could be read, so skip that solve).
         if let (Some(b), Some(a)) = (before, after) {
-            let d = a.since(&b);
             let sum = self.kkt.get_or_insert_with(Default::default);
-            sum.analyses += d.analyses;
-            sum.factorizations += d.factorizations;
-            sum.pivoted += d.pivoted;
-            sum.solves += d.solves;
-            sum.analysis_ns += d.analysis_ns;
-            sum.factorization_ns += d.factorization_ns;
-            sum.solve_ns += d.solve_ns;
+            *sum = sum.plus(&a.since(&b));
         }
         Ok(plan)
     }

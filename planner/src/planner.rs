@@ -395,10 +395,15 @@ impl Planner {
     /// re-solves warm from the plan, up to `max_refinements` rounds; the certificate is always
     /// measured against the true radii. Obstacles the start already lies inside (their radius is
     /// shrunk for this solve) are not inflated: no plan can be certified there. A refinement that
-    /// does not converge leaves the best plan so far, marked not certified.
+    /// does not converge leaves the best plan so far, marked not certified. A cancelled solve is
+    /// not refined (nobody wants its result), as it gets no cold retry either.
     fn certify(&mut self, mut plan: Plan, budget: &Budget) -> Result<Plan, PlanError> {
         plan.certified = plan.converged() && Self::holds(&plan);
-        if !plan.converged() || plan.certified {
+        let cancelled = budget
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed));
+        if !plan.converged() || plan.certified || cancelled {
             return Ok(plan);
         }
         let radii = self.data.effective_radii();
@@ -482,7 +487,6 @@ impl Planner {
         }
     }
 
-    /// The previous converged plan shifted to the new start time, with its multipliers.
     /// The point the next warm solve starts from: the last converged plan's polynomials evaluated
     /// on the new nodes of `[t0, T_prev]` (DESIGN §4), the start node pinned to the measured
     /// state, with that plan's multipliers. `None` when there is no plan to shift (none yet, a

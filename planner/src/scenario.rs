@@ -964,7 +964,8 @@ fn vec3(value: Option<&toml::Value>, field: &str) -> Result<(), ScenarioError> {
 }
 
 /// Euclidean distance from `p` to the box `[l, u]` (0 inside).
-fn distance_to_box(p: &[f64; 3], l: &[f64; 3], u: &[f64; 3]) -> f64 {
+/// Euclidean distance from `p` to the box `[l, u]` (0 inside it).
+pub fn distance_to_box(p: &[f64; 3], l: &[f64; 3], u: &[f64; 3]) -> f64 {
     let d = [0, 1, 2].map(|a| (l[a] - p[a]).max(0.0).max(p[a] - u[a]));
     norm(d)
 }

@@ -189,6 +189,20 @@ impl KktCounters {
             solve_ns: self.solve_ns.saturating_sub(earlier.solve_ns),
         }
     }
+
+    /// The work of `self` and `other` together (field by field, saturating).
+    pub fn plus(&self, other: &KktCounters) -> KktCounters {
+        KktCounters {
+            analyses: self.analyses.saturating_add(other.analyses),
+            factorizations: self.factorizations.saturating_add(other.factorizations),
+            pivoted: self.pivoted.saturating_add(other.pivoted),
+            failed: self.failed.saturating_add(other.failed),
+            solves: self.solves.saturating_add(other.solves),
+            analysis_ns: self.analysis_ns.saturating_add(other.analysis_ns),
+            factorization_ns: self.factorization_ns.saturating_add(other.factorization_ns),
+            solve_ns: self.solve_ns.saturating_add(other.solve_ns),
+        }
+    }
 }
 
 type CountersFn = unsafe extern "C" fn(*mut KktCounters);

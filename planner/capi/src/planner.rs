@@ -5,7 +5,9 @@ use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
 use planner::obstacle::{ObstacleModel, Prediction};
-use planner::scenario::{PredictorKind, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
+use planner::scenario::{
+    distance_to_box, PredictorKind, Scenario, UOptMode, MAX_START_OUTSIDE_BOX,
+};
 use planner::{Budget, Plan, Planner, SolveMode};
 use std::ffi::{c_char, CStr};
 
@@ -331,11 +333,7 @@ impl LoopSettings {
     /// position box.
     pub(crate) fn check_start(&self, x: [f64; 3]) -> Result<(), CapiError> {
         let (lo, hi) = self.position_box;
-        let outside = (0..3)
-            .map(|a| (lo[a] - x[a]).max(x[a] - hi[a]).max(0.0))
-            .map(|d| d * d)
-            .sum::<f64>()
-            .sqrt();
+        let outside = distance_to_box(&x, &lo, &hi);
         if outside > MAX_START_OUTSIDE_BOX {
             return Err(CapiError::invalid(format!(
                 "position {x:?} lies {outside:.3} m outside the position box (at most \
