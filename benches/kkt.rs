@@ -7,7 +7,12 @@
 //!   lab problem in Ipopt's full-space form `[[W + Σx, 0, Jcᵀ, Jdᵀ], [0, Σs, 0, −I],
 //!   [Jc, 0, 0, 0], [Jd, −I, 0, 0]]` (slacks for the inequality rows), built from the real
 //!   Jacobian and Hessian at the initial guess (fixed variables removed, `−1e-4 I` on the
-//!   constraint block); the analysis (ordering) is done once outside.
+//!   constraint block); the analysis (ordering) is done once outside. The unpivoted attempt
+//!   fails on it, so the pivoted multifrontal factorization runs (with delayed pivots), as on
+//!   every warm re-solve. `builtin` builds the pattern's plan and work arrays every time
+//!   (`hsl::factorize`), `builtin_planned` reuses them as `ma27bd_` does through its per-thread
+//!   cache (`hsl::factorize_planned`), and `builtin_pivoted` is the planned path on the same
+//!   pattern with `−1e-8 I` on the constraint block (Ipopt's own `δc` is 0 or about 1e-8).
 //! * `cold_solve/{mumps,builtin}/N…`: a whole cold Ipopt solve of the lab problem.
 //! * `warm_resolve/{mumps,builtin}/N…`: a warm re-solve 0.1 s later (start moved along the plan,
 //!   obstacle moved on its circle).
@@ -35,7 +40,7 @@ struct Kkt {
     values: Vec<f64>,
 }
 
-fn lab_kkt(nodes: usize) -> Kkt {
+fn lab_kkt(nodes: usize, delta_c: f64) -> Kkt {
     let mut planner = Planner::from_scenario(&lab(nodes)).expect("planner");
     let nlp = planner.nlp_mut();
     let (nx, m) = (nlp.num_variables(), nlp.num_constraints());
@@ -104,10 +109,8 @@ fn lab_kkt(nodes: usize) -> Kkt {
         if let Some(s) = *s {
             push(nx + ns + r, s, -1.0);
         }
-        // −δc = −1e-4: the Jacobian at the guess is rank-deficient, so some regularization is
-        // needed; 1e-4 keeps the unpivoted path (the one Ipopt's own iterations take, see the
-        // tests) instead of timing the dense fallback, which smaller δc triggers here.
-        push(nx + ns + r, nx + ns + r, -1e-4);
+        // −δc: the Jacobian at the guess is rank-deficient, so some regularization is needed.
+        push(nx + ns + r, nx + ns + r, -delta_c);
     }
     t
 }
@@ -116,7 +119,7 @@ fn factor_solve(c: &mut Criterion) {
     let mut g = c.benchmark_group("kkt_factor_solve");
     g.sample_size(30).measurement_time(Duration::from_secs(3));
     for nodes in [16, 32, 64] {
-        let k = lab_kkt(nodes);
+        let k = lab_kkt(nodes, 1e-4);
         let mut ikeep = vec![0; 3 * k.n];
         let (an, _) = hsl::analyse(k.n, &k.irn, &k.icn, &mut ikeep, false).expect("analysis");
         let mut a = vec![0.0; an.la.max(k.values.len()) * 2];
@@ -156,6 +159,37 @@ fn factor_solve(c: &mut Criterion) {
                 x[0]
             })
         });
+        for (name, delta_c) in [("builtin_planned", 1e-4), ("builtin_pivoted", 1e-8)] {
+            let k = lab_kkt(nodes, delta_c);
+            let mut plan = hsl::Plan::new(k.n, &k.irn, &k.icn, &ikeep).expect("plan");
+            let mut scratch = hsl::Scratch::default();
+            let mut factor = |a: &mut Vec<f64>, iw: &mut Vec<i32>| loop {
+                a[..k.values.len()].copy_from_slice(&k.values);
+                match hsl::factorize_planned(&mut plan, &mut scratch, a, iw, 1e-8, 0.0) {
+                    (Ok(f), _) => break f,
+                    (Err(e), _) if e.flag == hsl::flag::LA_TOO_SMALL => {
+                        a.resize(e.detail as usize, 0.0)
+                    }
+                    (Err(e), _) if e.flag == hsl::flag::LIW_TOO_SMALL => {
+                        iw.resize(e.detail as usize, 0)
+                    }
+                    (Err(e), _) => panic!("{name}: factorization failed: {e:?}"),
+                }
+            };
+            let f = factor(&mut a, &mut iw);
+            eprintln!(
+                "N = {nodes} {name}: pivoted {}, 2×2 pivots {}, delayed pivots {}, largest front {}",
+                f.pivoted, f.two_by_two, f.delayed, f.max_front
+            );
+            g.bench_function(BenchmarkId::new(name, format!("N{nodes}")), |b| {
+                b.iter(|| {
+                    factor(&mut a, &mut iw);
+                    x.copy_from_slice(&rhs);
+                    assert!(hsl::solve(&a, &iw, &mut x, &mut work));
+                    x[0]
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -84,3 +84,42 @@ pub(crate) fn record(update: impl FnOnce(&mut Counters)) {
 pub(crate) fn elapsed_ns(start: Instant) -> u64 {
     u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
+
+/// Counts of the work the per-thread [`crate::cache`] saved, kept apart from [`Counters`]
+/// (whose C layout the `ipopt` crate mirrors). Read them with [`current_reuse`] or, across
+/// the C boundary, with [`crate::uavtraj_kkt_reuse_counters`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Reuse {
+    /// `ma27ad_` calls answered from the cache (same pattern as an earlier analysis).
+    pub analyses_reused: u64,
+}
+
+impl Reuse {
+    /// The work saved between `earlier` and `self` (field by field, saturating).
+    pub fn since(&self, earlier: &Reuse) -> Reuse {
+        Reuse {
+            analyses_reused: self.analyses_reused.saturating_sub(earlier.analyses_reused),
+        }
+    }
+}
+
+thread_local! {
+    static REUSE: Cell<Reuse> = const {
+        Cell::new(Reuse { analyses_reused: 0 })
+    };
+}
+
+/// The calling thread's [`Reuse`] counters.
+pub fn current_reuse() -> Reuse {
+    REUSE.with(Cell::get)
+}
+
+/// Adds to the calling thread's [`Reuse`] counters.
+pub(crate) fn record_reuse(update: impl FnOnce(&mut Reuse)) {
+    REUSE.with(|c| {
+        let mut v = c.get();
+        update(&mut v);
+        c.set(v);
+    });
+}

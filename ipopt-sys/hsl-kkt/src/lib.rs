@@ -10,7 +10,10 @@
 //! * [`ma27bd_`] — factorization: first a simplicial LDLᵀ in the analysed order without
 //!   pivoting, accepted when every pivot passes MA27's threshold test (`|L| ≤ 1/u`, `u =
 //!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route,
-//!   and the usual one. Otherwise a multifrontal LDLᵀ over the supernodes with threshold
+//!   which most factorizations of a cold lab solve take (93 % at N = 16 and 32); near a
+//!   solution (every warm re-solve) the multipliers grow past `1/u` and it fails, but trying it
+//!   first costs little (on matrices recorded from the lab, going straight to the pivoted path
+//!   was no faster overall). Otherwise a multifrontal LDLᵀ over the supernodes with threshold
 //!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the parent front the variables no
 //!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
 //!   of negative eigenvalues. A matrix singular to working accuracy gives `INFO(1) = -5`,
@@ -25,10 +28,15 @@
 //!
 //! # State and threads
 //! All the state of a factorization lives in the caller's arrays `A`, `IW`, `IKEEP` (layouts
-//! below); the library has no shared global or static data (only per-thread [`counters`]),
-//! allocates only scratch space freed before each call returns, and can run on any number of
-//! threads at once. Every entry point catches
-//! panics: nothing unwinds into the caller (`INFO(1) = -99`, or a NaN solution from `ma27cd_`).
+//! below); the library has no shared global or static data, and can run on any number of
+//! threads at once. What it keeps is per thread and only saves work: the [`counters`], and the
+//! [`cache`] of the last few sparsity patterns the thread analysed and factorized (an analysis
+//! of the same pattern is copied, not recomputed; a factorization reuses the pattern's [`Plan`]
+//! and the thread's work arrays, so once they have grown it allocates nothing). The cache is
+//! keyed on an exact copy of `N`, `IRN`, `ICN` (and the pivot order), so a changed pattern is
+//! never mistaken for a known one; its memory stays with the thread until it exits. Every entry
+//! point catches panics: nothing unwinds into the caller (`INFO(1) = -99`, or a NaN solution
+//! from `ma27cd_`), and a caught panic clears the thread's cache.
 //!
 //! # `INFO(1)` values
 //! | value | meaning |
@@ -58,6 +66,7 @@
 
 #![warn(missing_docs)]
 
+pub mod cache;
 pub mod counters;
 pub mod multifrontal;
 pub mod ordering;
@@ -273,6 +282,17 @@ fn fail(flag: i32, detail: usize) -> Failure {
     }
 }
 
+/// How [`factorize_planned`] came to its result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Trace {
+    /// The unpivoted attempt ran: `Some(true)` it made the factors, `Some(false)` it failed the
+    /// threshold test (or met a zero pivot). `None`: it did not run (the storage was too small
+    /// for it, or the input was invalid).
+    pub simplicial: Option<bool>,
+    /// The pivoted (multifrontal) factorization ran.
+    pub pivoted: bool,
+}
+
 /// MA27BD in safe Rust: factorizes the matrix whose entries are `a[..nz]` at `(irn, icn)` in the
 /// pivot order `ikeep[..n]`; the factors go into `a` and `iw`. `u` is the pivot threshold
 /// (`CNTL(1)`), `zero` the absolute zero-pivot tolerance (`CNTL(3)`).
@@ -287,27 +307,101 @@ pub fn factorize(
     u: f64,
     zero: f64,
 ) -> Result<Factorization, Failure> {
-    let nz = irn.len();
+    if let Some(h) = iw.first_mut() {
+        *h = TAG_INVALID;
+    }
+    if a.len() < irn.len() {
+        return Err(fail(flag::LA_TOO_SMALL, irn.len()));
+    }
+    let mut plan = Plan::new(n, irn, icn, ikeep).ok_or(fail(flag::BAD_IKEEP, 0))?;
+    factorize_planned(&mut plan, &mut Scratch::default(), a, iw, u, zero).0
+}
+
+/// What a factorization needs that depends only on the pattern (`N`, `IRN`, `ICN`) and the pivot
+/// order, worked out once and kept (per thread, see [`cache`]) while Ipopt refactorizes the
+/// same pattern with new values: the permuted upper triangle (its values refilled each time),
+/// where each input entry goes in it, the elimination tree and column counts, and, once the
+/// pivoted path has run, the supernodes and the lower triangle's pattern.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    nz: usize,
+    iperm: Vec<usize>,
+    /// Position in `mat.values` of each input entry, [`sparse::NONE`] for one out of range.
+    slot: Vec<usize>,
+    mat: UpperCsc,
+    sym: sparse::Symbolic,
+    sn: Option<Supernodes>,
+    lower: Option<multifrontal::Lower>,
+}
+
+impl Plan {
+    /// The plan of the pattern (`irn`, `icn`) of order `n` in the pivot order `ikeep[..n]`;
+    /// `None` if that is not a valid pivot order.
+    pub fn new(n: usize, irn: &[i32], icn: &[i32], ikeep: &[i32]) -> Option<Self> {
+        let iperm = read_iperm(n, ikeep)?;
+        let (rows, cols, keep) = valid_entries(n, irn, icn);
+        let (mat, slots) = UpperCsc::pattern_with_slots(n, &iperm, &rows, &cols);
+        let mut slot = vec![sparse::NONE; irn.len()];
+        for (&k, &at) in keep.iter().zip(&slots) {
+            slot[k] = at;
+        }
+        let sym = sparse::symbolic(&mat);
+        Some(Self {
+            nz: irn.len(),
+            iperm,
+            slot,
+            mat,
+            sym,
+            sn: None,
+            lower: None,
+        })
+    }
+}
+
+/// Work arrays of a factorization, kept (per thread) between calls: once grown to the problem,
+/// a factorization allocates nothing.
+#[derive(Default)]
+pub struct Scratch {
+    tol: Vec<f64>,
+    simplicial: sparse::Scratch,
+    pivoted: multifrontal::Workspace,
+}
+
+/// [`factorize`] with the pattern's [`Plan`] (of the same `irn`, `icn` and pivot order) and the
+/// work arrays given; the values are `a[..nz]`. Also tells which paths ran.
+pub fn factorize_planned(
+    plan: &mut Plan,
+    scratch: &mut Scratch,
+    a: &mut [f64],
+    iw: &mut [i32],
+    u: f64,
+    zero: f64,
+) -> (Result<Factorization, Failure>, Trace) {
+    let mut trace = Trace::default();
+    let nz = plan.nz;
     if let Some(h) = iw.first_mut() {
         *h = TAG_INVALID;
     }
     if a.len() < nz {
-        return Err(fail(flag::LA_TOO_SMALL, nz));
+        return (Err(fail(flag::LA_TOO_SMALL, nz)), trace);
     }
-    let iperm = read_iperm(n, ikeep).ok_or(fail(flag::BAD_IKEEP, 0))?;
-    let (rows, cols, keep) = valid_entries(n, irn, icn);
-    let values: Vec<f64> = keep.iter().map(|&k| a[k]).collect();
-    let mat = UpperCsc::from_triplets(n, &iperm, &rows, &cols, Some(&values));
+    for (&at, &v) in plan.slot.iter().zip(&a[..nz]) {
+        if at != sparse::NONE {
+            plan.mat.values[at] = v;
+        }
+    }
+    let mat = &plan.mat;
+    let n = mat.n;
     if mat.values.iter().any(|v| !v.is_finite()) {
         // NaN or Inf in the matrix: nothing can be factorized.
-        return Err(fail(flag::SINGULAR, 0));
+        return (Err(fail(flag::SINGULAR, 0)), trace);
     }
-    let sym = sparse::symbolic(&mat);
     // Zero-pivot tolerance of each (permuted) index, relative to the largest entry of its own row
     // of the original matrix: KKT matrices near a solution mix barrier terms of 1e12 and more
     // with O(1) rows, and a tolerance relative to the largest entry overall would call perfectly
     // good pivots of the small rows zero.
-    let mut tol = vec![0.0f64; n];
+    let tol = &mut scratch.tol;
+    sparse::reset(tol, n, 0.0);
     for k in 0..n {
         for p in mat.colptr[k]..mat.colptr[k + 1] {
             let (r, v) = (mat.rows[p], mat.values[p].abs());
@@ -315,49 +409,101 @@ pub fn factorize(
             tol[r] = tol[r].max(v);
         }
     }
-    for t in &mut tol {
+    for t in tol.iter_mut() {
         *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
     }
     let u = if u.is_finite() { u } else { 0.0 };
     let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
     let u = u.clamp(MIN_PIVOT_THRESHOLD, 0.5);
+    // First the unpivoted attempt; if a pivot fails the test, the pivoted factorization.
+    let result = match simplicial(plan, scratch, a, iw, u, &mut trace) {
+        Some(f) => Ok(f),
+        None => pivoted(plan, scratch, a, iw, u_pivoted, &mut trace),
+    };
+    (result, trace)
+}
 
-    // First the simplicial factorization without pivoting, in the analysed order: when every
-    // pivot passes the threshold test it is the cheapest way to the factors.
-    let liw_simplicial = HEADER + n + (n + 1) + sym.nnz;
-    let la_simplicial = (n + sym.nnz).max(nz);
-    if iw.len() >= liw_simplicial && a.len() >= la_simplicial {
-        let (head, rest) = iw.split_at_mut(HEADER + n);
-        let (colptr, rest) = rest.split_at_mut(n + 1);
-        let li = &mut rest[..sym.nnz];
-        let (d, rest) = a.split_at_mut(n);
-        let lx = &mut rest[..sym.nnz];
-        if let Ok(negative) = sparse::factor(&mat, &sym, &tol, 1.0 / u, d, colptr, li, lx) {
-            head[1] = n as i32;
-            head[2] = sym.nnz as i32;
-            for (i, &p) in iperm.iter().enumerate() {
-                head[HEADER + p] = i as i32;
-            }
-            head[0] = TAG_SIMPLICIAL;
-            return Ok(Factorization {
-                negative,
-                two_by_two: 0,
-                delayed: 0,
-                max_front: 0,
-                la_used: n + sym.nnz,
-                liw_used: liw_simplicial,
-                pivoted: false,
-            });
-        }
+/// Writes the pivot order into the header of `iw` (`N` entries after the first three).
+fn write_order(head: &mut [i32], iperm: &[usize]) {
+    for (i, &p) in iperm.iter().enumerate() {
+        head[HEADER + p] = i as i32;
     }
-    // A pivot failed the test: the multifrontal factorization with pivoting (the supernodes are
-    // only worked out now, the simplicial path does not need them).
-    counters::record(|c| c.pivoted += 1);
-    let sn = Supernodes::relaxed(&sym);
-    let factors = multifrontal::factor(&mat, &sn, &tol, u_pivoted)
+}
+
+/// The simplicial factorization without pivoting, in the analysed order: when every pivot
+/// passes the threshold test it is the cheapest way to the factors. `None` when it fails or
+/// does not fit.
+fn simplicial(
+    plan: &Plan,
+    scratch: &mut Scratch,
+    a: &mut [f64],
+    iw: &mut [i32],
+    u: f64,
+    trace: &mut Trace,
+) -> Option<Factorization> {
+    let (mat, sym, n) = (&plan.mat, &plan.sym, plan.mat.n);
+    let liw_simplicial = HEADER + n + (n + 1) + sym.nnz;
+    let la_simplicial = (n + sym.nnz).max(plan.nz);
+    if iw.len() < liw_simplicial || a.len() < la_simplicial {
+        return None;
+    }
+    let (head, rest) = iw.split_at_mut(HEADER + n);
+    let (colptr, rest) = rest.split_at_mut(n + 1);
+    let li = &mut rest[..sym.nnz];
+    let (d, rest) = a.split_at_mut(n);
+    let lx = &mut rest[..sym.nnz];
+    let factored = sparse::factor_in(
+        mat,
+        sym,
+        &scratch.tol,
+        1.0 / u,
+        d,
+        colptr,
+        li,
+        lx,
+        &mut scratch.simplicial,
+    );
+    trace.simplicial = Some(factored.is_ok());
+    let negative = factored.ok()?;
+    head[1] = n as i32;
+    head[2] = sym.nnz as i32;
+    write_order(head, &plan.iperm);
+    head[0] = TAG_SIMPLICIAL;
+    Some(Factorization {
+        negative,
+        two_by_two: 0,
+        delayed: 0,
+        max_front: 0,
+        la_used: n + sym.nnz,
+        liw_used: liw_simplicial,
+        pivoted: false,
+    })
+}
+
+/// The multifrontal factorization with pivoting (the supernodes and the lower triangle are only
+/// worked out the first time, the simplicial path does not need them).
+fn pivoted(
+    plan: &mut Plan,
+    scratch: &mut Scratch,
+    a: &mut [f64],
+    iw: &mut [i32],
+    u: f64,
+    trace: &mut Trace,
+) -> Result<Factorization, Failure> {
+    trace.pivoted = true;
+    let n = plan.mat.n;
+    let sn = plan
+        .sn
+        .get_or_insert_with(|| Supernodes::relaxed(&plan.sym));
+    let lower = plan
+        .lower
+        .get_or_insert_with(|| multifrontal::Lower::of(&plan.mat));
+    let ws = &mut scratch.pivoted;
+    multifrontal::factor_in(&plan.mat, lower, sn, &scratch.tol, u, ws)
         .map_err(|rank| fail(flag::SINGULAR, rank))?;
+    let factors = ws.factors();
     let liw = HEADER + n + factors.ints.len();
-    let la = factors.reals.len().max(nz);
+    let la = factors.reals.len().max(plan.nz);
     if iw.len() < liw {
         return Err(fail(flag::LIW_TOO_SMALL, liw));
     }
@@ -369,9 +515,7 @@ pub fn factorize(
     rest[..factors.ints.len()].copy_from_slice(&factors.ints);
     head[1] = n as i32;
     head[2] = factors.fronts as i32;
-    for (i, &p) in iperm.iter().enumerate() {
-        head[HEADER + p] = i as i32;
-    }
+    write_order(head, &plan.iperm);
     head[0] = TAG_MULTIFRONTAL;
     Ok(Factorization {
         negative: factors.negative,
@@ -505,7 +649,8 @@ pub unsafe extern "C" fn ma27id_(icntl: *mut i32, cntl: *mut f64) {
 /// analysis. `IFLAG = 1` on entry uses the pivot order given in `IKEEP(1..N)` if it is a valid
 /// permutation. On exit `IKEEP(1..N)` is the pivot order, `NSTEPS = N`, `INFO(5)`/`INFO(6)` the
 /// `LA`/`LIW` the factorization needs without pivoting, `OPS` a flop estimate. `IW` and `IW1` are
-/// not used.
+/// not used. A repeated call with the same pattern (and `IFLAG`, and given order) on the same
+/// thread copies the earlier result ([`cache::analyse`]; counted in [`counters::Reuse`]).
 ///
 /// # Safety
 /// The arrays must have MA27's lengths: `IRN`, `ICN` `NZ`; `IKEEP` `3 N`; `INFO` 20; `ICNTL` 30;
@@ -551,8 +696,15 @@ pub unsafe extern "C" fn ma27ad_(
         if irn.len() != nz as usize || icn.len() != nz as usize || ikeep.len() != 3 * n as usize {
             return Err(flag::INTERNAL);
         }
-        analyse(n as usize, irn, icn, ikeep, given == 1).map(|r| (r, n))
+        let (result, reused) = cache::analyse(n as usize, irn, icn, ikeep, given == 1);
+        if reused {
+            counters::record_reuse(|c| c.analyses_reused += 1);
+        }
+        result.map(|r| (r, n))
     }));
+    if result.is_err() {
+        cache::clear();
+    }
     let clamp = |v: usize| v.min(i32::MAX as usize) as i32;
     match result {
         Ok(Ok(((an, ignored), n))) => {
@@ -650,8 +802,24 @@ pub unsafe extern "C" fn ma27bd_(
             // SAFETY: valid scalar pointer by the caller's contract.
             unsafe { *maxfrt = n };
         }
-        factorize(n as usize, irn, icn, a, iw, ikeep, u, zero)
+        let n = n as usize;
+        if let Some(h) = iw.first_mut() {
+            *h = TAG_INVALID;
+        }
+        if a.len() < irn.len() {
+            return Err(fail(flag::LA_TOO_SMALL, irn.len()));
+        }
+        let order = ikeep.get(..n).unwrap_or(&[]);
+        let (result, trace) = cache::with_plan(n, irn, icn, order, |plan, scratch| {
+            factorize_planned(plan, scratch, a, iw, u, zero)
+        })
+        .ok_or(fail(flag::BAD_IKEEP, 0))?;
+        counters::record(|c| c.pivoted += u64::from(trace.pivoted));
+        result
     }));
+    if result.is_err() {
+        cache::clear();
+    }
     let clamp = |v: usize| v.min(i32::MAX as usize) as i32;
     match result {
         Ok(Ok(f)) => {
@@ -737,6 +905,20 @@ pub unsafe extern "C" fn uavtraj_kkt_counters(out: *mut counters::Counters) {
         if !out.is_null() {
             // SAFETY: not null and writable by the caller's contract.
             unsafe { out.write(counters::current()) };
+        }
+    });
+}
+
+/// Copies the calling thread's [`counters::Reuse`] into `*out` (nothing when `out` is null).
+///
+/// # Safety
+/// `out` must be null or valid for one write of a `Reuse`.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_kkt_reuse_counters(out: *mut counters::Reuse) {
+    let _ = catch_unwind(|| {
+        if !out.is_null() {
+            // SAFETY: not null and writable by the caller's contract.
+            unsafe { out.write(counters::current_reuse()) };
         }
     });
 }

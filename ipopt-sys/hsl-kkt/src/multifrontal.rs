@@ -21,11 +21,18 @@
 //! Without delays the fronts and the storage they need are fixed by the analysis
 //! ([`Supernodes::storage`]); delays only ever add to them.
 
-use crate::sparse::{Symbolic, UpperCsc, NONE};
+use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
 
 /// Supernodes of up to this many columns are always merged into their parent by
 /// [`Supernodes::relaxed`].
-pub const RELAX_ALWAYS: usize = 4;
+pub const RELAX_ALWAYS: usize = 2;
+
+/// Largest share of explicit zeros [`Supernodes::relaxed`] accepts in a merged supernode of up
+/// to 16 columns. It was 0.8: on the lab's KKT matrices that merged each collocation node's 8
+/// columns into one front with 46 rows below, whose updates mostly multiplied stored zeros;
+/// at 0.5 (with [`RELAX_ALWAYS`] 2, not 4) the pivoted factorization of those matrices took 30 %
+/// less time (N = 16 and 32, replayed `ma27bd_` calls of the 150 s lab).
+pub const RELAX_SMALL_SHARE: f64 = 0.5;
 
 /// The supernode partition of the elimination tree.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -86,8 +93,8 @@ impl Supernodes {
     /// [`Self::fundamental`] supernodes, then each merged into its parent when that parent
     /// immediately follows it (the last child, in a postorder) and the merge stores few explicit
     /// zeros: always up to [`RELAX_ALWAYS`] columns, else while the zeros stay below a share of
-    /// the front that shrinks as it grows (CHOLMOD's rule). Fewer, larger fronts trade a few
-    /// zeros for much less assembly.
+    /// the front that shrinks as it grows (after CHOLMOD's rule, [`RELAX_SMALL_SHARE`] for up to
+    /// 16 columns). Fewer, larger fronts trade a few zeros for much less assembly.
     pub fn relaxed(sym: &Symbolic) -> Self {
         let fund = Self::fundamental(sym);
         let ns = fund.len();
@@ -112,7 +119,7 @@ impl Supernodes {
             let entries = ncols * (ncols + 1) / 2 + ncols * bp;
             let share = zeros as f64 / entries as f64;
             let merge = ncols <= RELAX_ALWAYS
-                || (ncols <= 16 && share < 0.8)
+                || (ncols <= 16 && share < RELAX_SMALL_SHARE)
                 || (ncols <= 48 && share < 0.1)
                 || share < 0.05;
             if merge {
@@ -234,30 +241,136 @@ enum Pivot {
     Two(usize, usize),
 }
 
+/// The lower triangle by columns of the matrix whose upper triangle is an [`UpperCsc`]: the
+/// pattern, and where each entry's value sits in the upper triangle's `values`. It depends on
+/// the pattern only, so it can be kept while the values change.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Lower {
+    /// Column pointers (`n + 1`).
+    pub ptr: Vec<usize>,
+    /// Row indices (each `≥` its column).
+    pub rows: Vec<usize>,
+    /// Position of each entry in the upper triangle's `values`.
+    pub src: Vec<usize>,
+}
+
+impl Lower {
+    /// The lower triangle of `upper`'s pattern.
+    pub fn of(upper: &UpperCsc) -> Self {
+        let n = upper.n;
+        let mut ptr = vec![0usize; n + 1];
+        for &r in &upper.rows {
+            ptr[r + 1] += 1;
+        }
+        for k in 0..n {
+            ptr[k + 1] += ptr[k];
+        }
+        let mut next = ptr.clone();
+        let mut rows = vec![0usize; upper.rows.len()];
+        let mut src = vec![0usize; upper.rows.len()];
+        for k in 0..n {
+            for p in upper.colptr[k]..upper.colptr[k + 1] {
+                let r = upper.rows[p];
+                rows[next[r]] = k;
+                src[next[r]] = p;
+                next[r] += 1;
+            }
+        }
+        Self { ptr, rows, src }
+    }
+}
+
+/// Work arrays of [`factor_in`] and the factors it makes ([`Workspace::factors`]), kept between
+/// calls so that a factorization allocates nothing once they have grown to the problem.
+#[derive(Default)]
+pub struct Workspace {
+    head: Vec<usize>,
+    next: Vec<usize>,
+    pending: Vec<Option<Update>>,
+    idx_stack: Vec<usize>,
+    value_stack: Vec<f64>,
+    stamp: Vec<usize>,
+    pos: Vec<usize>,
+    idx: Vec<usize>,
+    map: Vec<usize>,
+    buffer: Vec<f64>,
+    ftol: Vec<f64>,
+    kinds: Vec<i32>,
+    d: Vec<(f64, f64)>,
+    l1: Vec<f64>,
+    l2: Vec<f64>,
+    w: Vec<f64>,
+    out: Factors,
+}
+
+impl Workspace {
+    /// The factors of the last successful [`factor_in`].
+    pub fn factors(&self) -> &Factors {
+        &self.out
+    }
+}
+
 /// Factorizes the matrix `upper` (upper triangle of the permuted matrix) on the fronts of
 /// `sn`. `tol[k]` is the zero-pivot tolerance of index `k` and `u` the pivot threshold
 /// (clamped to `(0, ½]`). Fails with the number of pivots eliminated when the matrix is
 /// singular to working accuracy.
 pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<Factors, usize> {
+    let mut ws = Workspace::default();
+    factor_in(upper, &Lower::of(upper), sn, tol, u, &mut ws)?;
+    Ok(std::mem::take(&mut ws.out))
+}
+
+/// [`factor`] with the lower triangle's pattern `lower` (of `upper`) given and all work arrays
+/// in `ws`; the factors are [`Workspace::factors`].
+pub fn factor_in(
+    upper: &UpperCsc,
+    lower: &Lower,
+    sn: &Supernodes,
+    tol: &[f64],
+    u: f64,
+    ws: &mut Workspace,
+) -> Result<(), usize> {
     let n = upper.n;
     let u = if u.is_finite() && u > 0.0 {
         u.min(0.5)
     } else {
         f64::MIN_POSITIVE
     };
-    let (lower_ptr, lower_rows, lower_vals) = transpose(upper);
+    let (lower_ptr, lower_rows) = (&lower.ptr, &lower.rows);
     let ns = sn.len();
+    let Workspace {
+        head,
+        next,
+        pending,
+        idx_stack,
+        value_stack,
+        stamp,
+        pos,
+        idx,
+        map,
+        buffer,
+        ftol,
+        kinds,
+        d,
+        l1,
+        l2,
+        w,
+        out,
+    } = ws;
     let (reals, ints) = sn.storage();
-    let mut out = Factors {
-        ints: Vec::with_capacity(ints),
-        reals: Vec::with_capacity(reals),
-        fronts: ns,
-        ..Factors::default()
-    };
+    out.ints.clear();
+    out.ints.reserve(ints);
+    out.reals.clear();
+    out.reals.reserve(reals);
+    out.fronts = ns;
+    out.negative = 0;
+    out.two_by_two = 0;
+    out.delayed = 0;
+    out.max_front = 0;
 
     // Children of each supernode, as linked lists.
-    let mut head = vec![NONE; ns];
-    let mut next = vec![NONE; ns];
+    reset(head, ns, NONE);
+    reset(next, ns, NONE);
     for s in (0..ns).rev() {
         let p = sn.parent[s];
         if p != NONE {
@@ -265,18 +378,14 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
             head[p] = s;
         }
     }
-    let mut pending: Vec<Option<Update>> = vec![None; ns];
+    reset(pending, ns, None);
     // In a postorder the children's updates are always the top of the stacks when their parent
     // is assembled, so both stacks shrink back after each front; with any other order the
     // consumed entries just stay until the end of the call.
-    let mut idx_stack: Vec<usize> = Vec::new();
-    let mut value_stack: Vec<f64> = Vec::new();
-    let mut stamp = vec![NONE; n];
-    let mut pos = vec![0usize; n];
-    let mut idx: Vec<usize> = Vec::new();
-    let mut map: Vec<usize> = Vec::new();
-    let mut buffer: Vec<f64> = Vec::new();
-    let mut ftol: Vec<f64> = Vec::new();
+    idx_stack.clear();
+    value_stack.clear();
+    reset(stamp, n, NONE);
+    reset(pos, n, 0);
     let mut eliminated = 0usize;
 
     for s in 0..ns {
@@ -295,7 +404,7 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
         }
         idx.extend(first..last);
         let nfs = idx.len();
-        for &g in &idx {
+        for &g in idx.iter() {
             stamp[g] = s;
         }
         for j in first..last {
@@ -332,7 +441,7 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
         for j in first..last {
             let col = pos[j] * nf;
             for p in lower_ptr[j]..lower_ptr[j + 1] {
-                front[pos[lower_rows[p]] + col] += lower_vals[p];
+                front[pos[lower_rows[p]] + col] += upper.values[lower.src[p]];
             }
         }
         let mut lowest = (usize::MAX, usize::MAX);
@@ -361,9 +470,23 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
         // Partial factorization of the fully summed block.
         ftol.clear();
         ftol.extend(idx.iter().map(|&g| tol[g]));
-        let part = partial_factor(&mut buffer[..nf * nf], nf, nfs, &mut idx, &mut ftol, u)
-            .map_err(|done| eliminated + done)?;
-        let npiv = part.kinds.len();
+        kinds.clear();
+        d.clear();
+        let part = partial_factor(
+            &mut buffer[..nf * nf],
+            nf,
+            nfs,
+            idx,
+            ftol,
+            u,
+            kinds,
+            d,
+            l1,
+            l2,
+        )
+        .map_err(|done| eliminated + done)?;
+        schur_update(&mut buffer[..nf * nf], nf, nfs, kinds, d, w);
+        let npiv = kinds.len();
         eliminated += npiv;
         let delayed = nfs - npiv;
         if delayed > 0 && sn.parent[s] == NONE {
@@ -376,9 +499,9 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
         // The factors of this front.
         out.ints.push(npiv as i32);
         out.ints.push(nf as i32);
-        out.ints.extend_from_slice(&part.kinds);
+        out.ints.extend_from_slice(kinds);
         out.ints.extend(idx.iter().map(|&g| g as i32));
-        for &(x, y) in &part.d {
+        for &(x, y) in d.iter() {
             out.reals.extend([x, y]);
         }
         for c in 0..npiv {
@@ -408,13 +531,11 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
     if eliminated != n {
         return Err(eliminated);
     }
-    Ok(out)
+    Ok(())
 }
 
-/// What [`partial_factor`] eliminated.
+/// What [`partial_factor`] eliminated (the pivots' kinds and `D` go to its `kinds`, `d`).
 struct Partial {
-    kinds: Vec<i32>,
-    d: Vec<(f64, f64)>,
     negative: usize,
     two_by_two: usize,
 }
@@ -440,22 +561,13 @@ fn swap(f: &mut [f64], nf: usize, k: usize, p: usize, idx: &mut [usize], tol: &m
     tol.swap(k, p);
 }
 
-/// Entry `(i, j)` of the symmetric front stored by its lower triangle.
-#[inline]
-fn sym(f: &[f64], nf: usize, i: usize, j: usize) -> f64 {
-    if i >= j {
-        f[i + j * nf]
-    } else {
-        f[j + i * nf]
-    }
-}
-
 /// Eliminates as many of the `nfs` fully summed variables of the dense front `f` (`nf × nf`,
 /// lower triangle, column-major) as pass the threshold test. The pivots are moved to the
 /// leading positions (with `idx` and `tol`); on return column `c < npiv` holds `L` below its
 /// pivot (`L(c + 1, c) = 0` inside a 2×2 pivot, whose off-diagonal is in `d`) and the trailing
 /// matrix from `npiv` on is the update matrix, the rejected (delayed) variables first. `Err`
 /// gives the pivots eliminated before a fully summed row turned out to be zero.
+#[allow(clippy::too_many_arguments)]
 fn partial_factor(
     f: &mut [f64],
     nf: usize,
@@ -463,15 +575,15 @@ fn partial_factor(
     idx: &mut [usize],
     tol: &mut [f64],
     u: f64,
+    kinds: &mut Vec<i32>,
+    dd: &mut Vec<(f64, f64)>,
+    l1: &mut Vec<f64>,
+    l2: &mut Vec<f64>,
 ) -> Result<Partial, usize> {
     let mut out = Partial {
-        kinds: Vec::with_capacity(nfs),
-        d: Vec::with_capacity(nfs),
         negative: 0,
         two_by_two: 0,
     };
-    let mut l1: Vec<f64> = Vec::new();
-    let mut l2: Vec<f64> = Vec::new();
     let mut k = 0;
     while k < nfs {
         let Some(pivot) = choose(f, nf, k, nfs, u, tol).map_err(|_| k)? else {
@@ -502,8 +614,8 @@ fn partial_factor(
                 if d < 0.0 {
                     out.negative += 1;
                 }
-                out.kinds.push(kind::ONE);
-                out.d.push((d, 0.0));
+                kinds.push(kind::ONE);
+                dd.push((d, 0.0));
                 k += 1;
             }
             Pivot::Two(j, r) => {
@@ -535,21 +647,20 @@ fn partial_factor(
                     }
                 }
                 f[k + 1 + k * nf] = 0.0;
-                f[k + 2 + k * nf..(k + 1) * nf].copy_from_slice(&l1);
-                f[k + 2 + (k + 1) * nf..(k + 2) * nf].copy_from_slice(&l2);
+                f[k + 2 + k * nf..(k + 1) * nf].copy_from_slice(l1);
+                f[k + 2 + (k + 1) * nf..(k + 2) * nf].copy_from_slice(l2);
                 if det < 0.0 {
                     out.negative += 1;
                 } else if a < 0.0 {
                     out.negative += 2;
                 }
                 out.two_by_two += 1;
-                out.kinds.extend([kind::TWO_FIRST, kind::TWO_SECOND]);
-                out.d.extend([(a, b), (c, 0.0)]);
+                kinds.extend([kind::TWO_FIRST, kind::TWO_SECOND]);
+                dd.extend([(a, b), (c, 0.0)]);
                 k += 2;
             }
         }
     }
-    schur_update(f, nf, nfs, &out);
     Ok(out)
 }
 
@@ -557,25 +668,32 @@ fn partial_factor(
 /// columns `nfs..nf`, with `L₂₁` the rows `nfs..nf` of the pivot columns. Column by column of
 /// `C`, so each stays in cache while every pivot column is applied to it (the per-pivot rank-1
 /// form streamed the whole block once per pivot).
-fn schur_update(f: &mut [f64], nf: usize, nfs: usize, piv: &Partial) {
-    let npiv = piv.kinds.len();
+fn schur_update(
+    f: &mut [f64],
+    nf: usize,
+    nfs: usize,
+    kinds: &[i32],
+    d: &[(f64, f64)],
+    w: &mut Vec<f64>,
+) {
+    let npiv = kinds.len();
     if npiv == 0 || nfs >= nf {
         return;
     }
     let m = nf - nfs;
     // W = L₂₁ D (m × npiv, column-major).
-    let mut w = vec![0.0; m * npiv];
+    reset(w, m * npiv, 0.0);
     let mut c = 0;
     while c < npiv {
         let lc = &f[c * nf + nfs..(c + 1) * nf];
-        if piv.kinds[c] == kind::ONE {
-            let d = piv.d[c].0;
+        if kinds[c] == kind::ONE {
+            let d = d[c].0;
             for (wi, &l) in w[c * m..(c + 1) * m].iter_mut().zip(lc) {
                 *wi = d * l;
             }
             c += 1;
         } else {
-            let (a, b, cc) = (piv.d[c].0, piv.d[c].1, piv.d[c + 1].0);
+            let (a, b, cc) = (d[c].0, d[c].1, d[c + 1].0);
             let lc1 = &f[(c + 1) * nf + nfs..(c + 2) * nf];
             let (w0, w1) = w[c * m..(c + 2) * m].split_at_mut(m);
             for i in 0..m {
@@ -613,17 +731,28 @@ fn choose(
 ) -> Result<Option<Pivot>, ()> {
     for j in k..nfs {
         let ajj = f[j + j * nf];
+        // Column j of the trailing matrix without its diagonal: row j of the columns k..j, then
+        // column j below the diagonal. The largest fully summed entry (rows below nfs) is the
+        // 2×2 partner; the rows below nfs only count for γ_j.
         let (mut gamma_j, mut r, mut ajr) = (0.0f64, NONE, 0.0f64);
-        for i in k..nf {
-            if i != j {
-                let v = sym(f, nf, i, j);
-                gamma_j = gamma_j.max(v.abs());
-                if i < nfs && v.abs() > ajr.abs() {
-                    ajr = v;
-                    r = i;
-                }
+        for i in k..j {
+            let v = f[j + i * nf];
+            gamma_j = bigger(gamma_j, v.abs());
+            if v.abs() > ajr.abs() {
+                ajr = v;
+                r = i;
             }
         }
+        let below = &f[j * nf + j + 1..(j + 1) * nf];
+        let (summed, rest) = below.split_at(nfs - j - 1);
+        for (i, &v) in (j + 1..).zip(summed) {
+            gamma_j = bigger(gamma_j, v.abs());
+            if v.abs() > ajr.abs() {
+                ajr = v;
+                r = i;
+            }
+        }
+        gamma_j = bigger(gamma_j, abs_max(rest));
         if !ajj.is_finite() || !gamma_j.is_finite() {
             return Err(());
         }
@@ -638,13 +767,8 @@ fn choose(
         }
         let arr = f[r + r * nf];
         // Largest entries of columns j and r outside the 2×2 block.
-        let (mut gj, mut gr) = (0.0f64, 0.0f64);
-        for i in k..nf {
-            if i != j && i != r {
-                gj = gj.max(sym(f, nf, i, j).abs());
-                gr = gr.max(sym(f, nf, i, r).abs());
-            }
-        }
+        let gj = column_max(f, nf, k, j, r);
+        let gr = column_max(f, nf, k, r, j);
         if arr.abs() > tol[r] && arr.abs() >= u * gr.max(ajr.abs()) {
             return Ok(Some(Pivot::One(r)));
         }
@@ -661,29 +785,37 @@ fn choose(
     Ok(None)
 }
 
-/// The lower triangle by columns (`(colptr, rows, values)`) of the matrix whose upper triangle
-/// is `upper`.
-fn transpose(upper: &UpperCsc) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
-    let n = upper.n;
-    let mut ptr = vec![0usize; n + 1];
-    for &r in &upper.rows {
-        ptr[r + 1] += 1;
+/// The larger of `a` and `b`, ignoring a NaN `b` as `f64::max` does (written as a comparison so
+/// that the loops over a column vectorize).
+#[inline]
+fn bigger(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
     }
-    for k in 0..n {
-        ptr[k + 1] += ptr[k];
+}
+
+/// Largest absolute value in `s` (0 when empty; NaN ignored).
+#[inline]
+fn abs_max(s: &[f64]) -> f64 {
+    s.iter().fold(0.0, |m, v| bigger(m, v.abs()))
+}
+
+/// Largest `|f(i, c)|` of the symmetric front (lower triangle stored, column-major) over the
+/// rows `i` in `k..nf` other than `c` and `skip`.
+fn column_max(f: &[f64], nf: usize, k: usize, c: usize, skip: usize) -> f64 {
+    let mut m = 0.0f64;
+    for i in (k..c).filter(|&i| i != skip) {
+        m = bigger(m, f[c + i * nf].abs());
     }
-    let mut next = ptr.clone();
-    let mut rows = vec![0usize; upper.rows.len()];
-    let mut values = vec![0.0; upper.rows.len()];
-    for k in 0..n {
-        for p in upper.colptr[k]..upper.colptr[k + 1] {
-            let r = upper.rows[p];
-            rows[next[r]] = k;
-            values[next[r]] = upper.values[p];
-            next[r] += 1;
-        }
+    let below = &f[c * nf + c + 1..(c + 1) * nf];
+    if skip > c && skip < nf {
+        let at = skip - c - 1;
+        bigger(bigger(m, abs_max(&below[..at])), abs_max(&below[at + 1..]))
+    } else {
+        bigger(m, abs_max(below))
     }
-    (ptr, rows, values)
 }
 
 /// One front of the factors as read back from storage.
@@ -694,54 +826,92 @@ struct FrontView<'a> {
     l: &'a [f64],
 }
 
-/// Splits the factors into fronts, checking every size and index; `None` if they are not a
-/// valid factorization of order `n`.
-fn fronts<'a>(
-    n: usize,
-    fronts: usize,
-    ints: &'a [i32],
-    reals: &'a [f64],
-) -> Option<Vec<FrontView<'a>>> {
-    let mut views = Vec::with_capacity(fronts);
+/// Where one front sits in the factors: `(ip, npiv, nf, rp)`, its offsets in `ints` and `reals`
+/// and its numbers of pivots and indices.
+type FrontAt = (usize, usize, usize, usize);
+
+/// Splits the factors into fronts (into `out`), checking every size and index; false if they
+/// are not a valid factorization of order `n`.
+fn fronts(n: usize, fronts: usize, ints: &[i32], reals: &[f64], out: &mut Vec<FrontAt>) -> bool {
+    out.clear();
     let (mut ip, mut rp) = (0usize, 0usize);
     for _ in 0..fronts {
-        let npiv = usize::try_from(*ints.get(ip)?).ok()?;
-        let nf = usize::try_from(*ints.get(ip + 1)?).ok()?;
+        let (Some(&npiv), Some(&nf)) = (ints.get(ip), ints.get(ip + 1)) else {
+            return false;
+        };
+        let (Ok(npiv), Ok(nf)) = (usize::try_from(npiv), usize::try_from(nf)) else {
+            return false;
+        };
         if npiv > nf || nf > n {
-            return None;
+            return false;
         }
-        let kinds = ints.get(ip + 2..ip + 2 + npiv)?;
-        let idx = ints.get(ip + 2 + npiv..ip + 2 + npiv + nf)?;
+        let (Some(kinds), Some(idx)) = (
+            ints.get(ip + 2..ip + 2 + npiv),
+            ints.get(ip + 2 + npiv..ip + 2 + npiv + nf),
+        ) else {
+            return false;
+        };
         if idx.iter().any(|&g| g < 0 || g as usize >= n) {
-            return None;
+            return false;
         }
         let mut c = 0;
         while c < npiv {
             match kinds[c] {
                 kind::ONE => c += 1,
                 kind::TWO_FIRST if c + 1 < npiv && kinds[c + 1] == kind::TWO_SECOND => c += 2,
-                _ => return None,
+                _ => return false,
             }
         }
+        if reals.len() < rp + front_reals(npiv, nf) {
+            return false;
+        }
+        out.push((ip, npiv, nf, rp));
         ip += front_ints(npiv, nf);
-        let d = reals.get(rp..rp + 2 * npiv)?;
-        let l = reals.get(rp + 2 * npiv..rp + front_reals(npiv, nf))?;
         rp += front_reals(npiv, nf);
-        views.push(FrontView { kinds, idx, d, l });
     }
-    Some(views)
+    true
+}
+
+/// The front at `at` (checked by [`fronts`]).
+fn view<'a>(ints: &'a [i32], reals: &'a [f64], at: FrontAt) -> FrontView<'a> {
+    let (ip, npiv, nf, rp) = at;
+    FrontView {
+        kinds: &ints[ip + 2..ip + 2 + npiv],
+        idx: &ints[ip + 2 + npiv..ip + 2 + npiv + nf],
+        d: &reals[rp..rp + 2 * npiv],
+        l: &reals[rp + 2 * npiv..rp + front_reals(npiv, nf)],
+    }
+}
+
+thread_local! {
+    /// The front offsets of [`solve`], kept so that a solve allocates nothing.
+    static FRONTS: std::cell::RefCell<Vec<FrontAt>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Solves `L D Lᵀ x = b` in place (`x` in the permuted order) with factors of [`factor`] read
 /// back from storage. Returns false if the storage does not hold valid factors of order
 /// `x.len()`.
 pub fn solve(fronts_count: usize, ints: &[i32], reals: &[f64], x: &mut [f64]) -> bool {
+    FRONTS.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut at) => solve_in(fronts_count, ints, reals, x, &mut at),
+        Err(_) => solve_in(fronts_count, ints, reals, x, &mut Vec::new()),
+    })
+}
+
+fn solve_in(
+    fronts_count: usize,
+    ints: &[i32],
+    reals: &[f64],
+    x: &mut [f64],
+    at: &mut Vec<FrontAt>,
+) -> bool {
     let n = x.len();
-    let Some(views) = fronts(n, fronts_count, ints, reals) else {
+    if !fronts(n, fronts_count, ints, reals, at) {
         return false;
-    };
+    }
+    let views = || at.iter().map(|&a| view(ints, reals, a));
     // L y = b.
-    for f in &views {
+    for f in views() {
         let (npiv, nf) = (f.kinds.len(), f.idx.len());
         let mut off = 0;
         for c in 0..npiv {
@@ -756,7 +926,7 @@ pub fn solve(fronts_count: usize, ints: &[i32], reals: &[f64], x: &mut [f64]) ->
         }
     }
     // D z = y.
-    for f in &views {
+    for f in views() {
         let mut c = 0;
         while c < f.kinds.len() {
             if f.kinds[c] == kind::ONE {
@@ -774,7 +944,7 @@ pub fn solve(fronts_count: usize, ints: &[i32], reals: &[f64], x: &mut [f64]) ->
         }
     }
     // Lᵀ x = z.
-    for f in views.iter().rev() {
+    for f in views().rev() {
         let (npiv, nf) = (f.kinds.len(), f.idx.len());
         let mut off = front_reals(npiv, nf) - 2 * npiv;
         for c in (0..npiv).rev() {

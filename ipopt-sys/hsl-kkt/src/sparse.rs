@@ -65,6 +65,45 @@ impl UpperCsc {
     }
 }
 
+impl UpperCsc {
+    /// The pattern of [`UpperCsc::from_triplets`] (no values) and, for each triplet, the
+    /// position its value takes in `values`: filling `values[slot[k]] = value[k]` gives the
+    /// matrix `from_triplets` builds.
+    pub fn pattern_with_slots(
+        n: usize,
+        iperm: &[usize],
+        rows: &[usize],
+        cols: &[usize],
+    ) -> (Self, Vec<usize>) {
+        let mut colptr = vec![0usize; n + 1];
+        for (&r, &c) in rows.iter().zip(cols) {
+            colptr[iperm[r].max(iperm[c]) + 1] += 1;
+        }
+        for k in 0..n {
+            colptr[k + 1] += colptr[k];
+        }
+        let nnz = colptr[n];
+        let mut next = colptr.clone();
+        let mut out_rows = vec![0usize; nnz];
+        let mut slots = Vec::with_capacity(rows.len());
+        for (&r, &c) in rows.iter().zip(cols) {
+            let (pr, pc) = (iperm[r], iperm[c]);
+            let col = pr.max(pc);
+            let at = next[col];
+            next[col] += 1;
+            out_rows[at] = pr.min(pc);
+            slots.push(at);
+        }
+        let pattern = Self {
+            n,
+            colptr,
+            rows: out_rows,
+            values: vec![0.0; nnz],
+        };
+        (pattern, slots)
+    }
+}
+
 /// The elimination tree and the column counts of `L` (strictly below the diagonal).
 #[derive(Debug, Clone)]
 pub struct Symbolic {
@@ -162,18 +201,68 @@ pub fn factor(
     li: &mut [i32],
     lx: &mut [f64],
 ) -> Result<usize, Breakdown> {
+    factor_in(
+        a,
+        sym,
+        tol,
+        max_l,
+        d,
+        colptr,
+        li,
+        lx,
+        &mut Scratch::default(),
+    )
+}
+
+/// Work arrays of [`factor_in`], kept between calls so that a factorization allocates nothing
+/// once they have grown to the order.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    start: Vec<usize>,
+    y: Vec<f64>,
+    pattern: Vec<usize>,
+    flag: Vec<usize>,
+    fill: Vec<usize>,
+}
+
+/// Resizes `v` to `len` copies of `value` (reusing its allocation).
+pub(crate) fn reset<T: Copy>(v: &mut Vec<T>, len: usize, value: T) {
+    v.clear();
+    v.resize(len, value);
+}
+
+/// [`factor`] with its work arrays in `scratch`.
+#[allow(clippy::too_many_arguments)]
+pub fn factor_in(
+    a: &UpperCsc,
+    sym: &Symbolic,
+    tol: &[f64],
+    max_l: f64,
+    d: &mut [f64],
+    colptr: &mut [i32],
+    li: &mut [i32],
+    lx: &mut [f64],
+    scratch: &mut Scratch,
+) -> Result<usize, Breakdown> {
     let n = a.n;
-    let mut start = vec![0usize; n + 1];
+    let Scratch {
+        start,
+        y,
+        pattern,
+        flag,
+        fill,
+    } = scratch;
+    reset(start, n + 1, 0);
     for k in 0..n {
         start[k + 1] = start[k] + sym.counts[k];
     }
-    for (c, &s) in colptr.iter_mut().zip(&start) {
+    for (c, &s) in colptr.iter_mut().zip(start.iter()) {
         *c = s as i32;
     }
-    let mut y = vec![0.0f64; n];
-    let mut pattern = vec![0usize; n];
-    let mut flag = vec![NONE; n];
-    let mut fill = vec![0usize; n];
+    reset(y, n, 0.0);
+    reset(pattern, n, 0);
+    reset(flag, n, NONE);
+    reset(fill, n, 0);
     let mut negative = 0;
     for k in 0..n {
         let mut top = n;
