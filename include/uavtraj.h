@@ -250,6 +250,19 @@ typedef struct UavtrajLoopStats {
    * The linear solver behind the loop's solves.
    */
   UavtrajLinearSolver linear_solver;
+  /**
+   * The newest finished solve's plan came from the elastic re-solve after the plain NLP
+   * failed (see `UavtrajResult::elastic`); `last_ipopt_status` is then the plain NLP's code.
+   */
+  bool last_elastic;
+  /**
+   * That elastic plan's radius reduction σ, metres (0 otherwise).
+   */
+  double last_radius_reduction;
+  /**
+   * The newest finished solve's plain NLP was proved infeasible.
+   */
+  bool last_infeasible;
 } UavtrajLoopStats;
 
 /**
@@ -308,6 +321,26 @@ typedef struct UavtrajResult {
    * between its nodes, so `uavtraj_planner_solve` returned `OK` for a plan to use with care.
    */
   bool certified;
+  /**
+   * Ipopt's return code for the problem as posed (the warm solve or its cold retry; the
+   * elastic re-solve aside). Differs from `ipopt_status` only when `elastic` is true.
+   */
+  int32_t regular_ipopt_status;
+  /**
+   * The plain NLP failed and the plan comes from the elastic re-solve (obstacle radii shrunk
+   * by a common, penalized `radius_reduction`): the plan with the largest common clearance
+   * the optimizer found. Not certified when `radius_reduction` exceeds 0.1 mm.
+   */
+  bool elastic;
+  /**
+   * The elastic plan's radius reduction σ, metres (0 when `elastic` is false).
+   */
+  double radius_reduction;
+  /**
+   * The plain NLP failed and is proved infeasible: every trajectory within the velocity and
+   * position bounds enters some obstacle's predicted sphere.
+   */
+  bool infeasible;
 } UavtrajResult;
 
 /**

@@ -509,8 +509,9 @@ def main(argv=None) -> int:
             print(f"no case matches {a.cases!r} (see --list)", file=sys.stderr)
             return 2
     # Our certificate refinement re-solves with inflated radii when a plan cuts a sphere between
-    # nodes: a different NLP from CasADi's. Off here, so both sides solve the same problem.
-    extra = ["--max-refinements", "0"]
+    # nodes, and a failed solve is followed by an elastic re-solve: both a different NLP from
+    # CasADi's. Off here, so both sides solve the same problem.
+    extra = ["--max-refinements", "0", "--no-elastic"]
     if a.linear_solver:
         extra += ["--linear-solver", a.linear_solver]
     if a.our_max_time is not None:

@@ -66,6 +66,9 @@ pub struct LoopConfig {
     pub back_and_forth: bool,
     /// Obstacle history used by the estimator, seconds.
     pub estimator_window_s: f64,
+    /// Added to every obstacle's radius in the plans (not in the collision count, the clearance or
+    /// the APF), metres.
+    pub planning_margin_m: f64,
     /// Faults to inject.
     pub faults: FaultInjection,
     /// Keep every adopted plan for plotting (memory grows with the run).
@@ -117,6 +120,7 @@ impl LoopConfig {
             apf: s.effective_apf(),
             back_and_forth: e.back_and_forth,
             estimator_window_s: e.estimator_window_s,
+            planning_margin_m: s.effective_planning_margin(),
             faults: FaultInjection::default(),
             record_plans: false,
             record: true,
@@ -137,6 +141,12 @@ impl LoopConfig {
         positive("experiment.control_rate_hz", self.control_rate_hz)?;
         positive("experiment.goal_tolerance_m", self.goal_tolerance_m)?;
         positive("experiment.estimator_window_s", self.estimator_window_s)?;
+        if !(0.0..=1.0).contains(&self.planning_margin_m) {
+            return Err(PlanError::invalid(
+                "experiment.planning_margin_m",
+                format!("must be in [0, 1] m, got {}", self.planning_margin_m),
+            ));
+        }
         if !(self.latency_s.is_finite() && self.latency_s >= 0.0) {
             return Err(PlanError::invalid(
                 "experiment.latency_s",
@@ -171,10 +181,17 @@ pub struct SolveRecord {
     pub started_at: f64,
     /// When the result became available, seconds.
     pub available_at: f64,
-    /// Status name (`injected_failure` for a fault).
+    /// Status name of the plain NLP's solve (`injected_failure` for a fault; see
+    /// [`Plan::regular_status`]).
     pub status: String,
-    /// A new plan came out of the slot.
+    /// A new plan came out of the slot (the plain NLP's or the elastic re-solve's).
     pub converged: bool,
+    /// The plain NLP failed (see [`Plan::regular_failed`]).
+    pub regular_failed: bool,
+    /// The plain NLP was proved infeasible ([`Plan::infeasible`]).
+    pub infeasible: bool,
+    /// The plan comes from the elastic re-solve: its radius reduction σ, metres.
+    pub elastic: Option<f64>,
     /// That plan's clearance certificate holds (see [`Plan::certified`]).
     pub certified: bool,
     /// Re-solves with inflated obstacles made to certify it.
@@ -199,8 +216,11 @@ impl SolveRecord {
         Self {
             started_at,
             available_at,
-            status: plan.status.name().to_owned(),
+            status: plan.regular_status().name().to_owned(),
             converged: plan.converged(),
+            regular_failed: plan.regular_failed(),
+            infeasible: plan.infeasible,
+            elastic: plan.elastic,
             certified: plan.certified,
             refinements: plan.refinements(),
             warm: plan.attempts.first().is_some_and(|a| a.warm),
@@ -260,6 +280,22 @@ pub struct Summary {
     pub solves: usize,
     /// Slots that ended without a new plan.
     pub solve_failures: usize,
+    /// Slots whose plain NLP failed although it was feasible: the elastic re-solve found a plan
+    /// that keeps every radius (σ within the certificate tolerance), so Ipopt's failure was local.
+    pub local_failures: usize,
+    /// Slots whose plain NLP failed and was proved infeasible: no trajectory within the velocity
+    /// and position bounds avoids the predicted spheres ([`crate::feasibility`]).
+    pub infeasible_solves: usize,
+    /// Slots whose plain NLP failed with neither proof: the elastic plan needed the radii
+    /// reduced (a local optimum may hide a feasible plan), or the elastic re-solve failed too.
+    pub undetermined_failures: usize,
+    /// Slots whose plan came from the elastic re-solve after the plain NLP failed (adopted: it
+    /// is the plan with the largest common clearance the optimizer found).
+    pub elastic_solves: usize,
+    /// Of those, the plans that needed the radii reduced (σ above the certificate tolerance).
+    pub elastic_cut_solves: usize,
+    /// Largest radius reduction σ of an elastic plan, metres (0 without any).
+    pub elastic_max_reduction_m: f64,
     /// Slots whose result was dropped at a goal switch.
     pub solves_dropped: usize,
     /// Slots that started warm.
@@ -268,8 +304,9 @@ pub struct Summary {
     pub cold_retries: usize,
     /// Converged solves whose certificate needed re-solves with inflated obstacles.
     pub refined_solves: usize,
-    /// Converged solves whose plan still cut a sphere between nodes (adopted all the same: it
-    /// is the optimizer's best answer, and the APF acts on top of it).
+    /// Converged solves of the plain NLP whose plan still cut a sphere between nodes (adopted all
+    /// the same: it is the optimizer's best answer, and the APF acts on top of it). Elastic plans
+    /// are counted apart.
     pub uncertified_solves: usize,
     /// Every final Ipopt status, counted.
     pub statuses: BTreeMap<String, usize>,
@@ -313,6 +350,8 @@ pub struct Summary {
     pub apf: bool,
     /// Where `u_opt` is taken.
     pub u_opt: String,
+    /// The planning margin on the obstacle radii, metres.
+    pub planning_margin_m: f64,
     /// Random seed.
     pub seed: u64,
     /// The run was stopped early ([`LoopConfig::stop`], Ctrl-C): `sim_time_s` is what was flown.
@@ -370,6 +409,12 @@ struct Recorder {
     min_clearance: f64,
     solve_count: usize,
     failures: usize,
+    local_failures: usize,
+    infeasible: usize,
+    undetermined: usize,
+    elastic: usize,
+    elastic_cut: usize,
+    elastic_max: f64,
     dropped: usize,
     warm: usize,
     cold_retries: usize,
@@ -417,10 +462,28 @@ impl Recorder {
         } else if !r.converged {
             self.failures += 1;
         }
+        let elastic = r.elastic.filter(|_| r.converged);
+        let cut = elastic.is_some_and(|sigma| sigma > crate::planner::CERTIFICATE_TOLERANCE_M);
+        if r.status != INJECTED && r.regular_failed {
+            if r.infeasible {
+                self.infeasible += 1;
+            } else if elastic.is_some() && !cut {
+                // The elastic re-solve found a plan that keeps every radius: the plain NLP was
+                // feasible, and Ipopt's failure was local.
+                self.local_failures += 1;
+            } else {
+                self.undetermined += 1;
+            }
+        }
+        if let Some(sigma) = elastic {
+            self.elastic += 1;
+            self.elastic_cut += usize::from(cut);
+            self.elastic_max = self.elastic_max.max(sigma);
+        }
         self.warm += usize::from(r.warm);
         self.cold_retries += usize::from(r.retried_cold);
         self.refined += usize::from(r.converged && r.refinements > 0);
-        self.uncertified += usize::from(r.converged && !r.certified);
+        self.uncertified += usize::from(r.converged && !r.certified && r.elastic.is_none());
         *self.statuses.entry(r.status.clone()).or_insert(0) += 1;
         if r.status != INJECTED {
             self.times_ms.push(r.solve_time_ms as f32);
@@ -547,15 +610,20 @@ fn estimators(
     est
 }
 
+/// The planner's obstacle models: the estimates, with the planning margin on their radii.
 fn obstacle_models(
     est: &[ObstacleEstimator],
     kind: PredictorKind,
+    margin: f64,
 ) -> Result<Vec<crate::obstacle::ObstacleModel>, PlanError> {
     est.iter()
         .enumerate()
         .map(|(k, e)| {
-            e.estimate(kind)
-                .ok_or_else(|| PlanError::Internal(format!("no observation of obstacle {k}")))
+            let mut m = e
+                .estimate(kind)
+                .ok_or_else(|| PlanError::Internal(format!("no observation of obstacle {k}")))?;
+            m.radius += margin;
+            Ok(m)
         })
         .collect()
 }
@@ -624,7 +692,11 @@ fn run_simulated(
             let goal = targets.current();
             planner.set_goal(goal)?;
             planner.set_start(x_meas, t)?;
-            planner.set_obstacles(obstacle_models(&est, config.predictor)?)?;
+            planner.set_obstacles(obstacle_models(
+                &est,
+                config.predictor,
+                config.planning_margin_m,
+            )?)?;
             let injected_failure = config
                 .faults
                 .fail_every
@@ -637,6 +709,9 @@ fn run_simulated(
                         available_at: t,
                         status: INJECTED.into(),
                         converged: false,
+                        regular_failed: true,
+                        infeasible: false,
+                        elastic: None,
                         certified: false,
                         refinements: 0,
                         warm: false,
@@ -731,7 +806,11 @@ fn run_realtime(
         done: false,
     };
     // The initial plan, before the loop starts (paper, Table I, step 3).
-    planner.set_obstacles(obstacle_models(&est, config.predictor)?)?;
+    planner.set_obstacles(obstacle_models(
+        &est,
+        config.predictor,
+        config.planning_margin_m,
+    )?)?;
     let first = planner.solve(SolveMode::Cold, &Budget::default())?;
     let budget = Budget {
         deadline: Some(Duration::from_secs_f64(scenario.solver.max_time_s)),
@@ -777,7 +856,7 @@ fn run_realtime(
         optimizer.request(PlanRequest {
             t0: t,
             start: x_meas,
-            obstacles: obstacle_models(&est, config.predictor)?,
+            obstacles: obstacle_models(&est, config.predictor, config.planning_margin_m)?,
             goal: targets.current(),
         });
         if let Some(p) = optimizer.newest_plan() {
@@ -905,6 +984,12 @@ fn summarize(
         mean_leg_time_s: mean_leg,
         solves: rec.solve_count,
         solve_failures: rec.failures,
+        local_failures: rec.local_failures,
+        infeasible_solves: rec.infeasible,
+        undetermined_failures: rec.undetermined,
+        elastic_solves: rec.elastic,
+        elastic_cut_solves: rec.elastic_cut,
+        elastic_max_reduction_m: rec.elastic_max,
         solves_dropped: rec.dropped,
         warm_solves: rec.warm,
         cold_retries: rec.cold_retries,
@@ -934,6 +1019,7 @@ fn summarize(
         linear_solver: scenario.solver.linear_solver.as_str().into(),
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),
+        planning_margin_m: config.planning_margin_m,
         seed: scenario.experiment.seed,
         interrupted: config.stop.is_raised(),
     }

@@ -40,12 +40,15 @@ pub fn gate<D: DualNum<Primitive = f64> + Copy>(s: D, delta: f64) -> D {
 /// * `Segment`: `R² − |a + clamp(s, 0, 1) e|² ≤ 0` (squared distance to the closest point of the
 ///   segment; not the paper's, non-smooth only where the clamp switches).
 ///
-/// All three are written as `value ≤ 0`, so one bound serves every variant.
+/// All three are written as `value ≤ 0`, so one bound serves every variant. `shrink` is the
+/// elastic NLP's radius reduction σ (the radius is then `R − σ`); `None` keeps `R` a constant,
+/// which keeps the dual-number arithmetic of the plain NLP scalar where it can be.
 pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
     variant: ConstraintVariant,
     a: [D; 3],
     b: [D; 3],
     radius: f64,
+    shrink: Option<D>,
     delta: f64,
     eps: f64,
 ) -> D {
@@ -56,11 +59,15 @@ pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
         ConstraintVariant::Paper => {
             let c = closest(s);
             let d = (dot(c, c) + eps * eps).sqrt();
-            gate(s, delta) * (d * -1.0 + radius) * 0.5
+            let gap = match shrink {
+                None => d * -1.0 + radius,
+                Some(sigma) => (sigma + d) * -1.0 + radius,
+            };
+            gate(s, delta) * gap * 0.5
         }
         ConstraintVariant::PaperSquared => {
             let c = closest(s);
-            gate(s, delta) * (dot(c, c) * -1.0 + radius * radius) * 0.5
+            gate(s, delta) * squared_gap(radius, shrink, dot(c, c)) * 0.5
         }
         ConstraintVariant::Segment => {
             let s = if s < 0.0 {
@@ -71,7 +78,18 @@ pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
                 s
             };
             let c = closest(s);
-            dot(c, c) * -1.0 + radius * radius
+            squared_gap(radius, shrink, dot(c, c))
+        }
+    }
+}
+
+/// `r² − d²` with `r = R` or, elastic, `r = R − σ`.
+fn squared_gap<D: DualNum<Primitive = f64> + Copy>(radius: f64, shrink: Option<D>, d2: D) -> D {
+    match shrink {
+        None => d2 * -1.0 + radius * radius,
+        Some(sigma) => {
+            let r = sigma * -1.0 + radius;
+            r * r - d2
         }
     }
 }
@@ -100,8 +118,9 @@ pub struct SegmentConstraint {
     pub variant: ConstraintVariant,
 }
 
-impl Element<8> for SegmentConstraint {
-    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 8]) -> D {
+impl SegmentConstraint {
+    /// The value for node positions and times `v = [C_i, C_{i+1}, T, S]` and a radius.
+    fn value<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
         let (duration, start) = (v[6], v[7]);
         let pi = self
             .obstacle
@@ -111,7 +130,36 @@ impl Element<8> for SegmentConstraint {
             .position_at(node_time(start, duration, self.tau[1]));
         let a = sub([v[0], v[1], v[2]], pi);
         let b = sub([v[3], v[4], v[5]], pj);
-        segment_value(self.variant, a, b, self.radius, self.delta, self.eps)
+        segment_value(
+            self.variant,
+            a,
+            b,
+            self.radius,
+            shrink,
+            self.delta,
+            self.eps,
+        )
+    }
+}
+
+impl Element<8> for SegmentConstraint {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 8]) -> D {
+        self.value(v, None)
+    }
+}
+
+/// The elastic form of [`SegmentConstraint`]: the safety radius is `R − σ`, where `σ ≥ 0` is
+/// one more variable of the elastic NLP (the radius reduction, shared by every obstacle), so
+/// that a problem without a collision-free plan still has a solution: the one that keeps the
+/// largest common clearance.
+///
+/// Variables: `[C_i (3), C_{i+1} (3), T, S, σ]`.
+#[derive(Debug, Clone)]
+pub struct ElasticSegment(pub SegmentConstraint);
+
+impl Element<9> for ElasticSegment {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 9]) -> D {
+        self.0.value(&v[..8], Some(v[8]))
     }
 }
 
@@ -129,11 +177,29 @@ pub struct NodeConstraint {
     pub tau: f64,
 }
 
-impl Element<5> for NodeConstraint {
-    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
+impl NodeConstraint {
+    fn value<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
         let p = self.obstacle.position_at(node_time(v[4], v[3], self.tau));
         let r = sub([v[0], v[1], v[2]], p);
-        dot(r, r) * -1.0 + self.radius * self.radius
+        squared_gap(self.radius, shrink, dot(r, r))
+    }
+}
+
+impl Element<5> for NodeConstraint {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
+        self.value(v, None)
+    }
+}
+
+/// The elastic form of [`NodeConstraint`], radius `R − σ` (see [`ElasticSegment`]).
+///
+/// Variables: `[C_i (3), T, S, σ]`.
+#[derive(Debug, Clone)]
+pub struct ElasticNode(pub NodeConstraint);
+
+impl Element<6> for ElasticNode {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 6]) -> D {
+        self.0.value(&v[..5], Some(v[5]))
     }
 }
 

@@ -25,6 +25,7 @@ pub mod closed_loop;
 pub mod constraints;
 mod error;
 pub mod estimator;
+pub mod feasibility;
 pub mod guess;
 pub mod obstacle;
 pub mod plan;

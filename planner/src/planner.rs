@@ -37,6 +37,10 @@ pub struct SolverConfig {
     /// Re-solves with inflated obstacles that make a plan's certificate hold (see
     /// [`Plan::certified`]); 0 only checks it. Default [`MAX_REFINEMENTS`].
     pub max_refinements: usize,
+    /// When the warm solve and its cold retry both fail, solve the elastic form of the problem
+    /// (obstacle radii `R − σ`, see [`Transcription::elastic`]) and return its plan: the one
+    /// with the largest common clearance. Default on.
+    pub elastic: bool,
 }
 
 /// How a solve should start.
@@ -66,6 +70,8 @@ pub struct Budget {
 pub struct Attempt {
     /// Started warm.
     pub warm: bool,
+    /// The elastic re-solve after the plain NLP failed (see [`SolverConfig::elastic`]).
+    pub elastic: bool,
     /// A re-solve with inflated obstacles that makes the certificate hold
     /// (see [`Plan::certified`]), warm from the previous attempt's solution.
     pub refinement: bool,
@@ -106,6 +112,16 @@ pub struct Plan {
     /// cuts a sphere between its nodes even after `solver.max_refinements` refinements (or starts
     /// inside one); it is still the optimizer's best answer, but not a clean success.
     pub certified: bool,
+    /// The plan comes from the elastic re-solve (the plain NLP failed): the radius reduction
+    /// `σ ≥ 0`, metres, its obstacle constraints needed. `Some(0.0)`-like values (below
+    /// [`CERTIFICATE_TOLERANCE_M`]) mean the plain problem was feasible after all and Ipopt's
+    /// failure was local.
+    pub elastic: Option<f64>,
+    /// The plain NLP failed and the problem is proved infeasible: every trajectory within the
+    /// velocity and position bounds enters an obstacle's predicted sphere (see
+    /// [`crate::feasibility::infeasibility_proof`]). False when it failed without such a proof
+    /// (a local failure of Ipopt, or an infeasibility the cheap proof does not see).
+    pub infeasible: bool,
 }
 
 /// How far the certificate may dip below zero and still hold, metres (solver tolerance, not
@@ -120,11 +136,20 @@ pub const MAX_REFINEMENTS: usize = 3;
 /// plan clears the true radius with a little room (1 mm).
 pub const REFINEMENT_MARGIN_M: f64 = 1e-3;
 
-/// What a solve produced, for reports: `failed`, `converged_not_certified` or `certified`.
+/// Weight `ρ` of the radius reduction σ in the elastic cost `J + ρ σ`, seconds per metre: one
+/// centimetre of clearance is worth a second of flight time, far above what the plain problem's
+/// radius multipliers reach (a few s/m), so the elastic optimum keeps the largest clearance first.
+pub const ELASTIC_WEIGHT: f64 = 100.0;
+
+/// What a solve produced, for reports: `failed`, `elastic`, `converged_not_certified` or
+/// `certified`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
-    /// Ipopt did not converge.
+    /// Ipopt did not converge (not even the elastic re-solve).
     Failed,
+    /// The plain NLP failed; the plan is the elastic re-solve's, which needed its obstacle radii
+    /// reduced (see [`Plan::elastic`]). The best clearance available, not a clean success.
+    Elastic,
     /// Converged, but the plan cuts a sphere between its nodes (see [`Plan::certified`]).
     ConvergedNotCertified,
     /// Converged and certified.
@@ -136,6 +161,7 @@ impl Outcome {
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::Failed => "failed",
+            Self::Elastic => "elastic",
             Self::ConvergedNotCertified => "converged_not_certified",
             Self::Certified => "certified",
         }
@@ -149,11 +175,24 @@ impl Plan {
     }
     /// Failed, converged but not certified, or certified.
     pub fn outcome(&self) -> Outcome {
-        match (self.converged(), self.certified) {
-            (false, _) => Outcome::Failed,
-            (true, false) => Outcome::ConvergedNotCertified,
-            (true, true) => Outcome::Certified,
+        match (self.converged(), self.certified, self.elastic) {
+            (false, ..) => Outcome::Failed,
+            (true, true, _) => Outcome::Certified,
+            (true, false, Some(sigma)) if sigma > CERTIFICATE_TOLERANCE_M => Outcome::Elastic,
+            (true, false, _) => Outcome::ConvergedNotCertified,
         }
+    }
+    /// The final status of the plain NLP (refinements and the elastic re-solve aside): what
+    /// Ipopt answered to the problem as posed.
+    pub fn regular_status(&self) -> Status {
+        self.attempts
+            .iter()
+            .rfind(|a| !a.refinement && !a.elastic)
+            .map_or(self.status, |a| a.status)
+    }
+    /// The plain NLP failed (its plan, if any, comes from the elastic re-solve).
+    pub fn regular_failed(&self) -> bool {
+        !self.regular_status().is_success()
     }
     /// Total duration `Σ T_p`, seconds.
     pub fn duration(&self) -> f64 {
@@ -179,12 +218,16 @@ impl Plan {
     pub fn warm(&self) -> bool {
         self.attempts
             .iter()
-            .rfind(|a| !a.refinement)
+            .rfind(|a| !a.refinement && !a.elastic)
             .is_some_and(|a| a.warm)
     }
     /// A warm attempt failed and the plan comes from its cold retry.
     pub fn retried_cold(&self) -> bool {
-        self.attempts.iter().filter(|a| !a.refinement).count() > 1
+        self.attempts
+            .iter()
+            .filter(|a| !a.refinement && !a.elastic)
+            .count()
+            > 1
     }
     /// Re-solves with inflated obstacles that tried to make the certificate hold.
     pub fn refinements(&self) -> usize {
@@ -208,6 +251,8 @@ pub struct Planner {
     transcription: Transcription,
     cold: Solver,
     warm: Solver,
+    /// The elastic re-solve's solver and, once first needed, its transcription.
+    elastic: Option<(Solver, Option<Box<Transcription>>)>,
     last_good: Option<Plan>,
 }
 
@@ -243,6 +288,13 @@ impl Planner {
             .cloned()
             .unwrap_or_else(|| config.linear_solver.clone());
         let cold = Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
+        let elastic = if config.elastic {
+            let solver =
+                Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
+            Some((solver, None))
+        } else {
+            None
+        };
         let warm = Solver::new(base(config.warm_max_iterations))?
             .with_linear_solver(linear)?
             .with_warm_options(config.warm_options.clone())?;
@@ -253,6 +305,7 @@ impl Planner {
             transcription,
             cold,
             warm,
+            elastic,
             last_good: None,
         })
     }
@@ -349,8 +402,8 @@ impl Planner {
             SolveMode::Cold => None,
         };
         let mut failed_warm = None;
-        if let Some(iterate) = warm_start {
-            let sol = self.run(Start::Warm(&iterate), true, budget)?;
+        if let Some(iterate) = &warm_start {
+            let sol = self.run(Start::Warm(iterate), true, budget)?;
             attempts.push(attempt(&sol, true));
             if sol.status.is_success() {
                 let plan = self.make_plan(sol, attempts);
@@ -374,12 +427,115 @@ impl Planner {
                 sol
             }
         };
-        let plan = self.make_plan(sol, attempts);
+        let mut plan = self.make_plan(sol, attempts);
+        if !plan.converged() {
+            plan.infeasible = crate::feasibility::infeasibility_proof(&self.data).is_some();
+            let cancelled = budget
+                .cancel
+                .as_ref()
+                .is_some_and(|c| c.load(Ordering::Relaxed));
+            if !cancelled {
+                if let Some(elastic) = self.solve_elastic(warm_start.as_ref(), &plan, budget)? {
+                    plan = elastic;
+                }
+            }
+        }
         let plan = self.certify(plan, budget)?;
         if plan.converged() {
             self.last_good = Some(plan.clone());
         }
         Ok(plan)
+    }
+
+    /// The elastic re-solve of a failed solve (see [`SolverConfig::elastic`]): from the warm
+    /// start point when there is one (the plan being flown), then, unless that kept every radius,
+    /// from a fresh guess; each with σ started where every obstacle constraint holds. Returns the
+    /// converged plan of smaller σ, `None` when it is off, there are no obstacles, or every
+    /// elastic attempt failed too.
+    fn solve_elastic(
+        &mut self,
+        warm_start: Option<&Iterate>,
+        failed: &Plan,
+        budget: &Budget,
+    ) -> Result<Option<Plan>, PlanError> {
+        if self.elastic.is_none() || self.data.obstacles.is_empty() {
+            return Ok(None);
+        }
+        // Two starts: the plan being flown (the homotopy the plain NLP lost) and a fresh guess
+        // (which may find another way round); the second only when the first needed the radii
+        // reduced.
+        let mut starts = Vec::with_capacity(2);
+        if let Some(it) = warm_start {
+            starts.push(it.x.clone());
+        }
+        starts.push(self.transcription.fresh_guess(&self.data));
+        let Some((solver, slot)) = self.elastic.as_mut() else {
+            return Ok(None);
+        };
+        if slot.is_none() {
+            let cgl = self.transcription.cgl.clone();
+            *slot = Some(Box::new(Transcription::elastic(
+                cgl,
+                &self.data,
+                ELASTIC_WEIGHT,
+            )?));
+        }
+        let Some(tr) = slot.as_deref_mut() else {
+            return Ok(None);
+        };
+        tr.update(&self.data)?;
+        let Some(sv) = tr.sigma_index() else {
+            return Ok(None);
+        };
+        let radii = self.data.effective_radii();
+        let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut attempts = failed.attempts.clone();
+        let mut best: Option<(f64, ipopt::Solution)> = None;
+        for x0 in starts {
+            let cancelled = budget
+                .cancel
+                .as_ref()
+                .is_some_and(|c| c.load(Ordering::Relaxed));
+            if cancelled
+                || best
+                    .as_ref()
+                    .is_some_and(|b| b.0 <= CERTIFICATE_TOLERANCE_M)
+            {
+                break;
+            }
+            let needed = crate::feasibility::radius_shortfall(
+                &tr.layout,
+                &tr.cgl,
+                &x0,
+                &self.data.obstacles,
+                &radii,
+            );
+            let mut x = x0;
+            x.push((needed + REFINEMENT_MARGIN_M).clamp(0.0, smallest));
+            let sol = run_ipopt(solver, tr.nlp_mut(), Start::Primal(&x), budget)?;
+            attempts.push(Attempt {
+                elastic: true,
+                ..attempt(&sol, false)
+            });
+            if sol.status.is_success() {
+                let sigma = sol.iterate.x[sv];
+                if best.as_ref().is_none_or(|b| sigma < b.0) {
+                    best = Some((sigma, sol));
+                }
+            }
+        }
+        let Some((sigma, mut sol)) = best else {
+            return Ok(None);
+        };
+        // The plan's primal-dual point must fit the plain NLP's warm starts: drop σ.
+        let n = self.transcription.layout.num_variables();
+        sol.iterate.x.truncate(n);
+        sol.iterate.mult_x_lower.truncate(n);
+        sol.iterate.mult_x_upper.truncate(n);
+        let mut plan = self.make_plan(sol, attempts);
+        plan.elastic = Some(sigma);
+        plan.infeasible = failed.infeasible;
+        Ok(Some(plan))
     }
 
     /// Whether a converged plan's certificate holds for every obstacle.
@@ -403,7 +559,8 @@ impl Planner {
             .cancel
             .as_ref()
             .is_some_and(|c| c.load(Ordering::Relaxed));
-        if !plan.converged() || plan.certified || cancelled {
+        // An elastic plan is not refined: the plain NLP it would refine has just failed.
+        if !plan.converged() || plan.certified || cancelled || plan.elastic.is_some() {
             return Ok(plan);
         }
         let radii = self.data.effective_radii();
@@ -459,32 +616,8 @@ impl Planner {
         warm: bool,
         budget: &Budget,
     ) -> Result<ipopt::Solution, PlanError> {
-        let begun = Instant::now();
-        let mut observer = |info: &IterationInfo| {
-            let over_iter = budget.max_iterations.is_some_and(|m| info.iteration >= m);
-            let over_time = budget.deadline.is_some_and(|d| begun.elapsed() >= d);
-            let cancelled = budget
-                .cancel
-                .as_ref()
-                .is_some_and(|c| c.load(Ordering::Relaxed));
-            if over_iter || over_time || cancelled {
-                Control::Stop
-            } else {
-                Control::Continue
-            }
-        };
         let solver = if warm { &self.warm } else { &self.cold };
-        match solver.solve(self.transcription.nlp_mut(), start, Some(&mut observer)) {
-            Ok(sol) => Ok(sol),
-            Err(ipopt::SolveError::Evaluation { partial, .. }) => {
-                // A non-finite evaluation at some trial point: report it as a failed solve and keep
-                // the point, so the caller's loop goes on with its last good plan.
-                let mut sol = *partial;
-                sol.status = Status::InvalidNumberDetected;
-                Ok(sol)
-            }
-            Err(e) => Err(PlanError::Solver(e)),
-        }
+        run_ipopt(solver, self.transcription.nlp_mut(), start, budget)
     }
 
     /// The point the next warm solve starts from: the last converged plan's polynomials evaluated
@@ -563,13 +696,51 @@ impl Planner {
             iterate: sol.iterate,
             goal: self.data.goal,
             certified: false,
+            elastic: None,
+            infeasible: false,
         }
+    }
+}
+
+/// One Ipopt run of `nlp` under `budget` (iterations, deadline, cancel flag, checked every
+/// iteration); a non-finite evaluation is reported as `invalid_number_detected`, keeping the point.
+fn run_ipopt(
+    solver: &Solver,
+    nlp: &mut autodiff::Nlp,
+    start: Start<'_>,
+    budget: &Budget,
+) -> Result<ipopt::Solution, PlanError> {
+    let begun = Instant::now();
+    let mut observer = |info: &IterationInfo| {
+        let over_iter = budget.max_iterations.is_some_and(|m| info.iteration >= m);
+        let over_time = budget.deadline.is_some_and(|d| begun.elapsed() >= d);
+        let cancelled = budget
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed));
+        if over_iter || over_time || cancelled {
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    };
+    match solver.solve(nlp, start, Some(&mut observer)) {
+        Ok(sol) => Ok(sol),
+        Err(ipopt::SolveError::Evaluation { partial, .. }) => {
+            // A non-finite evaluation at some trial point: report it as a failed solve and keep
+            // the point, so the caller's loop goes on with its last good plan.
+            let mut sol = *partial;
+            sol.status = Status::InvalidNumberDetected;
+            Ok(sol)
+        }
+        Err(e) => Err(PlanError::Solver(e)),
     }
 }
 
 fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     Attempt {
         warm,
+        elastic: false,
         refinement: false,
         status: sol.status,
         iterations: sol.stats.iterations,
@@ -605,6 +776,7 @@ pub fn solver_config(scenario: &Scenario) -> SolverConfig {
             LinearSolverKind::Builtin => ipopt::LinearSolver::Builtin,
         },
         max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
+        elastic: s.elastic,
     }
 }
 

@@ -46,6 +46,10 @@ pub const MAX_CONTROL_STEPS: f64 = 1e7;
 /// `estimator_window_s × control_rate_hz` (their histories hold one entry per step).
 pub const MAX_HISTORY_STEPS: f64 = 1e5;
 
+/// Largest CPU-time cap of a solve (s): the real-time loops turn it into a `Duration`, which
+/// holds at most about 1.8e19 s.
+pub const MAX_SOLVE_TIME_S: f64 = 1e6;
+
 /// Largest standard deviation of the position noise (m).
 pub const MAX_POSITION_NOISE_M: f64 = 10.0;
 
@@ -462,6 +466,19 @@ pub struct SolverSettings {
     /// (0..=10; 0 only reports whether it holds). Default 3 (`planner::MAX_REFINEMENTS`).
     #[serde(default = "default_max_refinements")]
     pub max_refinements: u32,
+    /// When the warm solve and its cold retry fail, solve the elastic problem (obstacle radii
+    /// shrunk by a penalized common σ ≥ 0) and fly its plan: the one with the largest common
+    /// clearance (`planner::SolverConfig::elastic`). Default true.
+    #[serde(default = "default_true")]
+    pub elastic: bool,
+}
+
+/// Default planning margin of a closed loop: 0.03 m. Measured on run 310 of the stress batch
+/// (`scenarios/stress.batch.toml`: the circling drone at 1.39 rad/s and a near-static second one,
+/// the UAV squeezed between them): 73 colliding control steps (−17 cm) with no margin, none with
+/// 0.03, 0.06 or 0.1 m; the 150 s lab keeps its 16 legs of 9.19 s with it.
+pub fn default_planning_margin_m() -> f64 {
+    0.03
 }
 
 /// Default number of certificate refinements: 3.
@@ -515,6 +532,7 @@ impl Default for SolverSettings {
             max_time_s: default_max_time_s(),
             warm_max_iterations: default_warm_max_iterations(),
             max_refinements: default_max_refinements(),
+            elastic: true,
             linear_solver: default_linear_solver(),
         }
     }
@@ -566,6 +584,12 @@ pub struct Experiment {
     /// Delay between command and its effect on the plant (s, ≥ 0). Default 0.
     #[serde(default)]
     pub command_delay_s: f64,
+    /// Margin added to every obstacle's radius in the plans of a closed loop (m, 0..=1): room for
+    /// what the loop cannot predict (the obstacle's motion during the latency, the APF's push,
+    /// noise). Collisions, the clearance and the APF use the true radius. Default 0.03;
+    /// `transcription.paper` uses 0.
+    #[serde(default = "default_planning_margin_m")]
+    pub planning_margin_m: f64,
     /// Seed of the noise generator. Default 0.
     #[serde(default)]
     pub seed: u64,
@@ -637,6 +661,7 @@ impl Default for Experiment {
             apf_clamp: false,
             position_noise_m: 0.0,
             command_delay_s: 0.0,
+            planning_margin_m: default_planning_margin_m(),
             seed: 0,
             back_and_forth: true,
         }
@@ -909,6 +934,7 @@ fn check_vectors(doc: &toml::Value) -> Result<(), ScenarioError> {
     }
     if let Some(toml::Value::Array(obstacles)) = doc.get("obstacles") {
         for (k, o) in obstacles.iter().enumerate() {
+            obstacle_types(o, k)?;
             for key in ["position", "velocity", "center"] {
                 vec3(o.get(key), &format!("obstacles[{k}].{key}"))?;
             }
@@ -923,6 +949,73 @@ fn check_vectors(doc: &toml::Value) -> Result<(), ScenarioError> {
                     vec3(Some(p), &format!("obstacles[{k}].points[{i}]"))?;
                 }
             }
+        }
+    }
+    Ok(())
+}
+
+/// The types of an obstacle table's keys, checked here because serde's errors inside the
+/// flattened motion name neither the key nor the obstacle ("invalid type: sequence, expected
+/// f64" at `[[obstacles]]`; "missing field `radius`" for a missing `motion`; "unknown variant"
+/// for a misspelt one). Keys of another motion and unknown keys are left to serde, whose
+/// message names them.
+fn obstacle_types(o: &toml::Value, k: usize) -> Result<(), ScenarioError> {
+    use serde::de::Error as _;
+    let Some(t) = o.as_table() else {
+        return Ok(());
+    };
+    let schema = |field: String, why: String| {
+        ScenarioError::Parse(toml::de::Error::custom(format!("`{field}`: {why}")))
+    };
+    let f = |key: &str| format!("obstacles[{k}].{key}");
+    match t.get("motion") {
+        None => {
+            return Err(schema(
+                f("motion"),
+                "missing (one of \"static\", \"line\", \"circle\", \"waypoints\")".into(),
+            ))
+        }
+        Some(toml::Value::String(m))
+            if ["static", "line", "circle", "waypoints"].contains(&m.as_str()) => {}
+        Some(toml::Value::String(m)) => {
+            return Err(schema(
+                f("motion"),
+                format!(
+                    "unknown motion `{m}` (one of \"static\", \"line\", \"circle\", \"waypoints\")"
+                ),
+            ))
+        }
+        Some(other) => {
+            return Err(schema(
+                f("motion"),
+                format!("expected a string, got the {} {other}", other.type_str()),
+            ))
+        }
+    }
+    for (key, v) in t {
+        let expected = match key.as_str() {
+            "radius" | "circle_radius" | "angular_speed" | "phase" | "speed" => {
+                (!matches!(v, toml::Value::Float(_) | toml::Value::Integer(_)))
+                    .then_some("a number")
+            }
+            "cyclic" => (!v.is_bool()).then_some("a boolean"),
+            "position" | "velocity" | "center" => {
+                (!v.is_array()).then_some("an array of 3 numbers [x, y, z]")
+            }
+            "points" => match v.as_array() {
+                None => Some("an array of points [x, y, z]"),
+                Some(ps) => ps
+                    .iter()
+                    .any(|p| !p.is_array())
+                    .then_some("an array of points [x, y, z]"),
+            },
+            _ => None,
+        };
+        if let Some(expected) = expected {
+            return Err(schema(
+                f(key),
+                format!("expected {expected}, got the {} {v}", v.type_str()),
+            ));
         }
     }
     Ok(())
@@ -1124,8 +1217,17 @@ impl Scenario {
         }
     }
 
-    /// The commanded control in force: `u(0)` if `transcription.paper`, else
-    /// `experiment.u_opt`.
+    /// The closed loop's planning margin in force: 0 if `transcription.paper` (the paper plans
+    /// with the safety radius itself), else `experiment.planning_margin_m`.
+    pub fn effective_planning_margin(&self) -> f64 {
+        if self.transcription.paper {
+            0.0
+        } else {
+            self.experiment.planning_margin_m
+        }
+    }
+
+    /// Where `u_opt` is taken from the plan in force (`initial` in paper mode).
     pub fn effective_u_opt(&self) -> UOptMode {
         if self.transcription.paper {
             UOptMode::Initial
@@ -1176,7 +1278,8 @@ impl Scenario {
     /// above [`MAX_CONTROL_RATE_HZ`], a run of no control step or of more than
     /// [`MAX_CONTROL_STEPS`], an estimator window or command delay of more than
     /// [`MAX_HISTORY_STEPS`] steps, a position noise above [`MAX_POSITION_NOISE_M`], an obstacle
-    /// or start speed above [`MAX_SPEED`].
+    /// or start speed above [`MAX_SPEED`], a solve time cap above [`MAX_SOLVE_TIME_S`], a route
+    /// leg whose length overflows.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_uav()?;
         self.validate_bounds()?;
@@ -1358,6 +1461,12 @@ impl Scenario {
             return Err(invalid("solver.max_iterations", "must be ≥ 1"));
         }
         Check::positive("solver.max_time_s", s.max_time_s)?;
+        if s.max_time_s > MAX_SOLVE_TIME_S {
+            return Err(invalid(
+                "solver.max_time_s",
+                format!("at most {MAX_SOLVE_TIME_S:e} s, got {:e}", s.max_time_s),
+            ));
+        }
         if s.max_refinements > 10 {
             return Err(invalid(
                 "solver.max_refinements",
@@ -1424,6 +1533,13 @@ impl Scenario {
             ));
         }
         Check::nonnegative("experiment.command_delay_s", e.command_delay_s)?;
+        Check::nonnegative("experiment.planning_margin_m", e.planning_margin_m)?;
+        if e.planning_margin_m > 1.0 {
+            return Err(invalid(
+                "experiment.planning_margin_m",
+                format!("at most 1 m, got {}", e.planning_margin_m),
+            ));
+        }
         Check::history(
             "experiment.command_delay_s",
             e.command_delay_s,
@@ -1463,7 +1579,7 @@ impl Scenario {
             return Err(invalid(
                 "uav.start",
                 format!(
-                    "lies {outside:.3} m outside the position box (at most {MAX_START_OUTSIDE_BOX} m allowed)"
+                    "lies {outside:.3} m outside the position box (bounds.position_lower/upper; at most {MAX_START_OUTSIDE_BOX} m allowed)"
                 ),
             ));
         }
@@ -1486,11 +1602,21 @@ impl Scenario {
         for w in named.windows(2) {
             let (prev, a) = &w[0];
             let (this, p) = &w[1];
-            if dist(*a, *p) < MIN_LEG_LENGTH {
+            let length = dist(*a, *p);
+            if length < MIN_LEG_LENGTH {
                 return Err(invalid(
                     this.clone(),
                     format!(
                         "coincides with the previous route point {prev} (a leg needs a length)"
+                    ),
+                ));
+            }
+            if !length.is_finite() {
+                return Err(invalid(
+                    this.clone(),
+                    format!(
+                        "{p:?} is too far from the previous route point {prev} {a:?}: the \
+                         leg's length is not a finite number"
                     ),
                 ));
             }
@@ -1527,6 +1653,27 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// Whether `doc` has a value at the field `path` (`obstacles[2].speed`): every key exists and every
+/// index is within its array. A malformed path has none.
+pub fn path_exists(doc: &toml::Value, path: &str) -> bool {
+    let Ok(segs) = parse_path(path) else {
+        return false;
+    };
+    let mut at = doc;
+    for seg in segs {
+        let next = match (seg, at) {
+            (Seg::Key(k), toml::Value::Table(t)) => t.get(k),
+            (Seg::Index(i), toml::Value::Array(a)) => a.get(i),
+            _ => None,
+        };
+        match next {
+            Some(v) => at = v,
+            None => return false,
+        }
+    }
+    true
 }
 
 /// One step of a field path.

@@ -14,7 +14,8 @@
 
 use crate::cgl::Cgl;
 use crate::constraints::{
-    CollocationDynamics, NodeConstraint, SegmentConstraint, VelocityRegularization,
+    CollocationDynamics, ElasticNode, ElasticSegment, NodeConstraint, SegmentConstraint,
+    VelocityRegularization,
 };
 use crate::guess::{initial_guess, Sphere};
 use crate::obstacle::ObstacleModel;
@@ -139,8 +140,27 @@ impl Layout {
     }
 }
 
+/// The obstacle elements of a transcription: hard (the paper's NLP) or elastic (radius `R − σ`).
+#[derive(Debug, Clone, Copy)]
+enum ObstacleGroups {
+    Hard {
+        segments: GroupId<SegmentConstraint, 8>,
+        nodes: GroupId<NodeConstraint, 5>,
+    },
+    Elastic {
+        segments: GroupId<ElasticSegment, 9>,
+        nodes: GroupId<ElasticNode, 6>,
+    },
+}
+
 /// The transcribed NLP, created once and updated in place between re-solves: its structure and
 /// sizes never change (the paper's point about the smooth constraint).
+///
+/// The elastic form ([`Transcription::elastic`]) has one more variable, the radius reduction
+/// `σ ∈ [0, min R]` shared by every obstacle constraint (radius `R − σ`), and the cost
+/// `J + ρ σ`. It always has a collision-free-looking solution, and with `ρ` large it is the
+/// plan with the largest common clearance, the fastest among those; `σ = 0` at its optimum means
+/// the plain NLP is feasible there.
 #[derive(Debug, Clone)]
 pub struct Transcription {
     /// Variable layout.
@@ -148,8 +168,9 @@ pub struct Transcription {
     /// Nodes, differentiation matrix, quadrature.
     pub cgl: Cgl,
     nlp: Nlp,
-    segments: GroupId<SegmentConstraint, 8>,
-    nodes: GroupId<NodeConstraint, 5>,
+    groups: ObstacleGroups,
+    /// Index of σ in the elastic form.
+    sigma: Option<usize>,
     /// Index of the obstacle each segment element belongs to (same order as the group).
     segment_obstacle: Vec<usize>,
     /// Index of the obstacle each node element belongs to.
@@ -165,12 +186,30 @@ pub struct Transcription {
 impl Transcription {
     /// Transcribes `data` with `N = nodes − 1`.
     pub fn new(cgl: Cgl, data: &ProblemData) -> Result<Self, PlanError> {
+        Self::build(cgl, data, None)
+    }
+
+    /// The elastic form of the transcription of `data` (see [`Transcription`]): obstacle radii
+    /// `R − σ` with `σ` one more variable, the last, and `weight · σ` added to the cost
+    /// (seconds per metre).
+    pub fn elastic(cgl: Cgl, data: &ProblemData, weight: f64) -> Result<Self, PlanError> {
+        if !(weight.is_finite() && weight > 0.0) {
+            return Err(PlanError::invalid(
+                "elastic weight",
+                format!("must be > 0, got {weight}"),
+            ));
+        }
+        Self::build(cgl, data, Some(weight))
+    }
+
+    fn build(cgl: Cgl, data: &ProblemData, elastic: Option<f64>) -> Result<Self, PlanError> {
         let layout = Layout {
             nodes: cgl.degree() + 1,
             phases: data.phases(),
         };
         let nn = layout.nodes;
-        let mut b = NlpBuilder::new(layout.num_variables());
+        let sigma = elastic.map(|_| layout.num_variables());
+        let mut b = NlpBuilder::new(layout.num_variables() + usize::from(elastic.is_some()));
         let radii = data.effective_radii();
         let mut segs = Vec::new();
         let mut seg_obs = Vec::new();
@@ -299,8 +338,37 @@ impl Transcription {
         if !regularization.is_empty() {
             b.add_group(regularization);
         }
-        let segments = b.add_group(segs);
-        let nodes = b.add_group(node_elems);
+        let groups = match (elastic, sigma) {
+            (Some(weight), Some(sv)) => {
+                b.add_linear(Target::Objective, sv, weight);
+                let segs = segs
+                    .into_iter()
+                    .map(|(e, v, t)| {
+                        let mut w = [0; 9];
+                        w[..8].copy_from_slice(&v);
+                        w[8] = sv;
+                        (ElasticSegment(e), w, t)
+                    })
+                    .collect();
+                let nodes = node_elems
+                    .into_iter()
+                    .map(|(e, v, t)| {
+                        let mut w = [0; 6];
+                        w[..5].copy_from_slice(&v);
+                        w[5] = sv;
+                        (ElasticNode(e), w, t)
+                    })
+                    .collect();
+                ObstacleGroups::Elastic {
+                    segments: b.add_group(segs),
+                    nodes: b.add_group(nodes),
+                }
+            }
+            _ => ObstacleGroups::Hard {
+                segments: b.add_group(segs),
+                nodes: b.add_group(node_elems),
+            },
+        };
         let nlp = b
             .build()
             .map_err(|e| PlanError::Internal(format!("NLP assembly failed: {e}")))?;
@@ -308,8 +376,8 @@ impl Transcription {
             layout,
             cgl,
             nlp,
-            segments,
-            nodes,
+            groups,
+            sigma,
             segment_obstacle: seg_obs,
             node_obstacle: node_obs,
             first_velocity_rows,
@@ -380,27 +448,49 @@ impl Transcription {
             }
         }
         let radii = data.effective_radii();
-        for (e, &k) in self
-            .nlp
-            .group_mut(self.segments)
-            .iter_mut()
-            .zip(&self.segment_obstacle)
-        {
+        let segment = |e: &mut SegmentConstraint, k: usize| {
             e.obstacle = data.obstacles[k];
             e.radius = radii[k];
             e.delta = data.delta;
             e.eps = data.eps;
-        }
-        for (e, &k) in self
-            .nlp
-            .group_mut(self.nodes)
-            .iter_mut()
-            .zip(&self.node_obstacle)
-        {
+        };
+        let node = |e: &mut NodeConstraint, k: usize| {
             e.obstacle = data.obstacles[k];
             e.radius = radii[k];
+        };
+        let (so, no) = (&self.segment_obstacle, &self.node_obstacle);
+        match self.groups {
+            ObstacleGroups::Hard { segments, nodes } => {
+                for (e, &k) in self.nlp.group_mut(segments).iter_mut().zip(so) {
+                    segment(e, k);
+                }
+                for (e, &k) in self.nlp.group_mut(nodes).iter_mut().zip(no) {
+                    node(e, k);
+                }
+            }
+            ObstacleGroups::Elastic { segments, nodes } => {
+                for (e, &k) in self.nlp.group_mut(segments).iter_mut().zip(so) {
+                    segment(&mut e.0, k);
+                }
+                for (e, &k) in self.nlp.group_mut(nodes).iter_mut().zip(no) {
+                    node(&mut e.0, k);
+                }
+            }
+        }
+        if let Some(sv) = self.sigma {
+            // σ may shrink every radius down to zero, never below (a negative radius would
+            // make the squared constraints grow again).
+            let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
+            let (lo, hi) = self.nlp.variable_bounds_mut();
+            lo[sv] = 0.0;
+            hi[sv] = if smallest.is_finite() { smallest } else { 0.0 };
         }
         Ok(())
+    }
+
+    /// Index of the radius reduction σ in the elastic form, `None` in the plain one.
+    pub fn sigma_index(&self) -> Option<usize> {
+        self.sigma
     }
 
     /// A fresh initial guess (DESIGN §4) written into the NLP's starting point; returns it.
@@ -447,7 +537,8 @@ impl Transcription {
             x[l.s(p)] = s;
             s += t;
         }
-        self.nlp.initial_point_mut().copy_from_slice(&x);
+        // The elastic form has σ after the trajectory variables; the caller sets it.
+        self.nlp.initial_point_mut()[..x.len()].copy_from_slice(&x);
         x
     }
 

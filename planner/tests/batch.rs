@@ -518,6 +518,22 @@ fn the_executor_follows_the_linear_solver() {
         (serde_json::Value::Null, serde_json::Value::Null)
     );
     assert_eq!(records(&m), records(&d.join("builtin-auto")));
-    batch(&["merge", s(&s1), s(&s1), "--out", s(&m)]);
+    // One shard alone is an incomplete batch: the merge writes it but exits 1 and says so.
+    let half = Command::new(BIN)
+        .args(["batch", "merge", s(&s1), s(&s1), "--out", s(&m)])
+        .output()
+        .unwrap();
+    let total = records(&d.join("builtin-auto")).len();
+    let kept = records(&m).len();
+    assert_eq!(half.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&half.stderr);
+    assert!(
+        err.contains(&format!(
+            "incomplete: {} of {total} runs missing",
+            total - kept
+        )),
+        "{err}"
+    );
+    assert!(kept > 0 && kept < total);
     assert_eq!(executor_of(&m), ("threads".into(), "threads".into()));
 }

@@ -42,6 +42,13 @@ pub struct UavtrajLoopStats {
     pub plan_duration: f64,
     /// The linear solver behind the loop's solves.
     pub linear_solver: UavtrajLinearSolver,
+    /// The newest finished solve's plan came from the elastic re-solve after the plain NLP
+    /// failed (see `UavtrajResult::elastic`); `last_ipopt_status` is then the plain NLP's code.
+    pub last_elastic: bool,
+    /// That elastic plan's radius reduction σ, metres (0 otherwise).
+    pub last_radius_reduction: f64,
+    /// The newest finished solve's plain NLP was proved infeasible.
+    pub last_infeasible: bool,
 }
 
 /// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
@@ -92,9 +99,12 @@ impl UavtrajLoop {
             .iter()
             .enumerate()
             .map(|(k, e)| {
-                let m = e
+                let mut m = e
                     .estimate(self.settings.predictor)
                     .ok_or_else(|| CapiError::Internal("estimator without observation".into()))?;
+                // The scenario's planning margin (`experiment.planning_margin_m`), as the
+                // simulated loop plans with it.
+                m.radius += self.settings.planning_margin_m;
                 let Some(v) = velocities else { return Ok(m) };
                 let velocity = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
                 let prediction = match (self.settings.predictor, m.prediction) {
@@ -370,6 +380,9 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
                 .map_or(f64::NAN, |p| p.trajectory.start_time()),
             plan_duration: plan.as_ref().map_or(f64::NAN, |p| p.duration()),
             linear_solver: h.settings.linear_solver,
+            last_elastic: last.as_ref().is_some_and(|r| r.elastic.is_some()),
+            last_radius_reduction: last.as_ref().and_then(|r| r.elastic).unwrap_or(0.0),
+            last_infeasible: last.as_ref().is_some_and(|r| r.infeasible),
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, s, "out") }

@@ -76,6 +76,18 @@ pub struct UavtrajResult {
     /// re-solves with inflated obstacles). Converged but not certified: the plan cuts a sphere
     /// between its nodes, so `uavtraj_planner_solve` returned `OK` for a plan to use with care.
     pub certified: bool,
+    /// Ipopt's return code for the problem as posed (the warm solve or its cold retry; the
+    /// elastic re-solve aside). Differs from `ipopt_status` only when `elastic` is true.
+    pub regular_ipopt_status: i32,
+    /// The plain NLP failed and the plan comes from the elastic re-solve (obstacle radii shrunk
+    /// by a common, penalized `radius_reduction`): the plan with the largest common clearance
+    /// the optimizer found. Not certified when `radius_reduction` exceeds 0.1 mm.
+    pub elastic: bool,
+    /// The elastic plan's radius reduction σ, metres (0 when `elastic` is false).
+    pub radius_reduction: f64,
+    /// The plain NLP failed and is proved infeasible: every trajectory within the velocity and
+    /// position bounds enters some obstacle's predicted sphere.
+    pub infeasible: bool,
 }
 
 /// The size of a planner's NLP (`uavtraj_planner_problem_size`).
@@ -99,6 +111,7 @@ pub struct UavtrajProblemSize {
 pub(crate) struct LoopSettings {
     pub predictor: PredictorKind,
     pub estimator_window_s: f64,
+    pub planning_margin_m: f64,
     pub u_opt: UOptMode,
     pub apf: Option<ApfSettings>,
     pub control_box: ([f64; 3], [f64; 3]),
@@ -138,6 +151,7 @@ impl UavtrajPlanner {
             settings: LoopSettings {
                 predictor: s.effective_predictor(),
                 estimator_window_s: s.experiment.estimator_window_s,
+                planning_margin_m: s.effective_planning_margin(),
                 u_opt: s.effective_u_opt(),
                 apf: s.effective_apf(),
                 control_box: (s.bounds.control_lower, s.bounds.control_upper),
@@ -503,6 +517,10 @@ pub unsafe extern "C" fn uavtraj_planner_result(
             obstacle_count: p.clearance.len(),
             linear_solver: h.settings.linear_solver,
             certified: p.certified,
+            regular_ipopt_status: p.regular_status().code(),
+            elastic: p.elastic.is_some(),
+            radius_reduction: p.elastic.unwrap_or(0.0),
+            infeasible: p.infeasible,
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, r, "out") }

@@ -99,7 +99,10 @@ fn c_example_flies_the_lab_without_collision() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let lab = build("c-example");
     // 20 s of simulated flight in 10 s of wall time (the loop sleeps 1/120 s per 1/60 s step).
+    // cargo's LD_LIBRARY_PATH for tests lists target/<profile>/ as well, where a `cargo build`
+    // may have left an older libuavtraj.so that would win over the rpath: point it at this build.
     let o = Command::new(&lab)
+        .env("LD_LIBRARY_PATH", lib_dir())
         .arg(scenario())
         .args(["--duration", "20", "--speed", "2"])
         .output()
@@ -137,6 +140,7 @@ fn c_example_is_clean_under_valgrind() {
     let slow_path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lab-valgrind.toml");
     std::fs::write(&slow_path, slow).expect("write the valgrind scenario");
     let o = Command::new("valgrind")
+        .env("LD_LIBRARY_PATH", lib_dir())
         .args([
             "--leak-check=full",
             "--error-exitcode=3",

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::{fnv1a64, BatchError};
-use crate::scenario::{set_path, Scenario};
+use crate::scenario::{path_exists, set_path, Scenario};
 
 /// Largest number of runs of a batch (sweep lengths times Monte Carlo replicates).
 pub const MAX_RUNS: usize = 1_000_000;
@@ -83,6 +83,12 @@ pub struct McParam {
     /// Its distribution.
     #[serde(flatten)]
     pub dist: Distribution,
+    /// Drawn only for runs whose scenario document has the field (`when_present = true`: the
+    /// key is written in the base, the overrides or the run's swept values), e.g. the third
+    /// obstacle's speed where a sweep gives some runs one obstacle and others three. A run
+    /// without the field records no draw for it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub when_present: bool,
 }
 
 /// Monte Carlo draws: `count` replicates per grid point.
@@ -270,6 +276,8 @@ struct ParamFile {
     high: Option<f64>,
     mean: Option<f64>,
     std: Option<f64>,
+    #[serde(default)]
+    when_present: bool,
 }
 
 fn number(v: &toml::Value, field: &str) -> Result<f64, BatchError> {
@@ -311,11 +319,32 @@ fn range_values(r: &RangeFile, field: &str) -> Result<Vec<toml::Value>, BatchErr
         (_, true) => (stop - start) / (count - 1) as f64,
         (_, false) => (stop - start) / count as f64,
     };
-    // Integer ranges stay integers when every value is one (e.g. `transcription.nodes`).
-    let ints = matches!(
-        (&r.start, &r.stop),
-        (toml::Value::Integer(_), toml::Value::Integer(_))
-    ) && step.fract() == 0.0;
+    if !step.is_finite() {
+        return Err(BatchError::spec(
+            format!("{field}.stop"),
+            format!(
+                "the values from {start:e} to {stop:e} are not finite numbers (stop − start \
+                 overflows)"
+            ),
+        ));
+    }
+    // Integer ranges stay integers when every value is one (e.g. `transcription.nodes`),
+    // computed exactly: in f64, integers above 2^53 (seeds) would be rounded.
+    if let (toml::Value::Integer(a), toml::Value::Integer(b)) = (&r.start, &r.stop) {
+        let (a, b) = (i128::from(*a), i128::from(*b));
+        let div = match (count, endpoint) {
+            (1, true) => 1,
+            (_, true) => count as i128 - 1,
+            (_, false) => count as i128,
+        };
+        if (b - a) % div == 0 {
+            let step = (b - a) / div;
+            // Each value lies between `a` and `b`, so it is an i64.
+            return Ok((0..count)
+                .map(|k| toml::Value::Integer((a + step * k as i128) as i64))
+                .collect());
+        }
+    }
     Ok((0..count)
         .map(|k| {
             let v = if endpoint && k + 1 == count && count > 1 {
@@ -323,11 +352,7 @@ fn range_values(r: &RangeFile, field: &str) -> Result<Vec<toml::Value>, BatchErr
             } else {
                 start + step * k as f64
             };
-            if ints {
-                toml::Value::Integer(v as i64)
-            } else {
-                toml::Value::Float(v)
-            }
+            toml::Value::Float(v)
         })
         .collect())
 }
@@ -609,7 +634,9 @@ impl BatchSpec {
                 let mut params = Vec::new();
                 for (k, p) in mc.param.iter().enumerate() {
                     let field = format!("monte_carlo.param[{k}]");
-                    check_path(&doc, &p.path, &format!("{field}.path"))?;
+                    if !p.when_present {
+                        check_path(&doc, &p.path, &format!("{field}.path"))?;
+                    }
                     if sweeps.iter().any(|s| s.path == p.path) {
                         return Err(BatchError::spec(
                             format!("{field}.path"),
@@ -619,6 +646,7 @@ impl BatchSpec {
                     params.push(McParam {
                         path: p.path.clone(),
                         dist: param(p, &field)?,
+                        when_present: p.when_present,
                     });
                 }
                 Some(MonteCarlo {
@@ -776,7 +804,14 @@ impl BatchSpec {
             picks[i] = grid % s.values.len();
             grid /= s.values.len();
         }
-        let mut doc = if build {
+        // Whether a `when_present` draw applies depends on the run's document, so the id of such
+        // a batch's runs needs the document too.
+        let build_doc = build
+            || self
+                .monte_carlo
+                .as_ref()
+                .is_some_and(|m| m.params.iter().any(|p| p.when_present));
+        let mut doc = if build_doc {
             self.base_doc.clone()
         } else {
             toml::Value::Table(toml::Table::new())
@@ -786,7 +821,7 @@ impl BatchSpec {
         let mut group = Vec::new();
         for (s, &k) in self.sweeps.iter().zip(&picks) {
             let v = &s.values[k];
-            let set = if build {
+            let set = if build_doc {
                 set_path(&mut doc, &s.path, v.clone())
             } else {
                 Ok(())
@@ -801,6 +836,9 @@ impl BatchSpec {
         let mut draws = BTreeMap::new();
         let replicate = self.monte_carlo.as_ref().map(|mc| {
             for (k, p) in mc.params.iter().enumerate() {
+                if p.when_present && !path_exists(&doc, &p.path) {
+                    continue;
+                }
                 let x = draw(mc.seed, index, k, p.dist);
                 if !x.is_finite() {
                     errors.push(format!(
@@ -809,7 +847,7 @@ impl BatchSpec {
                     ));
                     continue;
                 }
-                let set = if build {
+                let set = if build_doc {
                     set_path(&mut doc, &p.path, toml::Value::Float(x))
                 } else {
                     Ok(())

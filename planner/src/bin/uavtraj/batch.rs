@@ -609,5 +609,15 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
         out.display(),
         written.join(", ")
     );
+    if summary.missing_runs > 0 {
+        // The folder is written (nothing is lost), but an incomplete merge must not pass for a
+        // finished batch in a script or a job dependency.
+        eprintln!(
+            "uavtraj batch merge: incomplete: {} of {} runs missing; run the missing shards \
+             (uavtraj batch SPEC --shard I/N --resume) and merge again",
+            summary.missing_runs, meta.total_runs
+        );
+        return Ok(ExitCode::from(1));
+    }
     Ok(verdict(&summary))
 }

@@ -117,6 +117,10 @@ pub struct ScenarioArgs {
     /// certificate).
     #[arg(long, value_name = "R")]
     pub max_refinements: Option<u32>,
+    /// No elastic re-solve when the plain NLP fails (sets solver.elastic = false): a failed
+    /// solve then gives no plan.
+    #[arg(long)]
+    pub no_elastic: bool,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
@@ -177,6 +181,9 @@ impl ScenarioArgs {
         }
         if let Some(r) = self.max_refinements {
             s.solver.max_refinements = r;
+        }
+        if self.no_elastic {
+            s.solver.elastic = false;
         }
         if self.lbfgs {
             s.solver.hessian = planner::scenario::HessianKind::Lbfgs;

@@ -214,6 +214,21 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         );
         outln!("  {:<22} {:>12}", "solve failures", s.solve_failures);
         outln!(
+            "  {:<22} {:>12}   ({} proved infeasible, {} local, {} undetermined)",
+            "plain NLP failed",
+            s.infeasible_solves + s.local_failures + s.undetermined_failures,
+            s.infeasible_solves,
+            s.local_failures,
+            s.undetermined_failures
+        );
+        outln!(
+            "  {:<22} {:>12}   ({} with radii reduced, max σ {:.4} m)",
+            "elastic plans",
+            s.elastic_solves,
+            s.elastic_cut_solves,
+            s.elastic_max_reduction_m
+        );
+        outln!(
             "  {:<22} {:>12}   ({} certified after refinement)",
             "plans not certified",
             s.uncertified_solves,

@@ -62,8 +62,11 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             .collect();
         let mut out = json!({
             "scenario": args.scenario.name(&scenario),
-            "status": plan.status.name(),
-            "converged": plan.converged(),
+            // What Ipopt answered to the problem as posed; an elastic plan is reported apart.
+            "status": plan.regular_status().name(),
+            "converged": plan.converged() && !plan.regular_failed(),
+            "elastic_radius_reduction_m": plan.elastic,
+            "infeasible": plan.infeasible,
             "certified": plan.certified,
             "outcome": plan.outcome().as_str(),
             "refinements": plan.refinements(),
@@ -109,10 +112,27 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         );
         outln!(
             "status        {} after {} iterations ({} in all attempts)",
-            plan.status,
+            plan.regular_status(),
             plan.iterations(),
             plan.total_iterations()
         );
+        if plan.regular_failed() {
+            outln!(
+                "diagnosis     {}",
+                if plan.infeasible {
+                    "proved infeasible: every trajectory within the bounds enters a predicted sphere"
+                } else {
+                    "not proved infeasible"
+                }
+            );
+        }
+        if let Some(sigma) = plan.elastic {
+            outln!(
+                "elastic       {} (radius reduction σ = {:.4} m)",
+                plan.status,
+                sigma
+            );
+        }
         outln!(
             "outcome       {}{}",
             plan.outcome().as_str(),

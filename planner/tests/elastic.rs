@@ -1,0 +1,249 @@
+//! A failed or infeasible solve needs a better answer than the stale plan (issue 15, item 7): the
+//! elastic re-solve, which keeps the largest common clearance, and a diagnosis that tells a
+//! proved-infeasible problem from a local failure of Ipopt.
+
+use planner::closed_loop::{self, LoopConfig};
+use planner::scenario::Scenario;
+use planner::{Budget, Outcome, Planner, SolveMode};
+
+/// `doc[table][key] = value`, adding the key when the lab file does not spell it out.
+fn set(doc: &mut toml::Table, table: &str, key: &str, value: toml::Value) {
+    doc.get_mut(table)
+        .and_then(|t| t.as_table_mut())
+        .unwrap()
+        .insert(key.into(), value);
+}
+
+fn lab_with(obstacles: &str, edit: impl FnOnce(&mut toml::Table)) -> Scenario {
+    let lab = include_str!("../../scenarios/lab.toml");
+    let mut doc: toml::Table = toml::from_str(lab).unwrap();
+    let obs: toml::Table = toml::from_str(obstacles).unwrap();
+    doc.insert("obstacles".into(), obs["obstacles"].clone());
+    edit(&mut doc);
+    Scenario::from_toml_str(&toml::to_string(&doc).unwrap()).unwrap()
+}
+
+/// A corridor 0.2 m wide and 0.1 m high along x, blocked by a static sphere of radius 0.5 at its
+/// middle: every path from start to goal crosses the plane x = 0 within the corridor's cross
+/// section, whose farthest point from the centre is a corner at √(0.1² + 0.05²) m. So the
+/// largest clearance any plan can keep is that distance minus R, and the elastic plan's radius
+/// reduction must be σ* = 0.5 − √0.0125 = 0.388197 m.
+fn corridor(elastic: bool) -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "static"
+position = [0.0, 0.0, 0.75]
+"#,
+        |doc| {
+            doc["uav"]["start"] = toml::Value::try_from([-1.5, 0.0, 0.75]).unwrap();
+            doc["uav"]["goal"] = toml::Value::try_from([1.5, 0.0, 0.75]).unwrap();
+            doc["bounds"]["position_lower"] = toml::Value::try_from([-2.0, -0.1, 0.7]).unwrap();
+            doc["bounds"]["position_upper"] = toml::Value::try_from([2.0, 0.1, 0.8]).unwrap();
+            set(doc, "solver", "elastic", toml::Value::Boolean(elastic));
+            doc["solver"]["max_iterations"] = toml::Value::Integer(300);
+        },
+    )
+}
+
+#[test]
+fn a_blocked_corridor_gives_the_elastic_plan_of_largest_clearance() {
+    let s = corridor(true);
+    let mut p = Planner::from_scenario(&s).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(
+        plan.regular_failed(),
+        "the plain NLP is infeasible: {:?}",
+        plan.attempts
+    );
+    assert!(
+        plan.converged(),
+        "the elastic re-solve converges: {:?}",
+        plan.attempts
+    );
+    let sigma = plan.elastic.expect("an elastic plan");
+    let expected = 0.5 - (0.1f64.powi(2) + 0.05f64.powi(2)).sqrt();
+    assert!(
+        (sigma - expected).abs() < 1e-4,
+        "σ = {sigma}, closed form {expected}"
+    );
+    assert_eq!(plan.outcome(), Outcome::Elastic);
+    assert!(!plan.certified);
+    // Its certificate, against the true radius, is the clearance the corridor allows.
+    assert!(
+        (plan.min_clearance() + expected).abs() < 2e-3,
+        "min clearance {} vs −{expected}",
+        plan.min_clearance()
+    );
+    // The plan reaches the goal through the corridor, inside the box.
+    let end = plan
+        .trajectory
+        .position(plan.trajectory.start_time() + plan.duration());
+    assert!((end[0] - 1.5).abs() < 1e-6, "{end:?}");
+    // The cheap proof does not see a corridor blocked in the middle: not "proved infeasible".
+    assert!(!plan.infeasible);
+}
+
+#[test]
+fn without_the_elastic_re_solve_the_blocked_corridor_gives_no_plan() {
+    let s = corridor(false);
+    let mut p = Planner::from_scenario(&s).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(!plan.converged());
+    assert_eq!(plan.elastic, None);
+    assert_eq!(plan.outcome(), Outcome::Failed);
+}
+
+#[test]
+fn a_uav_pinned_in_a_corner_by_a_fast_obstacle_is_proved_infeasible() {
+    // The UAV sits near the corner (2, 2, 0.5) of the position box; an obstacle of radius 1 comes
+    // at it along the diagonal at 2 m/s, four times the UAV's 0.5 m/s per axis. Within 0.5 s the
+    // box of every position the UAV can reach lies inside the sphere.
+    let s = lab_with(
+        r#"
+[[obstacles]]
+radius = 1.0
+motion = "line"
+position = [0.3, 0.3, 0.75]
+velocity = [1.4142135623730951, 1.4142135623730951, 0.0]
+"#,
+        |doc| {
+            doc["uav"]["start"] = toml::Value::try_from([1.95, 1.95, 0.55]).unwrap();
+            doc["uav"]["goal"] = toml::Value::try_from([-1.5, -1.5, 0.75]).unwrap();
+            doc["experiment"]["predictor"] = toml::Value::String("constant-velocity".into());
+        },
+    );
+    let mut p = Planner::from_scenario(&s).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.regular_failed(), "{:?}", plan.attempts);
+    assert!(plan.infeasible, "{:?}", plan.attempts);
+    // The best answer still exists: an elastic plan that gives up clearance, never a fake clean one.
+    assert_ne!(plan.outcome(), Outcome::Certified);
+}
+
+/// Crossing traffic from the issue's reproduction (planning margin off): the lab's circling drone (ω = 0.822 rad/s; run 37 of a 60-run crossing batch)
+/// plus a second drone of radius 0.5 crossing at (0.329, 0.019) m/s, which pins the UAV against
+/// the box's wall at x = 2. Without the elastic re-solve the plain NLP turns infeasible for 23
+/// slots, the loop flies the stale plan plus the APF and collides (38 control steps, −8.2 cm);
+/// with it, no collision.
+fn crossing(elastic: bool) -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "circle"
+center = [0.0, 0.0, 0.75]
+circle_radius = 0.5
+angular_speed = 0.8224279836934201
+phase = 5.939934966635361
+
+[[obstacles]]
+radius = 0.5
+motion = "line"
+position = [-1.206567876646544, -0.028014682605036034, 0.75]
+velocity = [0.3294481491186873, 0.018901327158588443, 0.0]
+"#,
+        |doc| {
+            doc["experiment"]["duration_s"] = toml::Value::Float(10.0);
+            // Without the planning margin, so that the elastic re-solve alone is tested.
+            set(
+                doc,
+                "experiment",
+                "planning_margin_m",
+                toml::Value::Float(0.0),
+            );
+            set(doc, "solver", "elastic", toml::Value::Boolean(elastic));
+        },
+    )
+}
+
+#[test]
+fn crossing_traffic_that_collided_on_the_stale_plan_is_flown_clear_with_elastic_plans() {
+    let with = closed_loop::run(
+        &crossing(true),
+        &LoopConfig::from_scenario(&crossing(true)),
+        None,
+    )
+    .unwrap()
+    .summary;
+    assert_eq!(with.collisions, 0, "min clearance {}", with.min_clearance_m);
+    assert!(with.min_clearance_m > 0.0);
+    // The plain NLP failed in some slots, and each of them got an elastic plan.
+    let failed = with.infeasible_solves + with.local_failures + with.undetermined_failures;
+    assert!(failed > 0, "{with:?}");
+    assert_eq!(with.elastic_solves, failed, "{with:?}");
+    assert_eq!(with.solve_failures, 0);
+
+    // The same run without it: the test sees the defect it guards against.
+    let without = closed_loop::run(
+        &crossing(false),
+        &LoopConfig::from_scenario(&crossing(false)),
+        None,
+    )
+    .unwrap()
+    .summary;
+    assert!(without.collisions > 0, "{without:?}");
+    assert!(without.solve_failures > 0);
+    assert_eq!(without.elastic_solves, 0);
+}
+
+/// Run 310 of the stress batch (`scenarios/stress.batch.toml`): the circling drone at 1.39 rad/s
+/// and a second, nearly static one at (−1.01, 0.40), position noise 1.7 mm and a command delay of
+/// 10.5 ms. Planning with the bare safety radius, every solve up to t = 15 s converges and is
+/// certified, yet the flown path (latency, the APF's push along the drone's track) ends between the
+/// two, where the plain NLP is proved infeasible from t = 15.4 s: 73 colliding control steps
+/// (−17 cm) from t = 15.5 s. With the default 3 cm planning margin the plans keep out of the
+/// squeeze and nothing collides.
+fn squeeze(margin: f64) -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "circle"
+center = [0.0, 0.0, 0.75]
+circle_radius = 0.5
+angular_speed = 1.387627634302615
+phase = 4.914398818470355
+
+[[obstacles]]
+radius = 0.5
+motion = "line"
+position = [-1.0140028874173246, 0.39931490840344563, 0.75]
+velocity = [0.008455893338367715, -0.014304405102079754, 0.0]
+"#,
+        |doc| {
+            doc["experiment"]["duration_s"] = toml::Value::Float(17.0);
+            doc["experiment"]["position_noise_m"] = toml::Value::Float(0.0017491481433321821);
+            doc["experiment"]["command_delay_s"] = toml::Value::Float(0.010513824258604965);
+            set(
+                doc,
+                "experiment",
+                "planning_margin_m",
+                toml::Value::Float(margin),
+            );
+        },
+    )
+}
+
+#[test]
+fn the_planning_margin_keeps_the_uav_out_of_a_squeeze_between_two_drones() {
+    let default = planner::scenario::default_planning_margin_m();
+    let s = squeeze(default);
+    let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)
+        .unwrap()
+        .summary;
+    assert_eq!(with.collisions, 0, "min clearance {}", with.min_clearance_m);
+    assert_eq!(with.planning_margin_m, default);
+    let s = squeeze(0.0);
+    let without = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)
+        .unwrap()
+        .summary;
+    assert!(without.collisions > 0, "{without:?}");
+    // The clearance is measured against the true radius either way.
+    assert!(
+        without.min_clearance_m < -0.1,
+        "{}",
+        without.min_clearance_m
+    );
+}
