@@ -65,6 +65,15 @@ pub struct Budget {
     pub cancel: Option<Arc<AtomicBool>>,
 }
 
+impl Budget {
+    /// The cancel flag is set.
+    pub fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed))
+    }
+}
+
 /// One Ipopt run within a [`Plan`]'s solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Attempt {
@@ -413,10 +422,7 @@ impl Planner {
             }
             failed_warm = Some(sol);
         }
-        let cancelled = budget
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed));
+        let cancelled = budget.cancelled();
         let sol = match failed_warm {
             // Cancelled: no cold retry for a result nobody wants; report the failed warm solve.
             Some(sol) if cancelled => sol,
@@ -430,10 +436,7 @@ impl Planner {
         let mut plan = self.make_plan(sol, attempts);
         if !plan.converged() {
             plan.infeasible = crate::feasibility::infeasibility_proof(&self.data).is_some();
-            let cancelled = budget
-                .cancel
-                .as_ref()
-                .is_some_and(|c| c.load(Ordering::Relaxed));
+            let cancelled = budget.cancelled();
             if !cancelled {
                 if let Some(elastic) = self.solve_elastic(warm_start.as_ref(), &plan, budget)? {
                     plan = elastic;
@@ -464,11 +467,7 @@ impl Planner {
         // Two starts: the plan being flown (the homotopy the plain NLP lost) and a fresh guess
         // (which may find another way round); the second only when the first needed the radii
         // reduced.
-        let mut starts = Vec::with_capacity(2);
-        if let Some(it) = warm_start {
-            starts.push(it.x.clone());
-        }
-        starts.push(self.transcription.fresh_guess(&self.data));
+        let mut first = warm_start.map(|it| it.x.clone());
         let Some((solver, slot)) = self.elastic.as_mut() else {
             return Ok(None);
         };
@@ -491,18 +490,20 @@ impl Planner {
         let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
         let mut attempts = failed.attempts.clone();
         let mut best: Option<(f64, ipopt::Solution)> = None;
-        for x0 in starts {
-            let cancelled = budget
-                .cancel
-                .as_ref()
-                .is_some_and(|c| c.load(Ordering::Relaxed));
-            if cancelled
+        for round in 0..2 {
+            if budget.cancelled()
                 || best
                     .as_ref()
                     .is_some_and(|b| b.0 <= CERTIFICATE_TOLERANCE_M)
             {
                 break;
             }
+            // The fresh guess is made only when it is tried.
+            let x0 = match (round, first.take()) {
+                (0, Some(x)) => x,
+                (0, None) => continue,
+                _ => self.transcription.fresh_guess(&self.data),
+            };
             let needed = crate::feasibility::radius_shortfall(
                 &tr.layout,
                 &tr.cgl,
@@ -555,10 +556,7 @@ impl Planner {
     /// not refined (nobody wants its result), as it gets no cold retry either.
     fn certify(&mut self, mut plan: Plan, budget: &Budget) -> Result<Plan, PlanError> {
         plan.certified = plan.converged() && Self::holds(&plan);
-        let cancelled = budget
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed));
+        let cancelled = budget.cancelled();
         // An elastic plan is not refined: the plain NLP it would refine has just failed.
         if !plan.converged() || plan.certified || cancelled || plan.elastic.is_some() {
             return Ok(plan);
@@ -714,10 +712,7 @@ fn run_ipopt(
     let mut observer = |info: &IterationInfo| {
         let over_iter = budget.max_iterations.is_some_and(|m| info.iteration >= m);
         let over_time = budget.deadline.is_some_and(|d| begun.elapsed() >= d);
-        let cancelled = budget
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed));
+        let cancelled = budget.cancelled();
         if over_iter || over_time || cancelled {
             Control::Stop
         } else {
