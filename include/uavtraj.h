@@ -263,6 +263,10 @@ typedef struct UavtrajLoopStats {
    * The newest finished solve's plain NLP was proved infeasible.
    */
   bool last_infeasible;
+  /**
+   * The newest finished solve's plan is an escape (see `UavtrajResult::escape`).
+   */
+  bool last_escape;
 } UavtrajLoopStats;
 
 /**
@@ -341,6 +345,17 @@ typedef struct UavtrajResult {
    * position bounds enters some obstacle's predicted sphere.
    */
   bool infeasible;
+  /**
+   * The plan is an escape: no plan to the goal kept clear of the obstacles over the next
+   * 2 seconds, so this one flies that long to wherever the smallest
+   * clearance is largest, and ends short of the goal; the next solve plans to the goal again.
+   */
+  bool escape;
+  /**
+   * The escape plan's smallest planned clearance over its horizon, metres (0 when `escape`
+   * is false).
+   */
+  double escape_clearance;
 } UavtrajResult;
 
 /**

@@ -192,6 +192,8 @@ pub struct SolveRecord {
     pub infeasible: bool,
     /// The plan comes from the elastic re-solve: its radius reduction σ, metres.
     pub elastic: Option<f64>,
+    /// The plan is an escape ([`Plan::escape`]): its planned clearance over the horizon, metres.
+    pub escape: Option<f64>,
     /// That plan's clearance certificate holds (see [`Plan::certified`]).
     pub certified: bool,
     /// Re-solves with inflated obstacles made to certify it.
@@ -221,6 +223,7 @@ impl SolveRecord {
             regular_failed: plan.regular_failed(),
             infeasible: plan.infeasible,
             elastic: plan.elastic,
+            escape: plan.escape,
             certified: plan.certified,
             refinements: plan.refinements(),
             warm: plan.attempts.first().is_some_and(|a| a.warm),
@@ -296,6 +299,10 @@ pub struct Summary {
     pub elastic_cut_solves: usize,
     /// Largest radius reduction σ of an elastic plan, metres (0 without any).
     pub elastic_max_reduction_m: f64,
+    /// Slots whose plan is an escape (adopted): no plan to the goal the optimizer found kept
+    /// clear of the obstacles over the next seconds, so the UAV flew where the clearance over
+    /// them is largest ([`Plan::escape`]).
+    pub escape_solves: usize,
     /// Slots whose result was dropped at a goal switch.
     pub solves_dropped: usize,
     /// Slots that started warm.
@@ -415,6 +422,7 @@ struct Recorder {
     elastic: usize,
     elastic_cut: usize,
     elastic_max: f64,
+    escapes: usize,
     dropped: usize,
     warm: usize,
     cold_retries: usize,
@@ -480,10 +488,12 @@ impl Recorder {
             self.elastic_cut += usize::from(cut);
             self.elastic_max = self.elastic_max.max(sigma);
         }
+        self.escapes += usize::from(r.converged && r.escape.is_some());
         self.warm += usize::from(r.warm);
         self.cold_retries += usize::from(r.retried_cold);
         self.refined += usize::from(r.converged && r.refinements > 0);
-        self.uncertified += usize::from(r.converged && !r.certified && r.elastic.is_none());
+        self.uncertified +=
+            usize::from(r.converged && !r.certified && r.elastic.is_none() && r.escape.is_none());
         *self.statuses.entry(r.status.clone()).or_insert(0) += 1;
         if r.status != INJECTED {
             self.times_ms.push(r.solve_time_ms as f32);
@@ -712,6 +722,7 @@ fn run_simulated(
                         regular_failed: true,
                         infeasible: false,
                         elastic: None,
+                        escape: None,
                         certified: false,
                         refinements: 0,
                         warm: false,
@@ -990,6 +1001,7 @@ fn summarize(
         elastic_solves: rec.elastic,
         elastic_cut_solves: rec.elastic_cut,
         elastic_max_reduction_m: rec.elastic_max,
+        escape_solves: rec.escapes,
         solves_dropped: rec.dropped,
         warm_solves: rec.warm,
         cold_retries: rec.cold_retries,

@@ -12,7 +12,11 @@ const COLLINEAR: f64 = 1e-6;
 ///
 /// With three observations spanning the window (oldest, middle, newest) it fits the circle through
 /// them in the horizontal plane: exact for the lab obstacle's circular motion, and for straight
-/// motion (collinear points) it falls back to a second-order backward difference.
+/// motion (collinear points) it falls back to a second-order backward difference. When that
+/// constant-turn model does not explain every observation in the window (a patrol's corner, a
+/// change of speed), the turn-rate estimate is the constant velocity of the newest straight run
+/// of observations instead: right from the second observation after a corner on, where the
+/// circle through a corner would predict a tight loop for a whole window.
 #[derive(Debug, Clone)]
 pub struct ObstacleEstimator {
     window: f64,
@@ -73,12 +77,67 @@ impl ObstacleEstimator {
         let (velocity, turn_rate) = fit(t0, p0, t1, p1, t2, p2);
         Some(match kind {
             PredictorKind::ConstantVelocity => model(Prediction::ConstantVelocity { velocity }),
-            _ => model(Prediction::ConstantTurnRate {
-                velocity,
-                turn_rate,
-            }),
+            _ => {
+                let turn = model(Prediction::ConstantTurnRate {
+                    velocity,
+                    turn_rate,
+                });
+                if self.worst_residual(&turn) <= MANOEUVRE_TOLERANCE_M {
+                    turn
+                } else {
+                    // The window holds a manoeuvre (a corner, a change of speed): no constant
+                    // turn explains it, and the three-point circle through it would predict a
+                    // loop that never comes. What follows the manoeuvre is the best guess of
+                    // what comes next.
+                    model(Prediction::ConstantVelocity {
+                        velocity: self.straight_suffix_velocity(),
+                    })
+                }
+            }
         })
     }
+
+    /// The largest distance between an observation in the window and where `model` puts the
+    /// obstacle at that time (the model is run backwards from its reference time).
+    fn worst_residual(&self, model: &ObstacleModel) -> f64 {
+        self.history
+            .iter()
+            .map(|&(t, p)| distance(p, model.position_at_f64(t)))
+            .fold(0.0, f64::max)
+    }
+
+    /// Velocity of the longest run of newest observations that one constant velocity explains
+    /// to [`MANOEUVRE_TOLERANCE_M`] (at least the two newest): the motion since the last
+    /// manoeuvre.
+    fn straight_suffix_velocity(&self) -> [f64; 3] {
+        let h = &self.history;
+        let n = h.len();
+        let (tn, pn) = h[n - 1];
+        let velocity = |(ts, ps): (f64, [f64; 3])| [0, 1, 2].map(|a| (pn[a] - ps[a]) / (tn - ts));
+        let mut best = velocity(h[n - 2]);
+        for s in (0..n.saturating_sub(2)).rev() {
+            let (ts, ps) = h[s];
+            let v = velocity((ts, ps));
+            let explained = h.range(s + 1..n - 1).all(|&(t, p)| {
+                distance(p, [0, 1, 2].map(|a| ps[a] + v[a] * (t - ts))) <= MANOEUVRE_TOLERANCE_M
+            });
+            if !explained {
+                break;
+            }
+            best = v;
+        }
+        best
+    }
+}
+
+/// How far an observation may lie from the fitted constant-turn motion before the window counts
+/// as holding a manoeuvre (m). The simulated tracker sees the obstacles exactly, so this only
+/// has to absorb rounding and the circle fit's conditioning; a tracker with measurement noise
+/// needs it above the noise.
+pub const MANOEUVRE_TOLERANCE_M: f64 = 2e-3;
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// Velocity at `p2` and turn rate from three timed points.
@@ -185,6 +244,68 @@ mod tests {
             e.estimate(PredictorKind::Static).unwrap().prediction,
             Prediction::Static
         ));
+    }
+
+    /// A patrol along (−1, 1) → (1, 1) → (1, −1) at 0.5 m/s: the corner (1, 1) at t = 4.
+    fn patrol(t: f64) -> [f64; 3] {
+        if t <= 4.0 {
+            [-1.0 + 0.5 * t, 1.0, 0.75]
+        } else {
+            [1.0, 1.0 - 0.5 * (t - 4.0), 0.75]
+        }
+    }
+
+    #[test]
+    fn after_a_corner_the_turn_rate_estimate_follows_the_new_leg() {
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        // Observed at 60 Hz up to 0.1 s after the corner: the window still holds the old leg.
+        for k in 0..=246 {
+            let t = k as f64 / 60.0;
+            e.observe(t, patrol(t));
+        }
+        let m = e.estimate(PredictorKind::TurnRate).unwrap();
+        match m.prediction {
+            Prediction::ConstantVelocity { velocity } => {
+                assert!(velocity[0].abs() < 1e-9 && (velocity[1] + 0.5).abs() < 1e-9);
+            }
+            other => panic!("{other:?}"),
+        }
+        // One second ahead it is where the patrol is (the circle through the corner would put
+        // it about half a metre away).
+        let t = 246.0 / 60.0 + 1.0;
+        let p = m.position_at_f64(t);
+        assert!(distance(p, patrol(t)) < 1e-9, "{p:?} vs {:?}", patrol(t));
+    }
+
+    #[test]
+    fn before_the_corner_it_is_the_old_leg_and_on_a_circle_a_turn() {
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        for k in 0..=230 {
+            let t = k as f64 / 60.0;
+            e.observe(t, patrol(t));
+        }
+        match e.estimate(PredictorKind::TurnRate).unwrap().prediction {
+            Prediction::ConstantTurnRate {
+                velocity,
+                turn_rate,
+            } => {
+                assert_eq!(turn_rate, 0.0);
+                assert!((velocity[0] - 0.5).abs() < 1e-9 && velocity[1].abs() < 1e-9);
+            }
+            other => panic!("{other:?}"),
+        }
+        // The lab's circle at 1.4 rad/s is no manoeuvre: its turn is kept.
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        for k in 0..=120 {
+            let t = k as f64 / 60.0;
+            e.observe(t, [0.5 * (1.4 * t).cos(), 0.5 * (1.4 * t).sin(), 0.75]);
+        }
+        match e.estimate(PredictorKind::TurnRate).unwrap().prediction {
+            Prediction::ConstantTurnRate { turn_rate, .. } => {
+                assert!((turn_rate - 1.4).abs() < 1e-9, "ω = {turn_rate}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

@@ -39,7 +39,10 @@ pub struct SolverConfig {
     pub max_refinements: usize,
     /// When the warm solve and its cold retry both fail, solve the elastic form of the problem
     /// (obstacle radii `R − σ`, see [`Transcription::elastic`]) and return its plan: the one
-    /// with the largest common clearance. Default on.
+    /// with the largest common clearance. When that plan too cuts an obstacle within
+    /// [`ESCAPE_HORIZON_S`], or there is none, solve the escape form (see
+    /// [`Transcription::escape`]) and fly it if its clearance over the horizon is larger.
+    /// Default on.
     pub elastic: bool,
 }
 
@@ -81,6 +84,8 @@ pub struct Attempt {
     pub warm: bool,
     /// The elastic re-solve after the plain NLP failed (see [`SolverConfig::elastic`]).
     pub elastic: bool,
+    /// The escape solve after the elastic plan cut an obstacle (see [`Plan::escape`]).
+    pub escape: bool,
     /// A re-solve with inflated obstacles that makes the certificate hold
     /// (see [`Plan::certified`]), warm from the previous attempt's solution.
     pub refinement: bool,
@@ -131,6 +136,12 @@ pub struct Plan {
     /// [`crate::feasibility::infeasibility_proof`]). False when it failed without such a proof
     /// (a local failure of Ipopt, or an infeasibility the cheap proof does not see).
     pub infeasible: bool,
+    /// The plan is an escape: every plan to the goal the planner found cut an obstacle within
+    /// [`ESCAPE_HORIZON_S`] (or there was none), so this one flies for that long to wherever the
+    /// smallest clearance over the horizon is largest, and ends there, short of the goal. The
+    /// value is that planned clearance (metres, at the nodes; [`Plan::clearance`] has the dense
+    /// one). The next solve plans to the goal again from where it has got to.
+    pub escape: Option<f64>,
 }
 
 /// How far the certificate may dip below zero and still hold, metres (solver tolerance, not
@@ -150,12 +161,24 @@ pub const REFINEMENT_MARGIN_M: f64 = 1e-3;
 /// radius multipliers reach (a few s/m), so the elastic optimum keeps the largest clearance first.
 pub const ELASTIC_WEIGHT: f64 = 100.0;
 
+/// Duration of an escape plan (see [`Plan::escape`]), seconds: long enough to leave the path of
+/// an obstacle as fast as the UAV (0.5 m/s per axis in the lab, so up to a metre), short
+/// enough that the predictions still hold.
+pub const ESCAPE_HORIZON_S: f64 = 2.0;
+
+/// An escape plan replaces a converged plan to the goal only when its smallest clearance over
+/// [`ESCAPE_HORIZON_S`] is larger by more than this, metres.
+pub const ESCAPE_GAIN_M: f64 = 1e-3;
+
 /// What a solve produced, for reports: `failed`, `elastic`, `converged_not_certified` or
 /// `certified`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
-    /// Ipopt did not converge (not even the elastic re-solve).
+    /// Ipopt did not converge (not even the elastic re-solve or the escape).
     Failed,
+    /// No plan to the goal kept clear of the obstacles over the next [`ESCAPE_HORIZON_S`]; the
+    /// plan is an escape (see [`Plan::escape`]).
+    Escape,
     /// The plain NLP failed; the plan is the elastic re-solve's, which needed its obstacle radii
     /// reduced (see [`Plan::elastic`]). The best clearance available, not a clean success.
     Elastic,
@@ -171,6 +194,7 @@ impl Outcome {
         match self {
             Self::Failed => "failed",
             Self::Elastic => "elastic",
+            Self::Escape => "escape",
             Self::ConvergedNotCertified => "converged_not_certified",
             Self::Certified => "certified",
         }
@@ -186,6 +210,7 @@ impl Plan {
     pub fn outcome(&self) -> Outcome {
         match (self.converged(), self.certified, self.elastic) {
             (false, ..) => Outcome::Failed,
+            _ if self.escape.is_some() => Outcome::Escape,
             (true, true, _) => Outcome::Certified,
             (true, false, Some(sigma)) if sigma > CERTIFICATE_TOLERANCE_M => Outcome::Elastic,
             (true, false, _) => Outcome::ConvergedNotCertified,
@@ -196,7 +221,7 @@ impl Plan {
     pub fn regular_status(&self) -> Status {
         self.attempts
             .iter()
-            .rfind(|a| !a.refinement && !a.elastic)
+            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
             .map_or(self.status, |a| a.status)
     }
     /// The plain NLP failed (its plan, if any, comes from the elastic re-solve).
@@ -227,14 +252,14 @@ impl Plan {
     pub fn warm(&self) -> bool {
         self.attempts
             .iter()
-            .rfind(|a| !a.refinement && !a.elastic)
+            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
             .is_some_and(|a| a.warm)
     }
     /// A warm attempt failed and the plan comes from its cold retry.
     pub fn retried_cold(&self) -> bool {
         self.attempts
             .iter()
-            .filter(|a| !a.refinement && !a.elastic)
+            .filter(|a| !a.refinement && !a.elastic && !a.escape)
             .count()
             > 1
     }
@@ -262,6 +287,10 @@ pub struct Planner {
     warm: Solver,
     /// The elastic re-solve's solver and, once first needed, its transcription.
     elastic: Option<(Solver, Option<Box<Transcription>>)>,
+    /// The escape form's transcription, once first needed (it uses the elastic solver).
+    escape: Option<Box<Transcription>>,
+    /// The last escape plan's trajectory (a start for the next escape).
+    last_escape: Option<Trajectory>,
     last_good: Option<Plan>,
 }
 
@@ -315,6 +344,8 @@ impl Planner {
             cold,
             warm,
             elastic,
+            escape: None,
+            last_escape: None,
             last_good: None,
         })
     }
@@ -443,11 +474,127 @@ impl Planner {
                 }
             }
         }
-        let plan = self.certify(plan, budget)?;
-        if plan.converged() {
+        let mut plan = self.certify(plan, budget)?;
+        if plan.regular_failed() && !budget.cancelled() {
+            if let Some(escape) = self.solve_escape(&mut plan, budget)? {
+                plan = escape;
+            }
+        }
+        // An escape's point does not fit the plain NLP: the next warm start shifts the last plan
+        // to the goal instead.
+        if plan.converged() && plan.escape.is_none() {
             self.last_good = Some(plan.clone());
         }
         Ok(plan)
+    }
+
+    /// The escape after a failed plain NLP (see [`Plan::escape`]): when the plan in hand (the
+    /// elastic one, or none) cuts an obstacle within [`ESCAPE_HORIZON_S`], solve the escape form
+    /// from that plan's first seconds (or from hovering) and return it if it keeps a larger
+    /// clearance over the horizon. `None`: no escape needed, off, or none better.
+    fn solve_escape(
+        &mut self,
+        current: &mut Plan,
+        budget: &Budget,
+    ) -> Result<Option<Plan>, PlanError> {
+        if self.elastic.is_none() || self.data.obstacles.is_empty() {
+            return Ok(None);
+        }
+        let current_clearance = if current.converged() {
+            near_term_clearance(
+                &self.data,
+                &self.data.effective_radii(),
+                &current.trajectory,
+            )
+        } else {
+            f64::NEG_INFINITY
+        };
+        if current_clearance >= -CERTIFICATE_TOLERANCE_M {
+            return Ok(None);
+        }
+        // One leg from the start, ending anywhere: the goal only names the first leg's end.
+        let mut data = self.data.clone();
+        data.goal = data.leg_points()[1];
+        data.waypoints.clear();
+        let cgl = self.transcription.cgl.clone();
+        let tr = match self.escape.as_mut() {
+            Some(tr) => {
+                tr.update(&data)?;
+                tr
+            }
+            None => self.escape.insert(Box::new(Transcription::escape(
+                cgl,
+                &data,
+                ELASTIC_WEIGHT,
+                ESCAPE_HORIZON_S,
+            )?)),
+        };
+        let Some((solver, _)) = self.elastic.as_ref() else {
+            return Ok(None);
+        };
+        let Some(sv) = tr.sigma_index() else {
+            return Ok(None);
+        };
+        let radii = data.effective_radii();
+        // From the straight dash (or hovering) that keeps the largest clearance, and from the
+        // plan in hand: the escape NLP is local, and the way out is often not the way the plan
+        // to the goal was going.
+        let dash = best_dash(&data, &radii);
+        let mut guesses = Vec::new();
+        guesses.extend(tr.sampled_guess(
+            &data,
+            |t| dash_position(&data, dash, t),
+            |t| {
+                let x = dash_position(&data, dash, t);
+                [0, 1, 2].map(|a| x[a] + dash[a] / data.gains[a])
+            },
+        ));
+        // The previous escape, if it still runs: keeping to one way out beats switching.
+        if let Some(prev) = self.last_escape.as_ref().filter(|p| p.end_time() > data.t0) {
+            guesses.extend(tj_guess(tr, &data, prev));
+        }
+        if current.converged() {
+            let tj = &current.trajectory;
+            guesses.extend(tj_guess(tr, &data, tj));
+        }
+        let mut attempts = current.attempts.clone();
+        let mut best: Option<(f64, ipopt::Solution)> = None;
+        for x0 in guesses {
+            if budget.cancelled() {
+                break;
+            }
+            let x = with_feasible_sigma(tr, x0, &data.obstacles, &radii);
+            let sol = run_ipopt(solver, tr.nlp_mut(), Start::Primal(&x), budget)?;
+            attempts.push(Attempt {
+                escape: true,
+                ..attempt(&sol, false)
+            });
+            if sol.status.is_success() {
+                let trajectory = trajectory_of(&tr.layout, &tr.cgl, &sol.iterate.x);
+                let near = near_term_clearance(&data, &radii, &trajectory);
+                let safe = near >= 0.0;
+                if best.as_ref().is_none_or(|b| near > b.0) {
+                    best = Some((near, sol));
+                }
+                // Clear of every sphere over the horizon: good enough, no further start.
+                if safe {
+                    break;
+                }
+            }
+        }
+        let best = best.filter(|b| b.0 > current_clearance + ESCAPE_GAIN_M);
+        let Some((_, sol)) = best else {
+            // Not better: the plan in hand stays, with the escape attempts on its record.
+            current.attempts = attempts;
+            return Ok(None);
+        };
+        let sigma = sol.iterate.x[sv];
+        let mut plan = plan_of(&tr.layout, &tr.cgl, &data, sol, attempts);
+        plan.goal = self.data.goal;
+        plan.escape = Some(-sigma);
+        plan.infeasible = current.infeasible;
+        self.last_escape = Some(plan.trajectory.clone());
+        Ok(Some(plan))
     }
 
     /// The elastic re-solve of a failed solve (see [`SolverConfig::elastic`]): from the warm
@@ -487,7 +634,6 @@ impl Planner {
             return Ok(None);
         };
         let radii = self.data.effective_radii();
-        let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
         let mut attempts = failed.attempts.clone();
         let mut best: Option<(f64, ipopt::Solution)> = None;
         for round in 0..2 {
@@ -504,15 +650,7 @@ impl Planner {
                 (0, None) => continue,
                 _ => self.transcription.fresh_guess(&self.data),
             };
-            let needed = crate::feasibility::radius_shortfall(
-                &tr.layout,
-                &tr.cgl,
-                &x0,
-                &self.data.obstacles,
-                &radii,
-            );
-            let mut x = x0;
-            x.push((needed + REFINEMENT_MARGIN_M).clamp(0.0, smallest));
+            let x = with_feasible_sigma(tr, x0, &self.data.obstacles, &radii);
             let sol = run_ipopt(solver, tr.nlp_mut(), Start::Primal(&x), budget)?;
             attempts.push(Attempt {
                 elastic: true,
@@ -606,6 +744,7 @@ impl Planner {
     /// Forgets the previous solution: the next solve starts from a fresh guess.
     pub fn reset(&mut self) {
         self.last_good = None;
+        self.last_escape = None;
     }
 
     fn run(
@@ -664,39 +803,153 @@ impl Planner {
     }
 
     fn make_plan(&self, sol: ipopt::Solution, attempts: Vec<Attempt>) -> Plan {
-        let l = self.transcription.layout;
-        let x = &sol.iterate.x;
-        let phases = (0..l.phases)
-            .map(|p| Phase {
-                start_time: x[l.s(p)],
-                duration: x[l.t(p)],
-                x: (0..l.nodes)
-                    .map(|i| [0, 1, 2].map(|a| x[l.x(p, i, a)]))
-                    .collect(),
-                u: (0..l.nodes)
-                    .map(|i| [0, 1, 2].map(|a| x[l.u(p, i, a)]))
-                    .collect(),
-            })
-            .collect();
-        let trajectory = Trajectory {
-            cgl: self.transcription.cgl.clone(),
-            phases,
-        };
-        let clearance = trajectory.clearance(&self.data.obstacles);
-        Plan {
-            status: sol.status,
+        plan_of(
+            &self.transcription.layout,
+            &self.transcription.cgl,
+            &self.data,
+            sol,
             attempts,
-            trajectory,
-            objective: sol.stats.objective,
-            constraint_violation: sol.stats.constraint_violation,
-            clearance,
-            obstacles: self.data.obstacles.clone(),
-            iterate: sol.iterate,
-            goal: self.data.goal,
-            certified: false,
-            elastic: None,
-            infeasible: false,
+        )
+    }
+}
+
+/// The trajectory point `x` of an elastic or escape transcription `tr` with its last variable,
+/// σ, appended where every obstacle constraint holds (the radius shortfall of `x`, plus
+/// [`REFINEMENT_MARGIN_M`], at most the smallest radius).
+fn with_feasible_sigma(
+    tr: &Transcription,
+    mut x: Vec<f64>,
+    obstacles: &[ObstacleModel],
+    radii: &[f64],
+) -> Vec<f64> {
+    let needed = crate::feasibility::radius_shortfall(&tr.layout, &tr.cgl, &x, obstacles, radii);
+    let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
+    x.push((needed + REFINEMENT_MARGIN_M).clamp(0.0, smallest));
+    x
+}
+
+/// The smallest clearance of `trajectory` to the obstacles of `data` (radii `radii`) over the
+/// first [`ESCAPE_HORIZON_S`] after `data.t0`, densely sampled (the trajectory holds its end
+/// point after it ends).
+fn near_term_clearance(data: &ProblemData, radii: &[f64], trajectory: &Trajectory) -> f64 {
+    let steps = 200;
+    let end = trajectory.end_time();
+    let mut worst = f64::INFINITY;
+    for j in 0..=steps {
+        let t = data.t0 + ESCAPE_HORIZON_S * j as f64 / steps as f64;
+        let x = trajectory.position(t.min(end));
+        for (o, &r) in data.obstacles.iter().zip(radii) {
+            let p = o.position_at_f64(t);
+            let d = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+            worst = worst.min(d - r);
         }
+    }
+    worst
+}
+
+/// Where a dash at constant velocity `v` from the start has got after `t − t0` seconds, held
+/// inside the position box.
+fn dash_position(data: &ProblemData, v: [f64; 3], t: f64) -> [f64; 3] {
+    let dt = (t - data.t0).max(0.0);
+    [0, 1, 2].map(|a| {
+        (data.start[a] + v[a] * dt).clamp(
+            data.position_box.0[a].min(data.start[a]),
+            data.position_box.1[a].max(data.start[a]),
+        )
+    })
+}
+
+/// The constant velocity, among hovering and the 26 dashes at the velocity box's faces, edges
+/// and corners, whose path keeps the largest smallest clearance over [`ESCAPE_HORIZON_S`] to the
+/// predicted obstacles (radii `radii`), sampled every 20 ms: a global look at the ways out that
+/// the escape NLP then refines locally.
+fn best_dash(data: &ProblemData, radii: &[f64]) -> [f64; 3] {
+    let (lo, hi) = data.velocity_box;
+    let mut best = ([0.0; 3], f64::NEG_INFINITY);
+    let steps = (ESCAPE_HORIZON_S / 0.02).round() as usize;
+    for code in 0..27 {
+        let pick = |a: usize, c: usize| match c {
+            0 => 0.0,
+            1 => hi[a],
+            _ => lo[a],
+        };
+        let v = [
+            pick(0, code % 3),
+            pick(1, (code / 3) % 3),
+            pick(2, code / 9),
+        ];
+        let mut worst = f64::INFINITY;
+        for j in 1..=steps {
+            let t = data.t0 + ESCAPE_HORIZON_S * j as f64 / steps as f64;
+            let x = dash_position(data, v, t);
+            for (o, &r) in data.obstacles.iter().zip(radii) {
+                let p = o.position_at_f64(t);
+                let d =
+                    ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+                worst = worst.min(d - r);
+            }
+        }
+        if worst > best.1 {
+            best = (v, worst);
+        }
+    }
+    best.0
+}
+
+/// The escape form's starting point from the first seconds of `trajectory`.
+fn tj_guess(tr: &Transcription, data: &ProblemData, trajectory: &Trajectory) -> Option<Vec<f64>> {
+    let end = trajectory.end_time();
+    tr.sampled_guess(
+        data,
+        |t| trajectory.position(t.min(end)),
+        |t| trajectory.control(t.min(end)),
+    )
+}
+
+/// The plan of solution `sol` of a transcription with layout `l` and nodes `cgl` of `data`.
+/// The trajectory of the primal point `x` of a transcription with layout `l` and nodes `cgl`.
+fn trajectory_of(l: &crate::transcription::Layout, cgl: &Cgl, x: &[f64]) -> Trajectory {
+    let phases = (0..l.phases)
+        .map(|p| Phase {
+            start_time: x[l.s(p)],
+            duration: x[l.t(p)],
+            x: (0..l.nodes)
+                .map(|i| [0, 1, 2].map(|a| x[l.x(p, i, a)]))
+                .collect(),
+            u: (0..l.nodes)
+                .map(|i| [0, 1, 2].map(|a| x[l.u(p, i, a)]))
+                .collect(),
+        })
+        .collect();
+    Trajectory {
+        cgl: cgl.clone(),
+        phases,
+    }
+}
+
+fn plan_of(
+    l: &crate::transcription::Layout,
+    cgl: &Cgl,
+    data: &ProblemData,
+    sol: ipopt::Solution,
+    attempts: Vec<Attempt>,
+) -> Plan {
+    let trajectory = trajectory_of(l, cgl, &sol.iterate.x);
+    let clearance = trajectory.clearance(&data.obstacles);
+    Plan {
+        status: sol.status,
+        attempts,
+        trajectory,
+        objective: sol.stats.objective,
+        constraint_violation: sol.stats.constraint_violation,
+        clearance,
+        obstacles: data.obstacles.clone(),
+        iterate: sol.iterate,
+        goal: data.goal,
+        certified: false,
+        elastic: None,
+        infeasible: false,
+        escape: None,
     }
 }
 
@@ -736,6 +989,7 @@ fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     Attempt {
         warm,
         elastic: false,
+        escape: false,
         refinement: false,
         status: sol.status,
         iterations: sol.stats.iterations,

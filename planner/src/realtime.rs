@@ -205,6 +205,7 @@ fn failed(started: f64, available: f64, status: &str) -> SolveRecord {
         regular_failed: true,
         infeasible: false,
         elastic: None,
+        escape: None,
         certified: false,
         refinements: 0,
         warm: false,

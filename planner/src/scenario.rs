@@ -468,7 +468,8 @@ pub struct SolverSettings {
     pub max_refinements: u32,
     /// When the warm solve and its cold retry fail, solve the elastic problem (obstacle radii
     /// shrunk by a penalized common σ ≥ 0) and fly its plan: the one with the largest common
-    /// clearance (`planner::SolverConfig::elastic`). Default true.
+    /// clearance; when that plan cuts a sphere within the next 2 s, fly an escape plan instead if
+    /// it keeps a larger clearance over them (`planner::SolverConfig::elastic`). Default true.
     #[serde(default = "default_true")]
     pub elastic: bool,
 }

@@ -28,6 +28,14 @@ pub const MIN_PHASE_DURATION: f64 = 1e-2;
 /// Longest phase duration the NLP allows, seconds.
 pub const MAX_PHASE_DURATION: f64 = 1e4;
 
+/// How far the escape form may grow every radius, metres: the clearance it maximizes counts up
+/// to this much (beyond it every escape is as good as any other).
+pub const ESCAPE_MAX_GAIN_M: f64 = 0.5;
+
+/// Weight of the velocity regularization in the escape form's cost (at least; a scenario's own
+/// regularization weight counts if larger): among the escapes of equal clearance, the calmest.
+pub const ESCAPE_REGULARIZATION: f64 = 1.0;
+
 /// Everything one solve of the transcribed problem depends on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProblemData {
@@ -171,6 +179,8 @@ pub struct Transcription {
     groups: ObstacleGroups,
     /// Index of σ in the elastic form.
     sigma: Option<usize>,
+    /// The escape form's fixed duration, seconds.
+    escape: Option<f64>,
     /// Index of the obstacle each segment element belongs to (same order as the group).
     segment_obstacle: Vec<usize>,
     /// Index of the obstacle each node element belongs to.
@@ -186,7 +196,7 @@ pub struct Transcription {
 impl Transcription {
     /// Transcribes `data` with `N = nodes − 1`.
     pub fn new(cgl: Cgl, data: &ProblemData) -> Result<Self, PlanError> {
-        Self::build(cgl, data, None)
+        Self::build(cgl, data, None, None)
     }
 
     /// The elastic form of the transcription of `data` (see [`Transcription`]): obstacle radii
@@ -199,10 +209,46 @@ impl Transcription {
                 format!("must be > 0, got {weight}"),
             ));
         }
-        Self::build(cgl, data, Some(weight))
+        Self::build(cgl, data, Some(weight), None)
     }
 
-    fn build(cgl: Cgl, data: &ProblemData, elastic: Option<f64>) -> Result<Self, PlanError> {
+    /// The escape form of the transcription of `data`: the elastic form over a fixed `horizon`
+    /// (seconds) with the end point free and `σ` allowed down to −[`ESCAPE_MAX_GAIN_M`], so that
+    /// it maximizes the smallest clearance over the horizon (`−σ`, metres) rather than reaching
+    /// the goal; the calmest such plan, by a small velocity regularization. `data` must have a
+    /// single leg (no waypoints): an escape goes nowhere in particular.
+    pub fn escape(
+        cgl: Cgl,
+        data: &ProblemData,
+        weight: f64,
+        horizon: f64,
+    ) -> Result<Self, PlanError> {
+        if !(weight.is_finite() && weight > 0.0) {
+            return Err(PlanError::invalid(
+                "escape weight",
+                format!("must be > 0, got {weight}"),
+            ));
+        }
+        if !(MIN_PHASE_DURATION..=MAX_PHASE_DURATION).contains(&horizon) {
+            return Err(PlanError::invalid(
+                "escape horizon",
+                format!("must be in [{MIN_PHASE_DURATION}, {MAX_PHASE_DURATION}] s, got {horizon}"),
+            ));
+        }
+        if !data.waypoints.is_empty() {
+            return Err(PlanError::StructureChanged(
+                "the escape form has a single leg: no waypoints".into(),
+            ));
+        }
+        Self::build(cgl, data, Some(weight), Some(horizon))
+    }
+
+    fn build(
+        cgl: Cgl,
+        data: &ProblemData,
+        elastic: Option<f64>,
+        escape: Option<f64>,
+    ) -> Result<Self, PlanError> {
         let layout = Layout {
             nodes: cgl.degree() + 1,
             phases: data.phases(),
@@ -254,7 +300,10 @@ impl Transcription {
             }
             // Obstacles.
             for (k, obstacle) in data.obstacles.iter().enumerate() {
-                for i in 0..nn - 1 {
+                // The escape form leaves out the segment from the pinned start: its clearance
+                // is what it is, and with the radii grown it would make σ the start's own.
+                let first_segment = usize::from(escape.is_some() && p == 0);
+                for i in first_segment..nn - 1 {
                     let row = b.add_constraint(f64::NEG_INFINITY, 0.0);
                     let x = |n: usize, a: usize| layout.x(p, n, a);
                     segs.push((
@@ -312,7 +361,13 @@ impl Transcription {
             }
             // Cost: Σ T_p (+ regularization).
             b.add_linear(Target::Objective, layout.t(p), 1.0);
-            if data.cost == CostKind::Regularized && data.regularization > 0.0 {
+            let weight = match (escape, data.cost) {
+                (Some(_), CostKind::Regularized) => data.regularization.max(ESCAPE_REGULARIZATION),
+                (Some(_), CostKind::Time) => ESCAPE_REGULARIZATION,
+                (None, CostKind::Regularized) => data.regularization,
+                (None, CostKind::Time) => 0.0,
+            };
+            if weight > 0.0 {
                 for (i, q) in quadrature.iter().enumerate() {
                     let idx = [
                         layout.t(p),
@@ -325,7 +380,7 @@ impl Transcription {
                     ];
                     regularization.push((
                         VelocityRegularization {
-                            weight: data.regularization * q,
+                            weight: weight * q,
                             gains: data.gains,
                         },
                         idx,
@@ -378,6 +433,7 @@ impl Transcription {
             nlp,
             groups,
             sigma,
+            escape,
             segment_obstacle: seg_obs,
             node_obstacle: node_obs,
             first_velocity_rows,
@@ -434,6 +490,16 @@ impl Transcription {
                 lo[l.s(p)] = if p == 0 { data.t0 } else { f64::NEG_INFINITY };
                 hi[l.s(p)] = if p == 0 { data.t0 } else { f64::INFINITY };
             }
+            if let Some(horizon) = self.escape {
+                // One leg of fixed duration whose end may lie anywhere in the box.
+                for a in 0..3 {
+                    let last = l.x(0, nn - 1, a);
+                    lo[last] = data.position_box.0[a];
+                    hi[last] = data.position_box.1[a];
+                }
+                lo[l.t(0)] = horizon;
+                hi[l.t(0)] = horizon;
+            }
         }
         {
             let (lo, hi) = self.nlp.constraint_bounds_mut();
@@ -482,7 +548,11 @@ impl Transcription {
             // make the squared constraints grow again).
             let smallest = radii.iter().copied().fold(f64::INFINITY, f64::min);
             let (lo, hi) = self.nlp.variable_bounds_mut();
-            lo[sv] = 0.0;
+            lo[sv] = if self.escape.is_some() {
+                -ESCAPE_MAX_GAIN_M
+            } else {
+                0.0
+            };
             hi[sv] = if smallest.is_finite() { smallest } else { 0.0 };
         }
         Ok(())
@@ -491,6 +561,43 @@ impl Transcription {
     /// Index of the radius reduction σ in the elastic form, `None` in the plain one.
     pub fn sigma_index(&self) -> Option<usize> {
         self.sigma
+    }
+
+    /// The escape form's fixed duration (seconds), `None` in the other forms.
+    pub fn escape_horizon(&self) -> Option<f64> {
+        self.escape
+    }
+
+    /// A starting point for the escape form: the trajectory `position`/`control` (of time)
+    /// sampled on the nodes of `[t0, t0 + horizon]`, the start node pinned to the measured start.
+    /// `σ` (the last variable) is left to the caller. `None` in the other forms.
+    pub fn sampled_guess(
+        &self,
+        data: &ProblemData,
+        position: impl Fn(f64) -> [f64; 3],
+        control: impl Fn(f64) -> [f64; 3],
+    ) -> Option<Vec<f64>> {
+        let horizon = self.escape?;
+        let l = self.layout;
+        let mut x = vec![0.0; l.num_variables()];
+        for (i, tau) in self.cgl.nodes().iter().enumerate() {
+            let t = data.t0 + tau * horizon;
+            let (p, u) = if i == 0 {
+                (data.start, control(t))
+            } else {
+                (position(t), control(t))
+            };
+            for a in 0..3 {
+                x[l.x(0, i, a)] = p[a].clamp(data.position_box.0[a], data.position_box.1[a]);
+                x[l.u(0, i, a)] = u[a].clamp(data.control_box.0[a], data.control_box.1[a]);
+            }
+        }
+        for a in 0..3 {
+            x[l.x(0, 0, a)] = data.start[a];
+        }
+        x[l.t(0)] = horizon;
+        x[l.s(0)] = data.t0;
+        Some(x)
     }
 
     /// A fresh initial guess (DESIGN §4) written into the NLP's starting point; returns it.

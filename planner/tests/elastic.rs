@@ -95,6 +95,79 @@ fn without_the_elastic_re_solve_the_blocked_corridor_gives_no_plan() {
     assert_eq!(plan.outcome(), Outcome::Failed);
 }
 
+/// The corridor of [`corridor`] with the UAV at x = −0.5 and the sphere coming at it along the
+/// corridor from x = 0.3 at 0.3 m/s, on its way to the goal behind the sphere. Every plan to the
+/// goal crosses the sphere within a second or two. The UAV can retreat at 0.5 m/s, faster than
+/// the sphere comes, so its clearance can only grow from the 0.8 − 0.5 = 0.3 m it has now: at
+/// 0.5 − 0.3 = 0.2 m/s. The escape form counts it from the first node after the pinned start
+/// on, at `t₁ = H (1 − cos(π/N))/2` (CGL nodes), so the largest smallest clearance it can plan
+/// is 0.3 + 0.2 t₁ (plus what moving sideways in the corridor adds, under 0.1 mm there).
+fn head_on(elastic: bool) -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "line"
+position = [0.3, 0.0, 0.75]
+velocity = [-0.3, 0.0, 0.0]
+"#,
+        |doc| {
+            doc["uav"]["start"] = toml::Value::try_from([-0.5, 0.0, 0.75]).unwrap();
+            doc["uav"]["goal"] = toml::Value::try_from([1.5, 0.0, 0.75]).unwrap();
+            doc["bounds"]["position_lower"] = toml::Value::try_from([-2.0, -0.1, 0.7]).unwrap();
+            doc["bounds"]["position_upper"] = toml::Value::try_from([2.0, 0.1, 0.8]).unwrap();
+            doc["experiment"]["predictor"] = toml::Value::String("constant-velocity".into());
+            set(doc, "solver", "elastic", toml::Value::Boolean(elastic));
+            doc["solver"]["max_iterations"] = toml::Value::Integer(300);
+        },
+    )
+}
+
+#[test]
+fn an_obstacle_coming_head_on_down_a_corridor_gives_the_escape_of_largest_clearance() {
+    let s = head_on(true);
+    let mut p = Planner::from_scenario(&s).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.regular_failed(), "{:?}", plan.attempts);
+    assert!(plan.converged(), "{:?}", plan.attempts);
+    assert_eq!(plan.outcome(), Outcome::Escape, "{:?}", plan.attempts);
+    let kept = plan.escape.expect("an escape");
+    let h = planner::planner::ESCAPE_HORIZON_S;
+    let n = s.transcription.nodes as f64;
+    let t1 = h * (1.0 - (std::f64::consts::PI / n).cos()) / 2.0;
+    let expected = 0.3 + 0.2 * t1;
+    // Tolerance: the velocity box binds at the nodes only, so the polynomial may go a little
+    // faster between the start and the first node.
+    assert!(
+        (kept - expected).abs() < 1e-3,
+        "escape clearance {kept}, closed form {expected}"
+    );
+    // It flies for the escape horizon from the measured start, and its dense clearance holds.
+    assert!((plan.duration() - planner::planner::ESCAPE_HORIZON_S).abs() < 1e-9);
+    let t0 = plan.trajectory.start_time();
+    let first = plan.trajectory.position(t0);
+    assert!((first[0] + 0.5).abs() < 1e-9, "{first:?}");
+    assert!(
+        plan.min_clearance() > 0.3 - 5e-3,
+        "dense clearance {}",
+        plan.min_clearance()
+    );
+    // Retreating: 2 s later the sphere's centre is at x = −0.3, so the UAV must be at x ≤ −1.1.
+    let end = plan.trajectory.position(t0 + plan.duration());
+    assert!(end[0] <= -1.1 + 2e-3, "{end:?}");
+    // It is still the plan for this goal (the loop adopts it), not a plan that reaches it.
+    assert_eq!(plan.goal, [1.5, 0.0, 0.75]);
+}
+
+#[test]
+fn without_the_fallbacks_the_head_on_obstacle_gives_no_plan() {
+    let s = head_on(false);
+    let mut p = Planner::from_scenario(&s).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(!plan.converged());
+    assert_eq!((plan.elastic, plan.escape), (None, None));
+}
+
 #[test]
 fn a_uav_pinned_in_a_corner_by_a_fast_obstacle_is_proved_infeasible() {
     // The UAV sits near the corner (2, 2, 0.5) of the position box; an obstacle of radius 1 comes
@@ -169,10 +242,10 @@ fn crossing_traffic_that_collided_on_the_stale_plan_is_flown_clear_with_elastic_
     .summary;
     assert_eq!(with.collisions, 0, "min clearance {}", with.min_clearance_m);
     assert!(with.min_clearance_m > 0.0);
-    // The plain NLP failed in some slots, and each of them got an elastic plan.
+    // The plain NLP failed in some slots, and each of them got an elastic or an escape plan.
     let failed = with.infeasible_solves + with.local_failures + with.undetermined_failures;
     assert!(failed > 0, "{with:?}");
-    assert_eq!(with.elastic_solves, failed, "{with:?}");
+    assert_eq!(with.elastic_solves + with.escape_solves, failed, "{with:?}");
     assert_eq!(with.solve_failures, 0);
 
     // The same run without it: the test sees the defect it guards against.
@@ -190,12 +263,11 @@ fn crossing_traffic_that_collided_on_the_stale_plan_is_flown_clear_with_elastic_
 
 /// Run 310 of the stress batch (`scenarios/stress.batch.toml`): the circling drone at 1.39 rad/s
 /// and a second, nearly static one at (−1.01, 0.40), position noise 1.7 mm and a command delay of
-/// 10.5 ms. Planning with the bare safety radius, every solve up to t = 15 s converges and is
-/// certified, yet the flown path (latency, the APF's push along the drone's track) ends between the
-/// two, where the plain NLP is proved infeasible from t = 15.4 s: 73 colliding control steps
-/// (−17 cm) from t = 15.5 s. With the default 3 cm planning margin the plans keep out of the
-/// squeeze and nothing collides.
-fn squeeze(margin: f64) -> Scenario {
+/// 10.5 ms. The flown path (latency, the APF's push along the drone's track) ends between the
+/// two, where the plain NLP fails from t ≈ 14.4 s. With the bare safety radius and elastic plans
+/// it collided 73 control steps (−17 cm); with the 3 cm planning margin as well, 9 steps
+/// (−1.8 cm); with no fallback at all, −3 cm. Escape plans fly it out of the squeeze.
+fn squeeze(margin: f64, fallbacks: bool) -> Scenario {
     lab_with(
         r#"
 [[obstacles]]
@@ -222,28 +294,30 @@ velocity = [0.008455893338367715, -0.014304405102079754, 0.0]
                 "planning_margin_m",
                 toml::Value::Float(margin),
             );
+            set(doc, "solver", "elastic", toml::Value::Boolean(fallbacks));
         },
     )
 }
 
 #[test]
-fn the_planning_margin_keeps_the_uav_out_of_a_squeeze_between_two_drones() {
+fn escape_plans_fly_the_uav_out_of_a_squeeze_between_two_drones() {
     let default = planner::scenario::default_planning_margin_m();
-    let s = squeeze(default);
-    let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)
-        .unwrap()
-        .summary;
-    assert_eq!(with.collisions, 0, "min clearance {}", with.min_clearance_m);
-    assert_eq!(with.planning_margin_m, default);
-    let s = squeeze(0.0);
+    for margin in [default, 0.0] {
+        let s = squeeze(margin, true);
+        let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)
+            .unwrap()
+            .summary;
+        assert_eq!(with.collisions, 0, "margin {margin}: {with:?}");
+        assert!(with.escape_solves > 0, "margin {margin}: {with:?}");
+        assert_eq!(with.planning_margin_m, margin);
+    }
+    // Without the fallbacks the test sees the collision it guards against; the clearance is
+    // measured against the true radius.
+    let s = squeeze(0.0, false);
     let without = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)
         .unwrap()
         .summary;
     assert!(without.collisions > 0, "{without:?}");
-    // The clearance is measured against the true radius either way.
-    assert!(
-        without.min_clearance_m < -0.1,
-        "{}",
-        without.min_clearance_m
-    );
+    assert!(without.min_clearance_m < 0.0, "{without:?}");
+    assert_eq!(without.escape_solves, 0);
 }

@@ -49,6 +49,8 @@ pub struct UavtrajLoopStats {
     pub last_radius_reduction: f64,
     /// The newest finished solve's plain NLP was proved infeasible.
     pub last_infeasible: bool,
+    /// The newest finished solve's plan is an escape (see `UavtrajResult::escape`).
+    pub last_escape: bool,
 }
 
 /// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
@@ -383,6 +385,7 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
             last_elastic: last.as_ref().is_some_and(|r| r.elastic.is_some()),
             last_radius_reduction: last.as_ref().and_then(|r| r.elastic).unwrap_or(0.0),
             last_infeasible: last.as_ref().is_some_and(|r| r.infeasible),
+            last_escape: last.as_ref().is_some_and(|r| r.escape.is_some()),
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, s, "out") }

@@ -88,6 +88,13 @@ pub struct UavtrajResult {
     /// The plain NLP failed and is proved infeasible: every trajectory within the velocity and
     /// position bounds enters some obstacle's predicted sphere.
     pub infeasible: bool,
+    /// The plan is an escape: no plan to the goal kept clear of the obstacles over the next
+    /// 2 seconds, so this one flies that long to wherever the smallest
+    /// clearance is largest, and ends short of the goal; the next solve plans to the goal again.
+    pub escape: bool,
+    /// The escape plan's smallest planned clearance over its horizon, metres (0 when `escape`
+    /// is false).
+    pub escape_clearance: f64,
 }
 
 /// The size of a planner's NLP (`uavtraj_planner_problem_size`).
@@ -520,6 +527,8 @@ pub unsafe extern "C" fn uavtraj_planner_result(
             regular_ipopt_status: p.regular_status().code(),
             elastic: p.elastic.is_some(),
             radius_reduction: p.elastic.unwrap_or(0.0),
+            escape: p.escape.is_some(),
+            escape_clearance: p.escape.unwrap_or(0.0),
             infeasible: p.infeasible,
         };
         // SAFETY: forwarded contract.

@@ -117,8 +117,8 @@ pub struct ScenarioArgs {
     /// certificate).
     #[arg(long, value_name = "R")]
     pub max_refinements: Option<u32>,
-    /// No elastic re-solve when the plain NLP fails (sets solver.elastic = false): a failed
-    /// solve then gives no plan.
+    /// No elastic re-solve and no escape plan when the plain NLP fails (sets
+    /// solver.elastic = false): a failed solve then gives no plan.
     #[arg(long)]
     pub no_elastic: bool,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.

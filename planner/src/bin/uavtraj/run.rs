@@ -166,6 +166,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     .map_err(at_path("cannot write", &summary_path))?;
     if !args.summary_only {
         write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
+        write_solves_csv(&out.join("solves.csv"), &result)?;
         plots(&out, &scenario, &result)?;
     }
 
@@ -229,6 +230,12 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             s.elastic_max_reduction_m
         );
         outln!(
+            "  {:<22} {:>12}   (no plan to the goal kept clear over the next {} s)",
+            "escape plans",
+            s.escape_solves,
+            planner::planner::ESCAPE_HORIZON_S
+        );
+        outln!(
             "  {:<22} {:>12}   ({} certified after refinement)",
             "plans not certified",
             s.uncertified_solves,
@@ -272,7 +279,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         if no_plan {
             outln!("  verdict: NO PLAN, {}", no_plan_reason(s));
         }
-        outln!("  wrote {}/{{summary.json, trajectory.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
+        outln!("  wrote {}/{{summary.json, trajectory.csv, solves.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
     }
     if no_plan {
         eprintln!("uavtraj run: {}", no_plan_reason(s));
@@ -302,6 +309,45 @@ fn write_trajectory_csv(path: &Path, r: &RunResult) -> Result<(), Box<dyn std::e
     let mut f = create_file(path)?;
     write_steps(&mut f, r).map_err(at_path("cannot write", path))?;
     Ok(())
+}
+
+fn write_solves_csv(path: &Path, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
+    let mut f = create_file(path)?;
+    write_solves(&mut f, r).map_err(at_path("cannot write", path))?;
+    Ok(())
+}
+
+/// One line per optimizer slot: when it ran, what the plain NLP answered and what the slot gave
+/// the loop (an elastic plan's radius reduction, a proof of infeasibility, the certificate).
+fn write_solves(f: &mut impl Write, r: &RunResult) -> std::io::Result<()> {
+    writeln!(
+        f,
+        "started_at,available_at,status,converged,regular_failed,infeasible,elastic_reduction_m,escape_clearance_m,certified,refinements,warm,retried_cold,iterations,solve_time_ms,dropped"
+    )?;
+    for s in &r.solves {
+        let elastic = s.elastic.map_or(String::new(), |v| format!("{v:.6}"));
+        let escape = s.escape.map_or(String::new(), |v| format!("{v:.6}"));
+        writeln!(
+            f,
+            "{:.4},{:.4},{},{},{},{},{},{},{},{},{},{},{},{:.3},{}",
+            s.started_at,
+            s.available_at,
+            s.status,
+            s.converged,
+            s.regular_failed,
+            s.infeasible,
+            elastic,
+            escape,
+            s.certified,
+            s.refinements,
+            s.warm,
+            s.retried_cold,
+            s.iterations,
+            s.solve_time_ms,
+            s.dropped
+        )?;
+    }
+    f.flush()
 }
 
 fn write_steps(f: &mut impl Write, r: &RunResult) -> std::io::Result<()> {

@@ -66,6 +66,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "status": plan.regular_status().name(),
             "converged": plan.converged() && !plan.regular_failed(),
             "elastic_radius_reduction_m": plan.elastic,
+            "escape_clearance_m": plan.escape,
             "infeasible": plan.infeasible,
             "certified": plan.certified,
             "outcome": plan.outcome().as_str(),
@@ -124,6 +125,14 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 } else {
                     "not proved infeasible"
                 }
+            );
+        }
+        if let Some(kept) = plan.escape {
+            outln!(
+                "escape        {} (no plan to the goal kept clear; {} s away from it, planned clearance {:.4} m)",
+                plan.status,
+                planner::planner::ESCAPE_HORIZON_S,
+                kept
             );
         }
         if let Some(sigma) = plan.elastic {
