@@ -1,10 +1,13 @@
 //! The `extern "C"` trampolines Ipopt calls. This is the only place where Ipopt's raw pointers
-//! become Rust slices, and where panics are stopped before they reach C.
+//! become Rust slices, and where panics are stopped (by [`catch_panic`]) before they reach C.
 
+use crate::cpu_time::thread_cpu_time;
+use crate::observer::{Control, IterationInfo, Observer};
 use crate::problem::{Index, Problem};
-use crate::solver::{Control, IterationInfo, Observer};
+use crate::raw::catch_panic;
+use crate::solution::EvalCounts;
 use ipopt_sys::{Bool, Number, UserDataPtr, FALSE, TRUE};
-use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::panic::AssertUnwindSafe;
 use std::time::{Duration, Instant};
 
 /// What stopped a solve from inside a callback.
@@ -18,21 +21,6 @@ pub(crate) enum Failure {
         callback: &'static str,
         message: String,
     },
-}
-
-/// Number of calls of each callback during one solve.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct EvalCounts {
-    /// `eval_f` calls.
-    pub objective: u32,
-    /// `eval_grad_f` calls.
-    pub gradient: u32,
-    /// `eval_g` calls.
-    pub constraints: u32,
-    /// `eval_jac_g` value calls.
-    pub jacobian: u32,
-    /// `eval_h` value calls.
-    pub hessian: u32,
 }
 
 /// Everything a solve's callbacks share; Ipopt hands a pointer to it back as `user_data`.
@@ -55,16 +43,6 @@ pub(crate) struct Context<'a, 'p, 'o> {
     pub cpu_exceeded: bool,
 }
 
-fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_owned()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "non-string panic payload".to_owned()
-    }
-}
-
 fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
     values
         .iter()
@@ -84,7 +62,7 @@ impl Context<'_, '_, '_> {
             return FALSE;
         }
         let start = Instant::now();
-        let outcome = catch_unwind(AssertUnwindSafe(|| f(&mut *self.problem)));
+        let outcome = catch_panic(AssertUnwindSafe(|| f(&mut *self.problem)));
         self.callback_time += start.elapsed();
         match outcome {
             Ok(Ok(())) => TRUE,
@@ -92,11 +70,8 @@ impl Context<'_, '_, '_> {
                 self.failure = Some(Failure::Eval { callback, message });
                 FALSE
             }
-            Err(payload) => {
-                self.failure = Some(Failure::Panic {
-                    callback,
-                    message: panic_message(&*payload),
-                });
+            Err(message) => {
+                self.failure = Some(Failure::Panic { callback, message });
                 FALSE
             }
         }
@@ -347,8 +322,7 @@ pub(crate) unsafe extern "C" fn intermediate(
         return FALSE;
     }
     if let Some((start, limit)) = ctx.cpu_limit {
-        if crate::cpu_time::thread_cpu_time().is_some_and(|now| now.saturating_sub(start) >= limit)
-        {
+        if thread_cpu_time().is_some_and(|now| now.saturating_sub(start) >= limit) {
             ctx.cpu_exceeded = true;
             return FALSE;
         }
@@ -357,15 +331,15 @@ pub(crate) unsafe extern "C" fn intermediate(
         return TRUE;
     };
     let start = Instant::now();
-    let outcome = catch_unwind(AssertUnwindSafe(|| observer.observe(&info)));
+    let outcome = catch_panic(AssertUnwindSafe(|| observer.observe(&info)));
     ctx.callback_time += start.elapsed();
     match outcome {
         Ok(Control::Continue) => TRUE,
         Ok(Control::Stop) => FALSE,
-        Err(payload) => {
+        Err(message) => {
             ctx.failure = Some(Failure::Panic {
                 callback: "observer",
-                message: panic_message(&*payload),
+                message,
             });
             FALSE
         }

@@ -1,4 +1,4 @@
-use crate::solver::Solution;
+use crate::solution::Solution;
 use thiserror::Error;
 
 /// An evaluation that a [`crate::Problem`] method could not perform (a domain error, say).

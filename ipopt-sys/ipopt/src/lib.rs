@@ -23,30 +23,44 @@
 //!   stray file would silently change the solver, so this crate *ignores it by default*
 //!   ([`Options::option_file`] reads a file you name explicitly).
 
+// What each module uses of the others; every arrow points down, so there is no cycle:
+//   solver        -> callbacks, registry, raw, options, linear_solver, problem, observer,
+//                    solution, error, status, cpu_time
+//   registry      -> raw, options, error
+//   callbacks     -> raw, problem, observer, solution, cpu_time
+//   raw           -> options, error      (the lock, the problem guard, C values, panic catching)
+//   options       -> linear_solver
+//   linear_solver -> error
+//   test_problems -> problem, error
+//   problem       -> error
+//   error         -> solution
+//   solution      -> status
+//   observer, status, cpu_time: none
 mod callbacks;
 mod cpu_time;
 mod error;
 mod linear_solver;
+mod observer;
 mod options;
 mod problem;
+mod raw;
 mod registry;
+mod solution;
 mod solver;
 mod status;
 pub mod test_problems;
 
-pub use callbacks::EvalCounts;
 pub use cpu_time::thread_cpu_time;
 pub use error::{EvalError, SolveError};
 pub use linear_solver::{
     builtin_counters, builtin_library_path, KktCounters, LinearSolver, BUILTIN_LIBRARY_ENV,
     BUILTIN_LIBRARY_NAME,
 };
+pub use observer::{Control, IterationInfo, Observer};
 pub use options::{OptionValue, Options};
 pub use problem::{Index, Problem};
-pub use solver::{
-    default_warm_options, Control, Iterate, IterationInfo, Observer, Solution, Solver, Start,
-    Statistics,
-};
+pub use solution::{EvalCounts, Iterate, Solution, Statistics};
+pub use solver::{default_warm_options, Solver, Start};
 pub use status::Status;
 
 /// The Ipopt version this crate was built against (`"3.11.9"` on Debian bookworm).

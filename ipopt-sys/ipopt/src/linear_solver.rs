@@ -8,7 +8,7 @@
 //! (`LSL_loadHSL`), so no `LD_LIBRARY_PATH` is needed. One HSL library per process: asking for
 //! another one after the first has been loaded is an error.
 
-use crate::SolveError;
+use crate::error::SolveError;
 use libloading::os::unix::{Library, RTLD_GLOBAL, RTLD_NOW};
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::os::unix::ffi::OsStrExt;

@@ -1,4 +1,4 @@
-use crate::EvalError;
+use crate::error::EvalError;
 
 /// Index type of sparse structures, as Ipopt's C interface wants it (`int`).
 pub type Index = i32;

@@ -4,9 +4,9 @@
 //! refused name is looked up in the option documentation that this Ipopt prints about itself
 //! (`print_options_documentation`), read once per process and only when an option was refused.
 
+use crate::error::SolveError;
 use crate::options::{OptionValue, Options};
-use crate::solver::{to_c_options, with_ipopt_lock, CValue, ProblemGuard};
-use crate::SolveError;
+use crate::raw::{to_c_options, with_ipopt_lock, CValue, ProblemGuard};
 use std::collections::HashMap;
 use std::ffi::CString;
 use std::sync::OnceLock;

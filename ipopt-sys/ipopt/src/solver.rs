@@ -1,41 +1,15 @@
-use crate::callbacks::{self, Context, EvalCounts, Failure};
+use crate::callbacks::{self, Context, Failure};
+use crate::cpu_time::thread_cpu_time;
+use crate::error::SolveError;
 use crate::linear_solver::LinearSolver;
+use crate::observer::Observer;
 use crate::options::{OptionValue, Options};
 use crate::problem::{Index, Problem};
+use crate::raw::{maybe_locked, to_c_options, ProblemGuard};
 use crate::registry;
-use crate::{SolveError, Status};
-use std::ffi::CString;
-use std::sync::Mutex;
+use crate::solution::{EvalCounts, Iterate, Solution, Statistics};
+use crate::status::Status;
 use std::time::{Duration, Instant};
-
-/// One process-wide lock: MUMPS keeps global Fortran state, so two Ipopt problems alive at once
-/// (create, solve *and* free) abort the process. Held from `CreateIpoptProblem` to
-/// `FreeIpoptProblem`.
-static IPOPT_LOCK: Mutex<()> = Mutex::new(());
-
-/// Runs `f` while holding the process-wide Ipopt lock (a poisoned lock is still a lock: the state
-/// it guards lives in C and is torn down by every `FreeIpoptProblem`).
-pub(crate) fn with_ipopt_lock<R>(f: impl FnOnce() -> R) -> (R, Duration) {
-    let start = Instant::now();
-    let guard = IPOPT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let waited = start.elapsed();
-    let r = f();
-    drop(guard);
-    (r, waited)
-}
-
-/// A primal-dual point: what a warm start needs and what a solve returns.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Iterate {
-    /// Variables (length `n`).
-    pub x: Vec<f64>,
-    /// Constraint multipliers (length `m`).
-    pub mult_g: Vec<f64>,
-    /// Multipliers of the lower variable bounds (length `n`).
-    pub mult_x_lower: Vec<f64>,
-    /// Multipliers of the upper variable bounds (length `n`).
-    pub mult_x_upper: Vec<f64>,
-}
 
 /// Where a solve starts.
 #[derive(Debug, Clone, Copy)]
@@ -46,88 +20,6 @@ pub enum Start<'a> {
     Primal(&'a [f64]),
     /// From a full primal-dual point (`warm_start_init_point yes` plus the solver's warm options).
     Warm(&'a Iterate),
-}
-
-/// What the intermediate callback reports each iteration.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IterationInfo {
-    /// In the restoration phase.
-    pub restoration: bool,
-    /// Iteration number (0 is the starting point).
-    pub iteration: i32,
-    /// Objective value (unscaled).
-    pub objective: f64,
-    /// Primal infeasibility (scaled, as Ipopt prints it).
-    pub primal_infeasibility: f64,
-    /// Dual infeasibility.
-    pub dual_infeasibility: f64,
-    /// Barrier parameter.
-    pub mu: f64,
-    /// Norm of the step.
-    pub step_norm: f64,
-    /// Hessian regularization of this iteration.
-    pub regularization: f64,
-    /// Dual step size.
-    pub alpha_dual: f64,
-    /// Primal step size.
-    pub alpha_primal: f64,
-    /// Line-search trials.
-    pub line_search_trials: i32,
-}
-
-/// What an [`Observer`] tells the solver after an iteration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Control {
-    /// Go on.
-    Continue,
-    /// Stop now; the solve returns [`Status::UserRequestedStop`].
-    Stop,
-}
-
-/// Watches iterations (progress, logs) and may stop a solve (deadline, cancellation).
-pub trait Observer {
-    /// Called once per iteration, including iteration 0.
-    fn observe(&mut self, info: &IterationInfo) -> Control;
-}
-
-impl<F: FnMut(&IterationInfo) -> Control> Observer for F {
-    fn observe(&mut self, info: &IterationInfo) -> Control {
-        self(info)
-    }
-}
-
-/// Counters and timings of one solve.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Statistics {
-    /// Iterations Ipopt performed (the last iteration number it reported).
-    pub iterations: i32,
-    /// Final objective value.
-    pub objective: f64,
-    /// Largest violation of a constraint or variable bound at the returned point (unscaled).
-    pub constraint_violation: f64,
-    /// Last dual infeasibility Ipopt reported.
-    pub dual_infeasibility: f64,
-    /// Wall time from problem creation to free, lock wait excluded.
-    pub wall_time: Duration,
-    /// Wall time spent inside this crate's callbacks (the problem's evaluations and the observer).
-    pub callback_time: Duration,
-    /// Time spent waiting for the process-wide Ipopt lock.
-    pub lock_wait: Duration,
-    /// Number of calls of each evaluation callback.
-    pub evaluations: EvalCounts,
-}
-
-/// The result of a solve that ran: whatever Ipopt's status, the final point is kept.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Solution {
-    /// Ipopt's status.
-    pub status: Status,
-    /// Final primal-dual point (feed it back as [`Start::Warm`]).
-    pub iterate: Iterate,
-    /// Constraint values at the final point.
-    pub constraints: Vec<f64>,
-    /// Counters and timings.
-    pub stats: Statistics,
 }
 
 /// Options every solve gets unless the caller sets them: a library must not print.
@@ -147,15 +39,6 @@ pub fn default_warm_options() -> Options {
         .with("warm_start_slack_bound_frac", 1e-9)
         .with("warm_start_mult_bound_push", 1e-9)
         .with("mu_init", 1e-4)
-}
-
-/// Runs `f` under the process-wide lock if `locked`, else directly (zero wait).
-fn maybe_locked<R>(locked: bool, f: impl FnOnce() -> R) -> (R, Duration) {
-    if locked {
-        with_ipopt_lock(f)
-    } else {
-        (f(), Duration::ZERO)
-    }
 }
 
 /// An Ipopt solver with validated options; create it once and solve as often as you like.
@@ -322,7 +205,7 @@ impl Solver {
         // Ipopt's own `max_cpu_time` reads the process's CPU clock, which parallel solves and
         // other threads advance too; the limit is enforced per thread in the intermediate
         // callback instead (see `cpu_time`).
-        let cpu_start = crate::cpu_time::thread_cpu_time();
+        let cpu_start = thread_cpu_time();
         let cpu_limit = match (options.get("max_cpu_time"), cpu_start) {
             (Some(OptionValue::Num(limit)), Some(start)) => {
                 let limit = Duration::try_from_secs_f64(*limit).unwrap_or(Duration::MAX);
@@ -441,60 +324,6 @@ impl Solver {
             }),
         }
     }
-}
-
-/// Frees the Ipopt problem however the solve ends.
-pub(crate) struct ProblemGuard(pub(crate) ipopt_sys::IpoptProblem);
-
-impl ProblemGuard {
-    pub(crate) fn set(&self, name: &CString, value: &CValue) -> bool {
-        let key = name.as_ptr() as *mut _;
-        // SAFETY: self.0 is a live problem; Ipopt copies the strings and does not write to them.
-        unsafe {
-            match value {
-                CValue::Str(s) => {
-                    ipopt_sys::AddIpoptStrOption(self.0, key, s.as_ptr() as *mut _) != 0
-                }
-                CValue::Num(v) => ipopt_sys::AddIpoptNumOption(self.0, key, *v) != 0,
-                CValue::Int(v) => ipopt_sys::AddIpoptIntOption(self.0, key, *v) != 0,
-            }
-        }
-    }
-}
-
-impl Drop for ProblemGuard {
-    fn drop(&mut self) {
-        // SAFETY: created by CreateIpoptProblem, freed exactly once, while the lock is held.
-        unsafe { ipopt_sys::FreeIpoptProblem(self.0) }
-    }
-}
-
-/// An option value ready for C.
-pub(crate) enum CValue {
-    Str(CString),
-    Num(f64),
-    Int(i32),
-}
-
-pub(crate) fn to_c_options(options: &Options) -> Result<Vec<(CString, CValue)>, SolveError> {
-    let nul = |name: &str| SolveError::InvalidOption {
-        name: name.to_owned(),
-        reason: "contains a NUL byte".into(),
-    };
-    options
-        .iter()
-        .map(|(name, value)| {
-            let key = CString::new(name).map_err(|_| nul(name))?;
-            let v = match value {
-                OptionValue::Str(s) => {
-                    CValue::Str(CString::new(s.as_str()).map_err(|_| nul(name))?)
-                }
-                OptionValue::Num(v) => CValue::Num(*v),
-                OptionValue::Int(v) => CValue::Int(*v),
-            };
-            Ok((key, v))
-        })
-        .collect()
 }
 
 fn size_check(array: &'static str, got: usize, expected: usize) -> Result<(), SolveError> {

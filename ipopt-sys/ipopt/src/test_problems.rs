@@ -1,6 +1,7 @@
 //! Classic test problems, hand-coded against [`Problem`], for tests, examples and benchmarks.
 
-use crate::{EvalError, Index, Problem};
+use crate::error::EvalError;
+use crate::problem::{Index, Problem};
 
 /// Hock–Schittkowski problem 71:
 /// `min x₁x₄(x₁+x₂+x₃) + x₃  s.t.  x₁x₂x₃x₄ ≥ 25,  Σxᵢ² = 40,  1 ≤ x ≤ 5`, from `(1, 5, 5, 1)`.
