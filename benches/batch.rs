@@ -7,7 +7,7 @@
 //!
 //! ```sh
 //! cargo build --release -p planner --bin uavtraj
-//! cargo build --release -p uavtraj-kkt
+//! cargo build --release -p hsl
 //! cargo bench -p uavtraj-suite --bench batch
 //! ```
 //!
@@ -43,7 +43,7 @@ fn uavtraj() -> PathBuf {
         .unwrap_or_else(|| {
             panic!(
                 "no uavtraj binary near {}: run `cargo build --release -p planner --bin uavtraj` \
-                 and `cargo build --release -p uavtraj-kkt` first, or set UAVTRAJ_BIN",
+                 and `cargo build --release -p hsl` first, or set UAVTRAJ_BIN",
                 exe.display()
             )
         })

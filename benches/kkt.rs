@@ -1,7 +1,7 @@
-//! The built-in KKT solver (`uavtraj-kkt`, behind Ipopt's MA27 interface) against MUMPS.
+//! The built-in KKT solver (the `hsl` crate, behind Ipopt's MA27 interface) against MUMPS.
 //!
 //! `cargo bench -p uavtraj-suite --bench kkt` (the workspace build also produces the solver's
-//! `libhsl.so`; else `cargo build --release -p uavtraj-kkt` first or set `UAVTRAJ_HSL_LIB`).
+//! `libhsl.so`; else `cargo build --release -p hsl` first or set `UAVTRAJ_HSL_LIB`).
 //!
 //! * `kkt_factor_solve/N…`: one factorization + one solve of a KKT matrix of the planner's
 //!   lab problem in Ipopt's full-space form `[[W + Σx, 0, Jcᵀ, Jdᵀ], [0, Σs, 0, −I],
@@ -287,7 +287,7 @@ fn warm_resolves(c: &mut Criterion) {
 /// `LinearSystemFactorization` and `LinearSystemBackSolve` per iteration, printed as a table once (not a criterion group: Ipopt
 /// reports milliseconds, and one solve of each size is enough for a share).
 fn kkt_share(_: &mut Criterion) {
-    let dir = std::env::temp_dir().join(format!("uavtraj-kkt-bench-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("hsl-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     eprintln!("KKT time per iteration of a cold lab solve (Ipopt's timing statistics, wall):");
     eprintln!("| N | solver | iterations | KKT ms/iteration | whole solve ms | KKT share |");

@@ -1,10 +1,10 @@
-//! Ipopt with the built-in KKT solver (`uavtraj-kkt` behind the MA27 interface) against MUMPS:
+//! Ipopt with the built-in KKT solver (the `hsl` crate behind the MA27 interface) against MUMPS:
 //! classic test problems, the lab problem of the planner, parallel solves without the lock, and
 //! the workspace-growing protocol.
 //!
 //! The built-in solver's library (`target/<profile>/libhsl.so`) is built by `cargo test` of the
-//! workspace (the `uavtraj-kkt` crate is a default member); on its own, build it first with
-//! `cargo build -p uavtraj-kkt`, or set `UAVTRAJ_HSL_LIB`.
+//! workspace (the `hsl` crate is a default member); on its own, build it first with
+//! `cargo build -p hsl`, or set `UAVTRAJ_HSL_LIB`.
 
 use ipopt::test_problems::Hs071;
 use ipopt::{EvalError, Index, LinearSolver, Options, Problem, Solution, Solver, Start, Status};

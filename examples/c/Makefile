@@ -37,7 +37,7 @@ all: $(BUILD)/lab
 # With CARGO empty, the library in LIBDIR is used as it is.
 lib:
 ifneq ($(strip $(CARGO)),)
-	cd $(ROOT) && $(CARGO) build -p uavtraj-capi $(CARGO_PROFILE_FLAG)
+	cd $(ROOT) && $(CARGO) build -p uavtraj $(CARGO_PROFILE_FLAG)
 endif
 	@test -f $(LIBDIR)/libuavtraj.so || { echo "no $(LIBDIR)/libuavtraj.so: build it with cargo or set LIBDIR" >&2; exit 1; }
 

@@ -12,7 +12,7 @@
 //! * MUMPS, Ipopt's only linear solver on Debian, is not thread-safe: two solves at once abort the
 //!   process inside Fortran. Every create → solve → free sequence holds one process-wide lock, so
 //!   any number of threads may call [`Solver::solve`] at once; they are served one at a time.
-//!   With [`LinearSolver::Builtin`] (the `uavtraj-kkt` crate's solver behind Ipopt's MA27
+//!   With [`LinearSolver::Builtin`] (the `hsl` crate's solver behind Ipopt's MA27
 //!   interface, chosen by [`Solver::with_linear_solver`] or [`Options::with_linear_solver`])
 //!   solves need no lock and run in parallel.
 //! * A panic inside a [`Problem`] method or an [`Observer`] is caught at the C boundary and the solve

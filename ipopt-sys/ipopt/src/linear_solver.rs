@@ -1,5 +1,5 @@
 //! Choosing Ipopt's linear solver: MUMPS (Debian's build), the built-in thread-safe KKT solver
-//! of the `uavtraj-kkt` crate, or a real HSL library.
+//! of the `hsl` crate, or a real HSL library.
 //!
 //! Debian's Ipopt 3.11 has MUMPS compiled in and reaches the HSL codes only through its *HSL
 //! loader*: with `linear_solver ma27` it `dlopen`s `libhsl.so` and looks up `ma27id_`…`ma27cd_`.
@@ -15,7 +15,7 @@ use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
-/// Environment variable naming the built-in solver's library (`libhsl.so` of `uavtraj-kkt`).
+/// Environment variable naming the built-in solver's library (`libhsl.so` of the `hsl` crate).
 pub const BUILTIN_LIBRARY_ENV: &str = "UAVTRAJ_HSL_LIB";
 
 /// File name of the built-in solver's library.
@@ -28,14 +28,14 @@ pub enum LinearSolver {
     /// serialized by a process-wide lock.
     #[default]
     Mumps,
-    /// The built-in solver of the `uavtraj-kkt` crate behind Ipopt's MA27 interface: a sparse
+    /// The built-in solver of the `hsl` crate behind Ipopt's MA27 interface: a sparse
     /// LDLᵀ without global state, so solves using it run in parallel without the lock.
     ///
     /// Its library is found through [`BUILTIN_LIBRARY_ENV`], else as [`BUILTIN_LIBRARY_NAME`]
     /// next to the current executable, or next to the shared library this crate is linked into
     /// (`libuavtraj.so` for C programs), or in one of their three parent directories (cargo puts
     /// it in `target/<profile>/`, test binaries in `target/<profile>/deps/`; build it with
-    /// `cargo build -p uavtraj-kkt`). It has no MC19, so `linear_system_scaling` is set to `none`
+    /// `cargo build -p hsl`). It has no MC19, so `linear_system_scaling` is set to `none`
     /// (asking for `mc19` with it is an error).
     Builtin,
     /// A real HSL library (e.g. a `libcoinhsl.so` or `libhsl.so` the user has), used through
@@ -136,21 +136,25 @@ pub fn builtin_library_path() -> Result<PathBuf, SolveError> {
             }
         }
     }
-    searched.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
-        unavailable(format!(
+    searched
+        .iter()
+        .find(|p| p.is_file())
+        .cloned()
+        .ok_or_else(|| {
+            unavailable(format!(
             "the built-in KKT solver library {BUILTIN_LIBRARY_NAME} was not found (looked in {}); \
-             build it with `cargo build -p uavtraj-kkt` (same profile) or set {BUILTIN_LIBRARY_ENV}",
+             build it with `cargo build -p hsl` (same profile) or set {BUILTIN_LIBRARY_ENV}",
             searched
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", ")
         ))
-    })
+        })
 }
 
 /// Counts and times of the built-in KKT solver's calls on the calling thread (the layout of
-/// `uavtraj-kkt`'s `counters::Counters`); subtract two readings of [`builtin_counters`] to
+/// the `hsl` crate's `counters::Counters`); subtract two readings of [`builtin_counters`] to
 /// split a solve's time.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -295,7 +299,7 @@ fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
         }
     }
     if builtin {
-        // SAFETY: `uavtraj_kkt_version` has this signature in uavtraj-kkt.
+        // SAFETY: `uavtraj_kkt_version` has this signature in the hsl crate.
         let version =
             unsafe { library.get::<Version>(b"uavtraj_kkt_version\0") }.map_err(|_| {
                 unavailable(format!(
@@ -305,6 +309,7 @@ fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
             })?;
         // SAFETY: returns a pointer to a static NUL-terminated string.
         let v = unsafe { CStr::from_ptr(version()) };
+        // The marker predates the crate's rename to `hsl` and is kept: it is part of its C ABI.
         if !v.to_bytes().starts_with(b"uavtraj-kkt") {
             return Err(unavailable(format!(
                 "{shown}: unexpected identification {v:?}"
@@ -344,7 +349,7 @@ fn load(path: &Path, builtin: bool) -> Result<Loaded, SolveError> {
         }
     }
     let counters = if builtin {
-        // SAFETY: `uavtraj_kkt_counters` has this signature in uavtraj-kkt; only its address is
+        // SAFETY: `uavtraj_kkt_counters` has this signature in the hsl crate; only its address is
         // read here, and the library stays loaded with it (`Loaded::_library`).
         unsafe { library.get::<CountersFn>(b"uavtraj_kkt_counters\0") }
             .ok()

@@ -3,7 +3,7 @@
 //!
 //! The header `include/uavtraj.h` (workspace root) is generated from this crate by cbindgen
 //! (`planner/capi/cbindgen.toml`) and checked by `tests/header.rs`; regenerate it with
-//! `UAVTRAJ_BLESS=1 cargo test -p uavtraj-capi --test header`.
+//! `UAVTRAJ_BLESS=1 cargo test -p uavtraj --test header`.
 //!
 //! Rules kept by every entry point: it runs its body under `catch_unwind` (no panic crosses the
 //! boundary), checks every pointer for NULL, every number for NaN and every output buffer against

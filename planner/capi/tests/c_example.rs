@@ -32,7 +32,7 @@ fn lib_dir() -> PathBuf {
         .find(|d| d.join("libuavtraj.so").exists())
         .unwrap_or_else(|| {
             panic!(
-                "no libuavtraj.so (the cdylib of uavtraj-capi) in {} or its parent",
+                "no libuavtraj.so (the cdylib of the uavtraj package) in {} or its parent",
                 deps.display()
             )
         })
@@ -183,7 +183,7 @@ fn a_c_program_finds_the_builtin_solver_next_to_libuavtraj() {
     let dir = lib_dir();
     assert!(
         dir.join("libhsl.so").exists() || dir.join("deps/libhsl.so").exists(),
-        "no libhsl.so beside {}: `cargo test --workspace` builds it (uavtraj-kkt)",
+        "no libhsl.so beside {}: `cargo test --workspace` builds it (package hsl)",
         dir.display()
     );
     let build = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dlopen-local");

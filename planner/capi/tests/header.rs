@@ -1,10 +1,10 @@
 //! The committed header `include/uavtraj.h` is exactly what cbindgen generates from this crate.
 //!
-//! Regenerate it with `UAVTRAJ_BLESS=1 cargo test -p uavtraj-capi --test header`.
+//! Regenerate it with `UAVTRAJ_BLESS=1 cargo test -p uavtraj --test header`.
 
 use std::path::{Path, PathBuf};
 
-const REGENERATE: &str = "UAVTRAJ_BLESS=1 cargo test -p uavtraj-capi --test header";
+const REGENERATE: &str = "UAVTRAJ_BLESS=1 cargo test -p uavtraj --test header";
 
 fn crate_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

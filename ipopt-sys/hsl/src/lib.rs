@@ -26,6 +26,12 @@
 //! (`linear_system_scaling mc19`) is therefore unavailable and must stay off: Ipopt would abort
 //! the process when it tries to call it (the `ipopt` crate sets `linear_system_scaling none`).
 //!
+//! Beside MA27's four, the library exports three symbols of its own, which the `ipopt` crate
+//! looks up: [`uavtraj_kkt_version`] (the marker that tells it from a real HSL library),
+//! [`uavtraj_kkt_counters`] and [`uavtraj_kkt_reuse_counters`]. Their names and the marker's
+//! text are the library's C ABI, not the crate's name: they keep the `uavtraj_kkt` prefix from
+//! before the crate was named `hsl`, which also keeps them out of HSL's own `hsl_` namespace.
+//!
 //! # State and threads
 //! All the state of a factorization lives in the caller's arrays `A`, `IW`, `IKEEP` (layouts
 //! below); the library has no shared global or static data, and can run on any number of
