@@ -117,6 +117,8 @@ pub type ApplicationReturnStatus = c_int;
 
 /// The values of `enum ApplicationReturnStatus` (IpReturnCodes_inc.h).
 pub mod status {
+    // The enumerators of the C header, one for one: their names are their documentation.
+    #![allow(missing_docs)]
     use super::ApplicationReturnStatus as S;
     pub const Solve_Succeeded: S = 0;
     pub const Solved_To_Acceptable_Level: S = 1;

@@ -70,8 +70,6 @@
 //! `INFO(14)` = 2×2 pivots, `INFO(15)` = negative eigenvalues, `INFO(16)` = delayed pivots (not
 //! an MA27 field). `INFO(5)`/`INFO(6)` from the analysis cover both layouts without delays.
 
-#![warn(missing_docs)]
-
 pub mod cache;
 pub mod counters;
 pub mod multifrontal;

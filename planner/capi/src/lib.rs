@@ -10,9 +10,6 @@
 //! its stated length before writing, and reports failures as a status code plus the message of
 //! [`uavtraj_last_error`]. All `unsafe` code of the project lives in this crate.
 
-#![deny(unsafe_op_in_unsafe_fn)]
-#![warn(missing_docs)]
-
 mod apf;
 mod closed_loop;
 mod error;
