@@ -3,15 +3,12 @@
 //!
 //! The header `include/uavtraj.h` (workspace root) is generated from this crate by cbindgen
 //! (`planner/capi/cbindgen.toml`) and checked by `tests/header.rs`; regenerate it with
-//! `UAVTRAJ_BLESS=1 cargo test -p uavtraj-capi --test header`.
+//! `UAVTRAJ_BLESS=1 cargo test -p uavtraj --test header`.
 //!
 //! Rules kept by every entry point: it runs its body under `catch_unwind` (no panic crosses the
 //! boundary), checks every pointer for NULL, every number for NaN and every output buffer against
 //! its stated length before writing, and reports failures as a status code plus the message of
 //! [`uavtraj_last_error`]. All `unsafe` code of the project lives in this crate.
-
-#![deny(unsafe_op_in_unsafe_fn)]
-#![warn(missing_docs)]
 
 mod apf;
 mod closed_loop;
