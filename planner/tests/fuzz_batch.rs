@@ -11,7 +11,7 @@
 mod fuzz;
 
 use fuzz::{any_value, config, hostile_f64, hostile_string, invariants, known_field, number};
-use planner::batch::{BatchError, BatchSpec, MAX_RUNS};
+use planner::batch::{BatchError, BatchSpec, MAX_RUNS, MAX_SWEEP_VALUES};
 use planner::scenario::Scenario;
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
@@ -67,7 +67,7 @@ fn field_path() -> impl Strategy<Value = String> {
 }
 
 /// A count as the SPEC writes it (`range.count`, `monte_carlo.count`): small, zero, negative,
-/// at and past the run limit, near the integer limits.
+/// at and past the limits of a sweep and of a batch, near the integer limits.
 fn count() -> impl Strategy<Value = i64> {
     prop_oneof![
         6 => 1i64..5,
@@ -79,6 +79,7 @@ fn count() -> impl Strategy<Value = i64> {
             i64::MAX,
             (1i64 << 62) + 1,
             1 << 32,
+            MAX_SWEEP_VALUES as i64 + 1,
             MAX_RUNS as i64 + 1,
             1001,
         ]),
@@ -437,7 +438,7 @@ fn check_spec(g: &SpecGen, text: &str) -> Result<(), TestCaseError> {
     // The count, independently.
     let want = expected_runs(g);
     prop_assert_eq!(want, Some(spec.run_count() as u128), "run count\n{}", text);
-    prop_assert!(spec.run_count() >= 1 && spec.run_count() <= MAX_RUNS);
+    prop_assert!(spec.run_count() >= 1 && spec.run_count() as u64 <= MAX_RUNS);
     for (s, gs) in spec.sweeps.iter().zip(&g.sweeps) {
         if let SweepGen::Range(_, a, b, c, e) = gs {
             prop_assert_eq!(s.values.len() as i64, *c);
@@ -574,7 +575,7 @@ fn defect() -> impl Strategy<Value = Defect> {
             Just(0i64),
             Just(-1),
             Just(i64::MIN),
-            Just(MAX_RUNS as i64 + 1),
+            Just(MAX_SWEEP_VALUES as i64 + 1),
             Just(i64::MAX)
         ]
         .prop_map(Defect::RangeCount),
@@ -735,12 +736,18 @@ fn defective(d: &Defect) -> (SpecGen, &'static str) {
             "monte_carlo.param[0].path"
         }
         Defect::TooManyRuns => {
-            // 1001 × 1001 × 2 runs, above the limit of 10⁶
-            g.sweeps = vec![
-                SweepGen::Range("obstacles[0].phase".into(), f(0.0), f(1.0), 1001, None),
-                SweepGen::Range("experiment.apf_eta".into(), f(0.0), f(1.0), 1001, None),
-            ];
-            "sweep"
+            // 10⁴ × 10⁴ × 10⁴ × 10⁴ = 10¹⁶ runs, above the limit of 2⁵³ ≈ 9.007 × 10¹⁵ at the
+            // fourth sweep (10¹² fits)
+            g.sweeps = [
+                "obstacles[0].phase",
+                "experiment.apf_eta",
+                "obstacles[0].angular_speed",
+                "experiment.position_noise_m",
+            ]
+            .iter()
+            .map(|p| SweepGen::Range((*p).into(), f(0.0), f(1.0), 10_000, None))
+            .collect();
+            "sweep[3]"
         }
     };
     (g, field)

@@ -249,18 +249,42 @@ fn infinite_draws_are_refused_up_front() {
 
 #[test]
 fn huge_batches_are_refused() {
-    // 10^6 × 10^6 runs.
-    let f = spec_field(spec(
-        "[[sweep]]\npath = \"obstacles[0].phase\"\nrange = { start = 0.0, stop = 1.0, count = 1000000 }\n\
-         [[sweep]]\npath = \"obstacles[0].angular_speed\"\nrange = { start = 0.5, stop = 1.0, count = 1000000 }\n",
-    ));
-    assert_eq!(f, "sweep");
-    // 2^62 + 1 replicates used to wrap.
-    let f = spec_field(spec(&format!(
-        "[monte_carlo]\ncount = {}\n",
-        (1u64 << 62) + 1
-    )));
-    assert_eq!(f, "monte_carlo.count");
+    // 65536^4 = 2^64 runs: past the limit of 2^53 at the fourth sweep (65536^3 = 2^48 fits).
+    let sweep = |path: &str| {
+        format!(
+            "[[sweep]]\npath = \"{path}\"\nrange = {{ start = 0.0, stop = 1.0, count = 65536 }}\n"
+        )
+    };
+    let text: String = [
+        "obstacles[0].phase",
+        "obstacles[0].angular_speed",
+        "experiment.latency_s",
+        "experiment.apf_eta",
+    ]
+    .iter()
+    .map(|p| sweep(p))
+    .collect();
+    match spec(&text) {
+        Err(e @ BatchError::Spec { .. }) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("`sweep[3]`") && msg.contains("18446744073709551616 runs"),
+                "{msg}"
+            );
+        }
+        other => panic!("expected a spec error, got {other:?}"),
+    }
+    // 2^62 + 1 replicates used to wrap to 4 runs; the count is exact.
+    match spec(&format!("[monte_carlo]\ncount = {}\n", (1u64 << 62) + 1)) {
+        Err(e @ BatchError::Spec { .. }) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("`monte_carlo.count`") && msg.contains("4611686018427387905 runs"),
+                "{msg}"
+            );
+        }
+        other => panic!("expected a spec error, got {other:?}"),
+    }
     let f = spec_field(spec(
         "[[sweep]]\npath = \"obstacles[0].phase\"\nrange = { start = 0.0, stop = 1.0, count = 1000000000000 }\n",
     ));

@@ -14,7 +14,7 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc;
+use std::sync::{mpsc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
@@ -106,50 +106,95 @@ pub fn thread_safe(scenario: &Scenario) -> bool {
     !solver_config(scenario).linear_solver.needs_lock()
 }
 
-/// Picks the executor for runs `(index, scenario)` (the runs of the batch or shard that have a
-/// valid scenario; invalid ones fail without executing and do not count).
-///
-/// `Auto` gives threads when every run is [`thread_safe`] (and there is at least one run), else
-/// processes; `Processes` always gives processes.
+/// What the executor choice needs to know of the runs of a batch, gathered one run at a time
+/// ([`ExecutorSurvey::observe`]) so that the runs need not be held together: how many there are
+/// and the first that is not [`thread_safe`].
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ExecutorSurvey {
+    runs: usize,
+    /// The lowest-index run that is not thread-safe, with its linear solver.
+    first_unsafe: Option<(usize, String)>,
+}
+
+impl ExecutorSurvey {
+    /// Counts run `index` with `scenario`.
+    pub fn observe(&mut self, index: usize, scenario: &Scenario) {
+        self.runs += 1;
+        if !thread_safe(scenario) && self.first_unsafe.as_ref().is_none_or(|(i, _)| index < *i) {
+            self.first_unsafe = Some((index, scenario.solver.linear_solver.to_string()));
+        }
+    }
+
+    /// The survey of the runs of both surveys.
+    pub fn merge(self, other: ExecutorSurvey) -> ExecutorSurvey {
+        let first_unsafe = match (self.first_unsafe, other.first_unsafe) {
+            (Some(a), Some(b)) => Some(if a.0 <= b.0 { a } else { b }),
+            (a, b) => a.or(b),
+        };
+        ExecutorSurvey {
+            runs: self.runs + other.runs,
+            first_unsafe,
+        }
+    }
+
+    /// Runs observed.
+    pub fn runs(&self) -> usize {
+        self.runs
+    }
+
+    /// Picks the executor for the observed runs (the runs of the batch or shard that have a
+    /// valid scenario; invalid ones fail without executing and do not count).
+    ///
+    /// `Auto` gives threads when every run is [`thread_safe`] (and there is at least one run),
+    /// else processes; `Processes` always gives processes.
+    ///
+    /// # Errors
+    /// [`BatchError::NotThreadSafe`] for `Threads` when a run is not thread-safe, naming the
+    /// first such run and its linear solver.
+    pub fn decide(&self, choice: ExecutorChoice) -> Result<ExecutorDecision, BatchError> {
+        let decide = |executor, reason: &str| ExecutorDecision {
+            executor,
+            reason: reason.to_string(),
+        };
+        if choice == ExecutorChoice::Processes {
+            return Ok(decide(Executor::Processes, "--executor processes"));
+        }
+        match (choice, &self.first_unsafe) {
+            (ExecutorChoice::Threads, Some((run, solver))) => Err(BatchError::NotThreadSafe {
+                run: *run,
+                linear_solver: solver.clone(),
+            }),
+            (_, Some((run, solver))) => Ok(decide(
+                Executor::Processes,
+                &format!("run {run} uses linear solver {solver}, which is not thread-safe"),
+            )),
+            (ExecutorChoice::Threads, None) => Ok(decide(Executor::Threads, "--executor threads")),
+            (_, None) if self.runs == 0 => Ok(decide(Executor::Processes, "no runs to execute")),
+            (_, None) => Ok(decide(
+                Executor::Threads,
+                "every run uses the built-in linear solver",
+            )),
+        }
+    }
+}
+
+/// Picks the executor for runs `(index, scenario)`: [`ExecutorSurvey::decide`] on the survey of
+/// the runs (it stops at the first run that is not thread-safe).
 ///
 /// # Errors
-/// [`BatchError::NotThreadSafe`] for `Threads` when a run is not thread-safe, naming the first
-/// such run and its linear solver.
+/// As [`ExecutorSurvey::decide`].
 pub fn choose_executor<'a>(
     choice: ExecutorChoice,
     runs: impl IntoIterator<Item = (usize, &'a Scenario)>,
 ) -> Result<ExecutorDecision, BatchError> {
-    let decide = |executor, reason: &str| ExecutorDecision {
-        executor,
-        reason: reason.to_string(),
-    };
-    if choice == ExecutorChoice::Processes {
-        return Ok(decide(Executor::Processes, "--executor processes"));
+    let mut survey = ExecutorSurvey::default();
+    for (index, scenario) in runs {
+        survey.observe(index, scenario);
+        if survey.first_unsafe.is_some() {
+            break;
+        }
     }
-    let mut count = 0usize;
-    let unsafe_run = runs.into_iter().find(|(_, s)| {
-        count += 1;
-        !thread_safe(s)
-    });
-    match (choice, unsafe_run) {
-        (ExecutorChoice::Threads, Some((run, s))) => Err(BatchError::NotThreadSafe {
-            run,
-            linear_solver: s.solver.linear_solver.to_string(),
-        }),
-        (_, Some((run, s))) => Ok(decide(
-            Executor::Processes,
-            &format!(
-                "run {run} uses linear solver {}, which is not thread-safe",
-                s.solver.linear_solver
-            ),
-        )),
-        (ExecutorChoice::Threads, None) => Ok(decide(Executor::Threads, "--executor threads")),
-        (_, None) if count == 0 => Ok(decide(Executor::Processes, "no runs to execute")),
-        (_, None) => Ok(decide(
-            Executor::Threads,
-            "every run uses the built-in linear solver",
-        )),
-    }
+    survey.decide(choice)
 }
 
 /// One run to execute: what a worker process reads as a line of JSON.
@@ -202,8 +247,12 @@ pub fn answer(req: &RunRequest) -> RunAnswer {
 }
 
 /// The thread executor: runs `requests` on a rayon pool of `threads` threads (at least one), in
-/// order of the list (first in, first started), computing each with `run` (normally
-/// [`answer`]) and sending its answer on `tx` as soon as it is done.
+/// order (first in, first started), computing each with `run` (normally [`answer`]) and sending
+/// its answer on `tx` as soon as it is done.
+///
+/// The requests are taken from the iterator one at a time, as threads become free, so a lazy
+/// iterator (one that builds each run's scenario when it is taken) keeps only the runs in flight
+/// in memory.
 ///
 /// Each run is isolated: a panic of `run` becomes a failed outcome `panicked: …` for that run
 /// and the others go on. When the receiver is gone, runs not yet started are skipped. Only call
@@ -211,38 +260,46 @@ pub fn answer(req: &RunRequest) -> RunAnswer {
 ///
 /// # Errors
 /// [`BatchError::ThreadPool`] if the pool cannot be started (nothing has run then).
-pub fn run_in_threads<F>(
-    requests: Vec<RunRequest>,
+pub fn run_in_threads<I, F>(
+    requests: I,
     threads: usize,
     run: F,
     tx: &mpsc::Sender<RunAnswer>,
 ) -> Result<(), BatchError>
 where
+    I: IntoIterator<Item = RunRequest>,
+    I::IntoIter: Send,
     F: Fn(&RunRequest) -> RunAnswer + Sync,
 {
+    let threads = threads.max(1);
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
+        .num_threads(threads)
         .thread_name(|i| format!("uavtraj-batch-{i}"))
         // The stack a worker process runs on (its main thread's), not rayon's 2 MiB default: a
         // stack overflow aborts the whole process, where a worker would only lose its run.
         .stack_size(MAIN_THREAD_STACK)
         .build()?;
+    let queue = Mutex::new(requests.into_iter());
     let stop = AtomicBool::new(false);
-    let (run, stop) = (&run, &stop);
-    pool.scope_fifo(|scope| {
-        for req in requests {
+    let (run, stop, queue) = (&run, &stop, &queue);
+    // The next request, or none when the queue is done or was poisoned by a panic of the
+    // iterator (then nothing more is started).
+    let next = move || queue.lock().ok().and_then(|mut q| q.next());
+    pool.scope(|scope| {
+        for _ in 0..threads {
             let tx = tx.clone();
-            scope.spawn_fifo(move |_| {
-                if stop.load(Ordering::Relaxed) {
-                    return;
-                }
-                let a =
-                    catch_unwind(AssertUnwindSafe(|| run(&req))).unwrap_or_else(|p| RunAnswer {
-                        index: req.index,
-                        outcome: Outcome::failed(format!("panicked: {}", panic_message(&*p))),
+            scope.spawn(move |_| {
+                while !stop.load(Ordering::Relaxed) {
+                    let Some(req) = next() else { break };
+                    let a = catch_unwind(AssertUnwindSafe(|| run(&req))).unwrap_or_else(|p| {
+                        RunAnswer {
+                            index: req.index,
+                            outcome: Outcome::failed(format!("panicked: {}", panic_message(&*p))),
+                        }
                     });
-                if tx.send(a).is_err() {
-                    stop.store(true, Ordering::Relaxed);
+                    if tx.send(a).is_err() {
+                        stop.store(true, Ordering::Relaxed);
+                    }
                 }
             });
         }
@@ -341,6 +398,51 @@ mod tests {
                 assert_eq!(e, format!("fake {}", a.index));
             }
         }
+    }
+
+    #[test]
+    fn requests_are_taken_as_threads_become_free() {
+        use std::sync::atomic::AtomicUsize;
+        // An endless stream of requests: the executor takes one whenever a thread is free, so
+        // at most one per thread is taken and not yet answered; it stops when the receiver is
+        // gone.
+        let (taken, answered, most) = (
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+            AtomicUsize::new(0),
+        );
+        let requests = (0..).map(|index| {
+            let in_flight =
+                taken.fetch_add(1, Ordering::SeqCst) + 1 - answered.load(Ordering::SeqCst);
+            most.fetch_max(in_flight, Ordering::SeqCst);
+            RunRequest {
+                index,
+                kind: RunKind::Solve,
+                scenario: String::new(),
+            }
+        });
+        let (tx, rx) = mpsc::channel::<RunAnswer>();
+        let fake = |r: &RunRequest| {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            answered.fetch_add(1, Ordering::SeqCst);
+            RunAnswer {
+                index: r.index,
+                outcome: Outcome::failed("fake"),
+            }
+        };
+        std::thread::scope(|s| {
+            s.spawn(move || {
+                let got: Vec<usize> = rx.iter().take(40).map(|a| a.index).collect();
+                assert_eq!(got.len(), 40);
+            });
+            run_in_threads(requests, 3, fake, &tx).unwrap();
+        });
+        assert!(taken.load(Ordering::SeqCst) >= 40);
+        let most = most.load(Ordering::SeqCst);
+        assert!(
+            (1..=3).contains(&most),
+            "{most} requests in flight on 3 threads"
+        );
     }
 
     #[test]

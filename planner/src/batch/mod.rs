@@ -9,6 +9,8 @@
 //!
 //! * [`spec`]: parsing and checking a SPEC ([`BatchSpec`]), expanding it into runs ([`Job`]),
 //!   stable run ids, deterministic per-run draws, sharding ([`Shard`]);
+//! * [`select`]: the runs one invocation runs ([`Selection`]: a shard, generated lazily) and
+//!   their check before the first one starts;
 //! * [`record`]: executing one run ([`execute`]) and the line of `results.ndjson` it becomes
 //!   ([`RunRecord`]), reading such a file back (a torn last line is ignored);
 //! * [`executor`]: where runs execute — worker processes, or a rayon thread pool when every run
@@ -17,22 +19,31 @@
 //! * [`aggregate`](mod@aggregate): per-group statistics (`summary.json`, `summary.csv`) and SVG plots.
 //!
 //! Runs are numbered `0..run_count` with the first sweep varying slowest and the Monte Carlo
-//! replicate fastest. Draws come from a generator seeded with `(seed, run index, parameter)`, so
+//! replicate fastest. Run `i` is computed from `(SPEC, i)` when it is needed (the index is
+//! decomposed into one value per sweep and the replicate; the draws are seeded from `i`), so no
+//! list of runs is ever built: a batch may have up to [`MAX_RUNS`] (2^53) runs, of which one
+//! invocation (a shard) runs at most [`MAX_SELECTED_RUNS`]. Draws come from a generator seeded with `(seed, run index, parameter)`, so
 //! neither the number of workers, the executor nor sharding changes them.
 
 pub mod aggregate;
 pub mod executor;
 pub mod record;
+pub mod select;
 pub mod spec;
 
 pub use aggregate::{aggregate, dedup, write_outputs, BatchSummary, GroupSummary};
 pub use executor::{
     answer, choose_executor, run_in_threads, thread_safe, Executor, ExecutorChoice,
-    ExecutorDecision, RunAnswer, RunRequest,
+    ExecutorDecision, ExecutorSurvey, RunAnswer, RunRequest,
 };
-pub use record::{execute, read_results, Metrics, Outcome, ResultsFile, RunRecord, Timing};
+pub use record::{
+    execute, read_results, scan_results, Metrics, Outcome, ResultsFile, ResultsScan, RunRecord,
+    Timing,
+};
+pub use select::Selection;
 pub use spec::{
     BatchMeta, BatchSpec, Distribution, Job, McParam, MonteCarlo, RunKind, Shard, Sweep, MAX_RUNS,
+    MAX_SELECTED_RUNS, MAX_SWEEP_VALUES,
 };
 
 use thiserror::Error;
@@ -60,6 +71,25 @@ pub enum BatchError {
     /// The base scenario is invalid.
     #[error("invalid base scenario: {0}")]
     Base(#[from] crate::scenario::ScenarioError),
+    /// One invocation would select more runs than it may run ([`MAX_SELECTED_RUNS`]).
+    #[error(
+        "shard {shard} of this batch holds {selected} of its {total} runs, more than the \
+         {limit} one invocation runs (they are checked before the first one starts and their \
+         records are summarized in memory): run it as shards, --shard I/N with N ≥ \
+         {min_shards}, and combine them with `uavtraj batch merge`"
+    )]
+    TooManySelected {
+        /// The shard, `I/N` (`1/1`: the whole batch).
+        shard: String,
+        /// Runs it holds.
+        selected: usize,
+        /// Runs of the batch.
+        total: usize,
+        /// [`MAX_SELECTED_RUNS`].
+        limit: usize,
+        /// The smallest N whose shards all fit.
+        min_shards: usize,
+    },
     /// A `--shard` argument is malformed.
     #[error("invalid shard `{0}`: expected I/N with 1 ≤ I ≤ N")]
     Shard(String),

@@ -282,33 +282,78 @@ pub struct ResultsFile {
     pub torn_tail: bool,
 }
 
+/// What [`scan_results`] found besides the records it handed over.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct ResultsScan {
+    /// Complete records read.
+    pub records: usize,
+    /// Bytes up to the end of the last complete line: appending must start here.
+    pub valid_len: u64,
+    /// A trailing partial line (a run being written when the batch was killed) was ignored.
+    pub torn_tail: bool,
+}
+
 /// Reads `results.ndjson` (missing file: empty). A last line without its newline is torn and
 /// ignored; any other line must be a record.
 ///
 /// # Errors
 /// [`BatchError::Io`], or [`BatchError::Record`] naming the line.
 pub fn read_results(path: &Path) -> Result<ResultsFile, BatchError> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(ResultsFile::default()),
+    let mut records = Vec::new();
+    let scan = scan_results(path, |_, r| {
+        records.push(r);
+        Ok(())
+    })?;
+    Ok(ResultsFile {
+        records,
+        valid_len: scan.valid_len,
+        torn_tail: scan.torn_tail,
+    })
+}
+
+/// Reads `results.ndjson` as a stream (missing file: empty), handing each complete record to
+/// `f` with its 1-based position among the records, so that memory does not grow with the file
+/// unless `f` keeps the records. Lines as in [`read_results`]; an error of `f` stops the scan.
+///
+/// # Errors
+/// [`BatchError::Io`], [`BatchError::Record`] naming the line, or the error of `f`.
+pub fn scan_results(
+    path: &Path,
+    mut f: impl FnMut(usize, RunRecord) -> Result<(), BatchError>,
+) -> Result<ResultsScan, BatchError> {
+    use std::io::BufRead;
+    let file = match std::fs::File::open(path) {
+        Ok(file) => file,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(ResultsScan::default()),
         Err(e) => return Err(BatchError::io(path, e)),
     };
-    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-    let mut out = ResultsFile {
-        records: Vec::new(),
-        valid_len: complete as u64,
-        torn_tail: complete < bytes.len(),
-    };
-    for (n, line) in bytes[..complete].split(|&b| b == b'\n').enumerate() {
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let mut scan = ResultsScan::default();
+    let mut line = Vec::new();
+    for n in 1.. {
+        line.clear();
+        let read = reader
+            .read_until(b'\n', &mut line)
+            .map_err(|e| BatchError::io(path, e))?;
+        if read == 0 {
+            break;
+        }
+        if line.last() != Some(&b'\n') {
+            // A last line without its newline: torn.
+            scan.torn_tail = true;
+            break;
+        }
+        scan.valid_len += read as u64;
         if line.iter().all(u8::is_ascii_whitespace) {
             continue;
         }
-        let r: RunRecord = serde_json::from_slice(line).map_err(|e| BatchError::Record {
+        let r: RunRecord = serde_json::from_slice(&line).map_err(|e| BatchError::Record {
             path: path.display().to_string(),
-            line: n + 1,
+            line: n,
             reason: e.to_string(),
         })?;
-        out.records.push(r);
+        scan.records += 1;
+        f(scan.records, r)?;
     }
-    Ok(out)
+    Ok(scan)
 }

@@ -33,8 +33,24 @@ use serde_json::Value as Json;
 use super::{fnv1a64, BatchError};
 use crate::scenario::{path_exists, set_path, Scenario};
 
-/// Largest number of runs of a batch (sweep lengths times Monte Carlo replicates).
-pub const MAX_RUNS: usize = 1_000_000;
+/// Largest number of runs of a batch SPEC (the sweep lengths times the Monte Carlo count): 2^53.
+///
+/// Runs are generated one at a time from `(SPEC, index)` ([`BatchSpec::job`]), so a SPEC's size
+/// costs no memory; the limit keeps every run index and count an integer that JSON readers using
+/// doubles (`results.ndjson`, `batch.json`, `summary.json`) read exactly. What one invocation
+/// runs is limited apart, by [`MAX_SELECTED_RUNS`].
+pub const MAX_RUNS: u64 = 1 << 53;
+
+/// Largest number of values of one sweep (`range.count` or the length of `values`): each sweep's
+/// values are held in memory and written into `batch.json`.
+pub const MAX_SWEEP_VALUES: usize = 1_000_000;
+
+/// Largest number of runs one invocation of `uavtraj batch` selects (the whole batch, or its
+/// `--shard`): they are checked one by one before the first starts, `--resume` keeps the indices
+/// of the runs already done, and the summary of the output folder holds the records of all of
+/// them in memory. A larger batch runs as shards ([`Selection::new`](super::Selection::new)
+/// says how many) merged with `uavtraj batch merge`.
+pub const MAX_SELECTED_RUNS: usize = 1_000_000;
 
 /// What each run of a batch does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -117,6 +133,8 @@ pub struct BatchSpec {
     pub sweeps: Vec<Sweep>,
     /// Monte Carlo draws, if any.
     pub monte_carlo: Option<MonteCarlo>,
+    /// The product of the sweep lengths and the Monte Carlo count, checked at parse time.
+    runs: usize,
     base_doc: toml::Value,
 }
 
@@ -300,10 +318,13 @@ fn range_values(r: &RangeFile, field: &str) -> Result<Vec<toml::Value>, BatchErr
             format!("the range is empty: count must be ≥ 1, got {}", r.count),
         ));
     }
-    if r.count as u64 > MAX_RUNS as u64 {
+    if r.count as u64 > MAX_SWEEP_VALUES as u64 {
         return Err(BatchError::spec(
             format!("{field}.count"),
-            format!("at most {MAX_RUNS} values, got {}", r.count),
+            format!(
+                "at most {MAX_SWEEP_VALUES} values per sweep, got {}",
+                r.count
+            ),
         ));
     }
     let count = r.count as usize;
@@ -494,6 +515,62 @@ fn draw(seed: u64, index: usize, k: usize, dist: Distribution) -> f64 {
     }
 }
 
+/// The number of runs of a batch, the product of the sweep lengths and the Monte Carlo count,
+/// computed exactly (u128, checked) and at most [`MAX_RUNS`]. The error names the factor that
+/// takes the product past the limit: `sweep[k]`, or `monte_carlo.count` when the grid alone fits.
+fn run_count(sweeps: &[Sweep], mc: Option<&MonteCarlo>) -> Result<usize, BatchError> {
+    let factors: Vec<(String, u128)> = sweeps
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (format!("sweep[{k}]"), s.values.len() as u128))
+        .chain(mc.map(|m| ("monte_carlo.count".to_string(), m.count as u128)))
+        .collect();
+    let lengths = || {
+        factors
+            .iter()
+            .map(|(f, n)| format!("{f}: {n}"))
+            .collect::<Vec<_>>()
+            .join(" × ")
+    };
+    let mut product: u128 = 1;
+    for (k, (field, n)) in factors.iter().enumerate() {
+        let Some(p) = product.checked_mul(*n) else {
+            return Err(BatchError::spec(
+                field,
+                format!(
+                    "the batch has more than 2^128 runs ({}), more than the limit of \
+                     {MAX_RUNS} (2^53)",
+                    lengths()
+                ),
+            ));
+        };
+        product = p;
+        if product > u128::from(MAX_RUNS) {
+            // The whole product, if it can be written, for the message.
+            let total = factors[k + 1..]
+                .iter()
+                .try_fold(product, |p, (_, n)| p.checked_mul(*n));
+            return Err(BatchError::spec(
+                field,
+                format!(
+                    "the batch has {} runs ({}), more than the limit of {MAX_RUNS} (2^53)",
+                    total.map_or_else(|| "more than 2^128".to_string(), |t| t.to_string()),
+                    lengths()
+                ),
+            ));
+        }
+    }
+    if product == 0 {
+        return Err(BatchError::spec("sweep", "the batch has no runs"));
+    }
+    usize::try_from(product).map_err(|_| {
+        BatchError::spec(
+            "sweep",
+            format!("the batch has {product} runs, more than this platform can index"),
+        )
+    })
+}
+
 impl BatchSpec {
     /// Reads and checks a SPEC file; a relative `base` path is taken relative to it.
     ///
@@ -518,8 +595,9 @@ impl BatchSpec {
     ///
     /// Every check of the SPEC itself happens here, before any run: the base scenario must be
     /// valid, every path (overrides, sweeps, Monte Carlo) must name a scenario field, ranges and
-    /// value lists must not be empty, counts must be ≥ 1, the batch at most [`MAX_RUNS`] runs,
-    /// and distributions well-formed with finite draws. Each run's scenario (the swept and drawn
+    /// value lists must not be empty and hold at most [`MAX_SWEEP_VALUES`] values, counts must be
+    /// ≥ 1, the batch at most [`MAX_RUNS`] runs (counted exactly, without overflow), and
+    /// distributions well-formed with finite draws. Each run's scenario (the swept and drawn
     /// values in it) is checked by [`Job::check`], which `uavtraj batch` calls for every run
     /// before the first one starts.
     ///
@@ -586,6 +664,15 @@ impl BatchSpec {
                             "empty list of values",
                         ));
                     }
+                    if v.len() > MAX_SWEEP_VALUES {
+                        return Err(BatchError::spec(
+                            format!("{field}.values"),
+                            format!(
+                                "at most {MAX_SWEEP_VALUES} values per sweep, got {}",
+                                v.len()
+                            ),
+                        ));
+                    }
                     v.clone()
                 }
                 (None, Some(r)) => range_values(r, &format!("{field}.range"))?,
@@ -616,12 +703,6 @@ impl BatchSpec {
                     return Err(BatchError::spec(
                         "monte_carlo.count",
                         format!("must be ≥ 1, got {}", mc.count),
-                    ));
-                }
-                if mc.count as u64 > MAX_RUNS as u64 {
-                    return Err(BatchError::spec(
-                        "monte_carlo.count",
-                        format!("at most {MAX_RUNS} replicates, got {}", mc.count),
                     ));
                 }
                 let seed = mc.seed.unwrap_or(0);
@@ -656,7 +737,8 @@ impl BatchSpec {
                 })
             }
         };
-        let spec = BatchSpec {
+        let runs = run_count(&sweeps, monte_carlo.as_ref())?;
+        Ok(BatchSpec {
             name: file
                 .name
                 .clone()
@@ -666,44 +748,14 @@ impl BatchSpec {
             overrides,
             sweeps,
             monte_carlo,
+            runs,
             base_doc: doc,
-        };
-        // The product of the sweep lengths and the replicates, without overflow.
-        let total = spec
-            .sweeps
-            .iter()
-            .map(|s| s.values.len())
-            .chain(std::iter::once(spec.replicates()))
-            .try_fold(1usize, |n, k| n.checked_mul(k).filter(|&n| n <= MAX_RUNS));
-        match total {
-            None => {
-                let product: f64 = spec
-                    .sweeps
-                    .iter()
-                    .map(|s| s.values.len() as f64)
-                    .product::<f64>()
-                    * spec.replicates() as f64;
-                return Err(BatchError::spec(
-                    if spec.sweeps.is_empty() {
-                        "monte_carlo.count"
-                    } else {
-                        "sweep"
-                    },
-                    format!(
-                        "the batch has {product:e} runs (the sweep lengths times the Monte Carlo \
-                         count), more than the supported {MAX_RUNS}"
-                    ),
-                ));
-            }
-            Some(0) => return Err(BatchError::spec("sweep", "the batch has no runs")),
-            Some(_) => {}
-        }
-        Ok(spec)
+        })
     }
 
     /// Grid points (product of the sweep lengths; 1 without sweeps).
     pub fn grid_size(&self) -> usize {
-        self.sweeps.iter().map(|s| s.values.len()).product()
+        self.runs / self.replicates()
     }
 
     /// Monte Carlo replicates per grid point (1 without Monte Carlo).
@@ -711,9 +763,9 @@ impl BatchSpec {
         self.monte_carlo.as_ref().map_or(1, |m| m.count)
     }
 
-    /// Runs of the whole batch.
+    /// Runs of the whole batch (at most [`MAX_RUNS`]).
     pub fn run_count(&self) -> usize {
-        self.grid_size() * self.replicates()
+        self.runs
     }
 
     /// Hash of everything that determines the runs (kind, base after overrides, sweeps, draws).
@@ -771,26 +823,32 @@ impl BatchSpec {
         &self,
         records: impl IntoIterator<Item = &'a super::RunRecord>,
     ) -> Result<(), BatchError> {
-        let total = self.run_count();
         for (n, r) in records.into_iter().enumerate() {
-            let bad = |reason: String| BatchError::ForeignRecord {
-                record: n + 1,
-                reason,
-            };
-            if r.index >= total {
-                return Err(bad(format!(
-                    "run index {} is out of range: this batch has {total} runs (0..{total})",
-                    r.index
-                )));
-            }
-            let id = self.run_id(r.index);
-            if r.id != id {
-                return Err(bad(format!(
-                    "run {} has id {}, but run {} of this SPEC has id {id} (a record of another \
-                     batch, or an edited one)",
-                    r.index, r.id, r.index
-                )));
-            }
+            self.check_record(n + 1, r.index, &r.id)?;
+        }
+        Ok(())
+    }
+
+    /// Checks one record read back from a results file, the `record`-th (1-based): its `index`
+    /// is a run of this batch and `id` is that run's id. [`BatchSpec::check_records`] one record
+    /// at a time, for a file read as a stream.
+    ///
+    /// # Errors
+    /// [`BatchError::ForeignRecord`] if it is not a run of this batch.
+    pub fn check_record(&self, record: usize, index: usize, id: &str) -> Result<(), BatchError> {
+        let total = self.run_count();
+        let bad = |reason: String| BatchError::ForeignRecord { record, reason };
+        if index >= total {
+            return Err(bad(format!(
+                "run index {index} is out of range: this batch has {total} runs (0..{total})"
+            )));
+        }
+        let want = self.run_id(index);
+        if id != want {
+            return Err(bad(format!(
+                "run {index} has id {id}, but run {index} of this SPEC has id {want} (a record of \
+                 another batch, or an edited one)"
+            )));
         }
         Ok(())
     }
@@ -882,11 +940,30 @@ impl BatchSpec {
         }
     }
 
-    /// The run indices of a shard, in order.
-    pub fn indices(&self, shard: Shard) -> Vec<usize> {
-        (0..self.run_count())
-            .filter(|&i| shard.contains(i))
-            .collect()
+    /// The run indices of a shard, in order, generated as they are asked for (a shard of a
+    /// batch of 10^12 runs costs nothing until its runs are taken).
+    pub fn indices(&self, shard: Shard) -> std::iter::StepBy<std::ops::Range<usize>> {
+        // `Shard::parse` gives 1 ≤ index ≤ count.
+        (shard.index.saturating_sub(1).min(self.runs)..self.runs).step_by(shard.count.max(1))
+    }
+
+    /// How many runs a shard holds: ⌈(run_count − (I − 1)) / N⌉, without listing them.
+    pub fn shard_len(&self, shard: Shard) -> usize {
+        let first = shard.index.saturating_sub(1);
+        if first >= self.runs {
+            0
+        } else {
+            (self.runs - first - 1) / shard.count.max(1) + 1
+        }
+    }
+
+    /// The record of run `index` (`< run_count()`) with `outcome`: its id, group, swept values and
+    /// draws recomputed from the SPEC (its scenario is not built).
+    ///
+    /// # Panics
+    /// If `index` is out of range.
+    pub fn record(&self, index: usize, outcome: super::Outcome) -> super::RunRecord {
+        super::RunRecord::new(&self.build_job(index, false), outcome)
     }
 }
 

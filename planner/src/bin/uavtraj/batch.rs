@@ -16,23 +16,29 @@
 //! [`planner::batch::answer`], so they write the same records; the choice is printed in the
 //! header line and recorded as `executor` in `batch.json` and `summary.json` (`meta`).
 //!
-//! Before anything is written, every selected run's scenario is checked ([`Job::check`]: a swept
-//! or drawn value the scenario check rejects refuses the batch), and with `--resume` every record
-//! already in `results.ndjson` must be a run of this SPEC ([`BatchSpec::check_records`]). The
+//! Runs are never listed: each is built from `(SPEC, index)` when it is needed ([`Selection`]),
+//! so memory does not grow with the number of runs. One invocation runs at most
+//! [`planner::batch::MAX_SELECTED_RUNS`]; a larger batch runs as shards.
+//!
+//! Before anything is written, every selected run's scenario is checked
+//! ([`planner::batch::Job::check`], with progress shown when it takes long: a swept or drawn
+//! value the scenario check rejects refuses the batch), and with `--resume` every record already
+//! in `results.ndjson` must be a run of this SPEC ([`BatchSpec::check_record`]). The
 //! batch exits 1 when every recorded run failed.
 
 use crate::common::{outln, StdoutError};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::batch::{
-    aggregate, answer, choose_executor, dedup, read_results, run_in_threads, write_outputs,
-    BatchError, BatchMeta, BatchSpec, Executor, ExecutorChoice, Job, Outcome, RunAnswer, RunKind,
-    RunRecord, RunRequest, Shard,
+    aggregate, answer, dedup, read_results, run_in_threads, scan_results, write_outputs,
+    BatchError, BatchMeta, BatchSpec, Executor, ExecutorChoice, Outcome, RunAnswer, RunKind,
+    RunRecord, RunRequest, Selection, Shard,
 };
-use std::collections::{HashSet, VecDeque};
+use std::collections::HashSet;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, ExitCode, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
 
@@ -164,36 +170,41 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let selected: Vec<Job> = spec
-        .indices(shard)
-        .into_iter()
-        .map(|i| spec.job(i))
-        .collect();
-    // Every run's scenario (swept and drawn values included) is valid, or nothing runs.
-    for job in &selected {
-        job.check()?;
-    }
-    // The executor depends on the SPEC and shard alone (not on what is already done), and a
-    // refused --executor threads writes nothing.
-    let decision = choose_executor(
-        args.executor,
-        selected
-            .iter()
-            .filter_map(|j| j.scenario.as_ref().ok().map(|s| (j.index, s))),
-    )?;
+    // The runs are generated from (SPEC, index) as they are needed, never listed.
+    let selection = Selection::new(&spec, shard)?;
+    // Every run's scenario (swept and drawn values included) is valid, or nothing runs. The
+    // executor depends on the SPEC and shard alone (not on what is already done), and a refused
+    // --executor threads writes nothing.
+    let checking = CheckProgress::new(&spec.name, selection.len());
+    let survey = selection.check(jobs_n, &|n| checking.update(n));
+    checking.done();
+    let decision = survey?.decide(args.executor)?;
     let mut meta = spec.meta();
     meta.executor = Some(decision.executor);
     let results_path = out.join("results.ndjson");
 
     std::fs::create_dir_all(out).map_err(io(out))?;
-    let existing = read_results(&results_path)?;
-    if args.resume {
-        // Records of another SPEC, or with an index or id this SPEC does not have, are refused.
-        spec.check_records(&existing.records)
-            .map_err(|e| format!("{}: {e}", results_path.display()))?;
-    }
+    // What is already done, read as a stream: the indices of the selected runs (sorted), and the
+    // count of every record. With --resume, records of another SPEC, or with an index or id
+    // this SPEC does not have, are refused.
+    let mut done: Vec<usize> = Vec::new();
+    let existing = scan_results(&results_path, |n, r| {
+        if args.resume {
+            spec.check_record(n, r.index, &r.id)?;
+        }
+        if selection.contains(r.index) {
+            done.push(r.index);
+        }
+        Ok(())
+    })
+    .map_err(|e| match e {
+        e @ BatchError::ForeignRecord { .. } => format!("{}: {e}", results_path.display()).into(),
+        e => BoxError::from(e),
+    })?;
+    done.sort_unstable();
+    done.dedup();
     if let Some(old) = read_meta(out)? {
-        if old.fingerprint != meta.fingerprint && (args.resume || !existing.records.is_empty()) {
+        if old.fingerprint != meta.fingerprint && (args.resume || existing.records > 0) {
             return Err(BatchError::Mismatch(format!(
                 "{} holds results of a different batch (`{}`, fingerprint {}; this SPEC has {})",
                 out.display(),
@@ -204,11 +215,11 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
             .into());
         }
     }
-    if !args.resume && (!existing.records.is_empty() || existing.torn_tail) {
+    if !args.resume && (existing.records > 0 || existing.torn_tail) {
         return Err(format!(
             "{} already holds {} runs: pass --resume to continue that batch, or choose another --out",
             results_path.display(),
-            existing.records.len()
+            existing.records
         )
         .into());
     }
@@ -228,14 +239,10 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         path: results_path.clone(),
     };
 
-    let done: HashSet<&str> = existing.records.iter().map(|r| r.id.as_str()).collect();
-    let n_selected = selected.len();
-    let todo: Vec<Job> = selected
-        .into_iter()
-        .filter(|j| !done.contains(j.id.as_str()))
-        .collect();
-    let already = n_selected - todo.len();
-    let parallel = jobs_n.min(todo.len().max(1));
+    let n_selected = selection.len();
+    let already = done.len();
+    let n_todo = n_selected - already;
+    let parallel = jobs_n.min(n_todo.max(1));
     eprintln!(
         "batch {}: {} runs ({} {}), shard {shard}: {} selected, {} already done, {} to run on {} {} (executor {}: {})",
         spec.name,
@@ -247,7 +254,7 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         spec.grid_size(),
         n_selected,
         already,
-        todo.len(),
+        n_todo,
         parallel,
         match decision.executor {
             Executor::Threads => "thread(s)",
@@ -257,65 +264,95 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         decision.reason,
     );
 
-    let progress = Reporter::new(todo.len() as u64, decision.executor);
+    let progress = Reporter::new(n_todo as u64, decision.executor);
     let mut failed = 0usize;
-    // Runs whose scenario is invalid fail here, without a worker.
-    let mut requests = Vec::new();
-    let mut by_index = std::collections::HashMap::new();
-    for job in todo {
-        match &job.scenario {
+    // The runs to do, built one at a time as an executor takes them (the job, its scenario and
+    // its TOML live only while the run is in flight). A run whose request cannot be built fails
+    // without an executor; the check above makes that the exception.
+    let stop = AtomicBool::new(false);
+    let early: Mutex<Vec<RunAnswer>> = Mutex::new(Vec::new());
+    let requests = selection
+        .indices()
+        .filter(|i| done.binary_search(i).is_err())
+        .take_while(|_| !stop.load(Ordering::Relaxed))
+        .filter_map(|index| match request(&spec, index) {
+            Ok(req) => Some(req),
             Err(reason) => {
-                let r = RunRecord::new(&job, Outcome::failed(reason.clone()));
-                appender.append(&r)?;
-                failed += 1;
-                progress.finished(&r);
+                if let Ok(mut e) = early.lock() {
+                    e.push(RunAnswer {
+                        index,
+                        outcome: Outcome::failed(reason),
+                    });
+                }
+                None
             }
-            Ok(s) => {
-                requests.push(RunRequest::new(job.index, spec.kind, s)?);
-                by_index.insert(job.index, job);
-            }
-        }
-    }
-    let n_workers = jobs_n.min(requests.len());
+        });
+    let n_workers = jobs_n.min(n_todo);
     let (tx, rx) = mpsc::channel::<RunAnswer>();
-    let mut handles = Vec::new();
-    match decision.executor {
-        _ if requests.is_empty() => {}
-        Executor::Processes => {
-            let queue = Arc::new(Mutex::new(VecDeque::from(requests)));
-            let exe = std::env::current_exe()?;
-            for _ in 0..n_workers {
-                let (queue, tx, exe) = (queue.clone(), tx.clone(), exe.clone());
-                handles.push(std::thread::spawn(move || drive_worker(&exe, &queue, &tx)));
+    let exe = match decision.executor {
+        Executor::Processes if n_todo > 0 => Some(std::env::current_exe()?),
+        _ => None,
+    };
+    let mut appended = Ok(());
+    let mut panicked = false;
+    std::thread::scope(|scope| {
+        let mut handles = Vec::new();
+        match (decision.executor, &exe) {
+            _ if n_todo == 0 => drop(requests),
+            (Executor::Processes, Some(exe)) => {
+                let queue = Arc::new(Mutex::new(requests));
+                for _ in 0..n_workers {
+                    let (queue, tx) = (queue.clone(), tx.clone());
+                    handles.push(scope.spawn(move || drive_worker(exe, &*queue, &tx)));
+                }
+            }
+            (Executor::Processes, None) => drop(requests),
+            (Executor::Threads, _) => {
+                let tx = tx.clone();
+                handles.push(scope.spawn(move || {
+                    run_in_threads(requests, n_workers, answer, &tx).map_err(|e| e.to_string())
+                }));
             }
         }
-        Executor::Threads => {
-            let tx = tx.clone();
-            handles.push(std::thread::spawn(move || {
-                run_in_threads(requests, n_workers, answer, &tx).map_err(|e| e.to_string())
-            }));
+        drop(tx);
+        for answer in rx {
+            if !selection.contains(answer.index) {
+                continue;
+            }
+            let r = spec.record(answer.index, answer.outcome);
+            if let Err(e) = appender.append(&r) {
+                // Stop handing out runs; those in flight end and are not recorded.
+                stop.store(true, Ordering::Relaxed);
+                appended = Err(e);
+                break;
+            }
+            if !r.outcome.ok {
+                failed += 1;
+            }
+            progress.finished(&r);
         }
+        for h in handles {
+            match h.join() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => eprintln!("uavtraj batch: {} executor: {e}", decision.executor),
+                Err(_) => panicked = true,
+            }
+        }
+    });
+    appended?;
+    if panicked {
+        return Err(format!("the {} executor thread panicked", decision.executor).into());
     }
-    drop(tx);
-    for answer in rx {
-        let Some(job) = by_index.remove(&answer.index) else {
-            continue;
-        };
-        let r = RunRecord::new(&job, answer.outcome);
+    // Runs that failed before an executor took them.
+    for a in early.into_inner().unwrap_or_default() {
+        let r = spec.record(a.index, a.outcome);
         appender.append(&r)?;
-        if !r.outcome.ok {
-            failed += 1;
-        }
+        failed += 1;
         progress.finished(&r);
-    }
-    for h in handles {
-        if let Err(e) = h.join().map_err(|_| "executor thread panicked")? {
-            eprintln!("uavtraj batch: {} executor: {e}", decision.executor);
-        }
     }
     progress.done();
 
-    let records = dedup(read_results(&results_path)?.records);
+    let records = read_for_summary(&results_path)?;
     let summary = aggregate(&meta, &records);
     let written = write_outputs(out, &summary, &records)?;
     print_table(&summary)?;
@@ -326,6 +363,28 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
         written.join(", ")
     );
     Ok(verdict(&summary))
+}
+
+/// The request of run `index`, its scenario built now; why not if it cannot be built.
+fn request(spec: &BatchSpec, index: usize) -> Result<RunRequest, String> {
+    let job = spec.job(index);
+    match &job.scenario {
+        Ok(s) => RunRequest::new(index, spec.kind, s).map_err(|e| e.to_string()),
+        Err(reason) => Err(reason.clone()),
+    }
+}
+
+/// The records of a results file for the summary, deduplicated and sorted by index, without
+/// their full summaries (the statistics and plots do not use them), so that memory holds only
+/// what the summary needs.
+fn read_for_summary(path: &Path) -> Result<Vec<RunRecord>, BatchError> {
+    let mut records = Vec::new();
+    scan_results(path, |_, mut r| {
+        r.outcome.summary = None;
+        records.push(r);
+        Ok(())
+    })?;
+    Ok(dedup(records))
 }
 
 /// Exit code of a batch: 1 when it recorded runs and every one of them failed, else 0.
@@ -389,16 +448,16 @@ fn exchange(w: &mut WorkerProc, req: &RunRequest) -> Option<RunAnswer> {
     }
 }
 
-/// One worker slot: takes runs from the queue until it is empty; a worker that dies is replaced
+/// One worker slot: takes runs from the queue (built as they are taken) until it is empty; a worker that dies is replaced
 /// and its run retried once, then recorded as failed.
 fn drive_worker(
     exe: &Path,
-    queue: &Mutex<VecDeque<RunRequest>>,
+    queue: &Mutex<impl Iterator<Item = RunRequest>>,
     tx: &mpsc::Sender<RunAnswer>,
 ) -> Result<(), String> {
     let mut proc: Option<WorkerProc> = None;
     loop {
-        let Some(req) = queue.lock().map_err(|e| e.to_string())?.pop_front() else {
+        let Some(req) = queue.lock().map_err(|e| e.to_string())?.next() else {
             break;
         };
         let mut attempts = 0;
@@ -438,6 +497,73 @@ fn drive_worker(
         let _ = w.child.wait();
     }
     Ok(())
+}
+
+/// Progress of the check of the selected runs before the first one starts: a bar on a
+/// terminal; otherwise, when the check takes long, a line every [`CHECK_LINE_EVERY`].
+struct CheckProgress<'a> {
+    bar: Option<ProgressBar>,
+    name: &'a str,
+    total: usize,
+    start: Instant,
+    /// When the last plain line was printed (none yet: the start).
+    last_line: Mutex<Instant>,
+}
+
+/// Interval of the plain progress lines of the check (and the delay before the first).
+const CHECK_LINE_EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+
+impl<'a> CheckProgress<'a> {
+    fn new(name: &'a str, total: usize) -> CheckProgress<'a> {
+        let bar = (std::io::stderr().is_terminal() && total > 0).then(|| {
+            let b = ProgressBar::new(total as u64);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40.green/blue}] {pos}/{len} runs checked  {per_sec}  ETA {eta}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            b
+        });
+        let start = Instant::now();
+        CheckProgress {
+            bar,
+            name,
+            total,
+            start,
+            last_line: Mutex::new(start),
+        }
+    }
+
+    /// `n` runs checked (called from the checking threads).
+    fn update(&self, n: usize) {
+        if let Some(b) = &self.bar {
+            b.set_position(n as u64);
+            return;
+        }
+        let Ok(mut last) = self.last_line.lock() else {
+            return;
+        };
+        if last.elapsed() < CHECK_LINE_EVERY || n >= self.total {
+            return;
+        }
+        *last = Instant::now();
+        let t = self.start.elapsed().as_secs_f64();
+        let rate = n as f64 / t.max(1e-9);
+        eprintln!(
+            "batch {}: checked {n}/{} runs, {rate:.0} runs/s, ETA {:.0} s",
+            self.name,
+            self.total,
+            (self.total - n) as f64 / rate.max(1e-9)
+        );
+    }
+
+    fn done(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
 }
 
 /// A progress bar on a terminal, plain lines otherwise; both name the executor.
