@@ -1,8 +1,10 @@
 //! Pictures and tables of plans and runs: SVG plots (plotters) and CSV.
 
+use crate::closed_loop::Step;
 use crate::obstacle::ObstacleModel;
 use crate::plan::Trajectory;
 use plotters::prelude::*;
+use std::fmt::Write as _;
 use std::io::Write;
 use std::path::Path;
 
@@ -44,6 +46,40 @@ pub fn create_file(path: &Path) -> Result<std::io::BufWriter<std::fs::File>, Rep
         })
 }
 
+/// A CSV writer on a new file (the `csv` crate: fields quoted only when they hold a comma, a
+/// quote or a line break; `\n` line ends), naming the file in errors.
+pub fn csv_file(path: &Path) -> Result<csv::Writer<std::fs::File>, ReportError> {
+    let file = std::fs::File::create(path).map_err(|source| ReportError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(csv::Writer::from_writer(file))
+}
+
+/// A [`ReportError::Io`] for a CSV error on `path` (writing fails only on IO).
+pub fn csv_error(path: &Path, e: csv::Error) -> ReportError {
+    ReportError::Io {
+        path: path.display().to_string(),
+        source: e.into(),
+    }
+}
+
+/// Writes the fields of one CSV record: numbers with `decimals` digits after the point.
+fn write_numbers<W: Write>(
+    w: &mut csv::Writer<W>,
+    values: impl IntoIterator<Item = f64>,
+    decimals: usize,
+) -> csv::Result<()> {
+    let mut field = String::new();
+    for v in values {
+        field.clear();
+        // Writing into a String cannot fail.
+        let _ = write!(field, "{v:.decimals$}");
+        w.write_field(&field)?;
+    }
+    Ok(())
+}
+
 /// Writes `trajectory.csv`-style samples of a single plan: time, position, command, velocity and
 /// the distance to every obstacle's prediction minus its radius.
 pub fn write_plan_csv(
@@ -51,36 +87,69 @@ pub fn write_plan_csv(
     traj: &Trajectory,
     obstacles: &[ObstacleModel],
 ) -> Result<(), ReportError> {
-    let io = |source| ReportError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    let mut f = create_file(path)?;
-    let mut header = String::from("t,x,y,z,ux,uy,uz,vx,vy,vz");
+    let mut w = csv_file(path)?;
+    let mut header: Vec<String> = ["t", "x", "y", "z", "ux", "uy", "uz", "vx", "vy", "vz"]
+        .map(String::from)
+        .to_vec();
     for k in 0..obstacles.len() {
-        header.push_str(&format!(",obs{k}_x,obs{k}_y,obs{k}_z,clearance{k}"));
+        header.extend([
+            format!("obs{k}_x"),
+            format!("obs{k}_y"),
+            format!("obs{k}_z"),
+            format!("clearance{k}"),
+        ]);
     }
-    writeln!(f, "{header}").map_err(io)?;
-    for t in traj.dense_times(10) {
-        let (x, u, v) = (traj.position(t), traj.control(t), traj.velocity(t));
-        let mut line = format!(
-            "{t:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
-            x[0], x[1], x[2], u[0], u[1], u[2], v[0], v[1], v[2]
-        );
-        for o in obstacles {
-            let p = o.position_at_f64(t);
-            let d = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
-            line.push_str(&format!(
-                ",{:.6},{:.6},{:.6},{:.6}",
-                p[0],
-                p[1],
-                p[2],
-                d - o.radius
-            ));
+    let rows = |w: &mut csv::Writer<std::fs::File>| -> csv::Result<()> {
+        w.write_record(&header)?;
+        for t in traj.dense_times(10) {
+            let (x, u, v) = (traj.position(t), traj.control(t), traj.velocity(t));
+            write_numbers(w, std::iter::once(t).chain(x).chain(u).chain(v), 6)?;
+            for o in obstacles {
+                let p = o.position_at_f64(t);
+                let d =
+                    ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+                write_numbers(w, p.into_iter().chain([d - o.radius]), 6)?;
+            }
+            w.write_record(None::<&[u8]>)?;
         }
-        writeln!(f, "{line}").map_err(io)?;
+        w.flush()?;
+        Ok(())
+    };
+    rows(&mut w).map_err(|e| csv_error(path, e))
+}
+
+/// Writes the `trajectory.csv` of a closed-loop run, one line per control step: time (4
+/// decimals), true position, the plan's and the sent command, the true obstacle positions and
+/// the clearance (5 decimals).
+pub fn write_steps_csv(path: &Path, steps: &[Step]) -> Result<(), ReportError> {
+    let mut w = csv_file(path)?;
+    let n = steps.first().map_or(0, |s| s.obstacles.len());
+    let mut header: Vec<String> = [
+        "t", "x", "y", "z", "u_opt_x", "u_opt_y", "u_opt_z", "u_cmd_x", "u_cmd_y", "u_cmd_z",
+    ]
+    .map(String::from)
+    .to_vec();
+    for k in 0..n {
+        header.extend([
+            format!("obs{k}_x"),
+            format!("obs{k}_y"),
+            format!("obs{k}_z"),
+        ]);
     }
-    f.flush().map_err(io)
+    header.push("clearance".into());
+    let rows = |w: &mut csv::Writer<std::fs::File>| -> csv::Result<()> {
+        w.write_record(&header)?;
+        for s in steps {
+            write_numbers(w, [s.t], 4)?;
+            let numbers = s.position.iter().chain(&s.u_opt).chain(&s.u_cmd);
+            let obstacles = s.obstacles.iter().flatten();
+            write_numbers(w, numbers.chain(obstacles).copied().chain([s.clearance]), 5)?;
+            w.write_record(None::<&[u8]>)?;
+        }
+        w.flush()?;
+        Ok(())
+    };
+    rows(&mut w).map_err(|e| csv_error(path, e))
 }
 
 /// What to draw in a top view.

@@ -2,44 +2,76 @@
 //! position noise and command delay, and the true obstacle motions of a scenario.
 
 use crate::scenario::Scenario;
+use rand::distr::{Distribution, Uniform};
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rand_distr::{Normal, StandardNormal};
 use std::collections::VecDeque;
 
-/// A small deterministic PRNG (SplitMix64) with Gaussian samples (Box–Muller), so that the same
-/// seed gives the same run on every machine without pulling a random-number crate into the loop.
+/// The random-number generator of the simulation and of batch Monte Carlo draws, as recorded in
+/// `batch.json` (`generator`): the crates and the minor versions that fix the draws.
+///
+/// ChaCha12 (`rand_chacha`) is portable: a key gives the same stream on every platform. rand's
+/// `Uniform` and `rand_distr`'s `Normal` are portable items of the Rand project, whose policy
+/// allows value-breaking changes only in minor releases, and documents them in the changelog: a
+/// bump of any of the three minor versions below may change the draws and must update this
+/// string (a test compares it with `Cargo.lock`). The normal draws use `exp` and `ln` in rare
+/// branches of the ziggurat, so they are as portable as the platform's `libm` there.
+pub const GENERATOR: &str = "ChaCha12 (rand_chacha 0.10) keyed by (seed, stream a, stream b, \
+    domain) as little-endian u64s; uniform: rand 0.10 Uniform; normal: rand_distr 0.6 Normal \
+    (ziggurat)";
+
+/// The 8-byte domain of the key of the position-noise stream ([`Rng::new`]).
+pub const POSITION_NOISE_DOMAIN: [u8; 8] = *b"position";
+
+/// A seeded, portable random-number stream: ChaCha12 keyed by a seed, two stream numbers and a
+/// domain tag (see [`Rng::keyed`]), with uniform and Gaussian samples.
 #[derive(Debug, Clone)]
-pub struct Rng {
-    state: u64,
-    spare: Option<f64>,
-}
+pub struct Rng(ChaCha12Rng);
 
 impl Rng {
-    /// A generator from a seed.
+    /// The position-noise stream of a seed (`experiment.seed`): [`Rng::keyed`]`(seed, 0, 0,
+    /// `[`POSITION_NOISE_DOMAIN`]`)`.
     pub fn new(seed: u64) -> Self {
-        Self {
-            state: seed ^ 0x9E37_79B9_7F4A_7C15,
-            spare: None,
+        Self::keyed(seed, 0, 0, POSITION_NOISE_DOMAIN)
+    }
+
+    /// The stream whose ChaCha12 key is the 32 bytes `seed ‖ a ‖ b ‖ domain` (each number as 8
+    /// little-endian bytes), with nonce 0 and block counter 0. Distinct keys give independent
+    /// streams, so e.g. one per (run, parameter) needs no mixing of the numbers.
+    pub fn keyed(seed: u64, a: u64, b: u64, domain: [u8; 8]) -> Self {
+        let mut key = [0u8; 32];
+        key[..8].copy_from_slice(&seed.to_le_bytes());
+        key[8..16].copy_from_slice(&a.to_le_bytes());
+        key[16..24].copy_from_slice(&b.to_le_bytes());
+        key[24..].copy_from_slice(&domain);
+        Self(ChaCha12Rng::from_seed(key))
+    }
+
+    /// Uniform in `[low, high)` (rand's `Uniform`); `low` when `high == low`; NaN when the
+    /// bounds are not finite, `high < low` or `high − low` overflows.
+    pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
+        if high == low && low.is_finite() {
+            return low;
+        }
+        match Uniform::new(low, high) {
+            Ok(u) => u.sample(&mut self.0),
+            Err(_) => f64::NAN,
         }
     }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal.
-    pub fn normal(&mut self) -> f64 {
-        if let Some(s) = self.spare.take() {
-            return s;
+
+    /// Gaussian with `mean` and standard deviation `std` (`rand_distr`'s `Normal`); NaN when
+    /// `std` is negative or not finite.
+    pub fn normal(&mut self, mean: f64, std: f64) -> f64 {
+        match Normal::new(mean, std) {
+            Ok(n) if std >= 0.0 => n.sample(&mut self.0),
+            _ => f64::NAN,
         }
-        let u1 = self.uniform().max(f64::MIN_POSITIVE);
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+    }
+
+    /// Standard normal (`rand_distr`'s `StandardNormal`).
+    pub fn standard_normal(&mut self) -> f64 {
+        StandardNormal.sample(&mut self.0)
     }
 }
 
@@ -80,9 +112,9 @@ impl World {
         if sigma > 0.0 {
             let p = self.position;
             [
-                p[0] + sigma * self.rng.normal(),
-                p[1] + sigma * self.rng.normal(),
-                p[2] + sigma * self.rng.normal(),
+                p[0] + sigma * self.rng.standard_normal(),
+                p[1] + sigma * self.rng.standard_normal(),
+                p[2] + sigma * self.rng.standard_normal(),
             ]
         } else {
             self.position
@@ -154,16 +186,90 @@ mod tests {
         assert!((w.time - 1.0).abs() < 1e-12);
     }
 
+    /// Mean, variance and the fractions within 1, 2 and 3 standard deviations of a sample.
+    fn moments(xs: &[f64], mean: f64, std: f64) -> (f64, f64, [f64; 3]) {
+        let n = xs.len() as f64;
+        let m = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
+        let within = [1.0, 2.0, 3.0]
+            .map(|k| xs.iter().filter(|x| ((*x - mean) / std).abs() < k).count() as f64 / n);
+        (m, var, within)
+    }
+
     #[test]
-    fn the_rng_is_deterministic_and_roughly_normal() {
-        let mut a = Rng::new(7);
+    fn the_noise_is_standard_normal_and_repeats_for_a_seed() {
+        let n = 20000;
+        let xs: Vec<f64> = {
+            let mut a = Rng::new(7);
+            (0..n).map(|_| a.standard_normal()).collect()
+        };
         let mut b = Rng::new(7);
-        let xs: Vec<f64> = (0..20000).map(|_| a.normal()).collect();
-        let ys: Vec<f64> = (0..20000).map(|_| b.normal()).collect();
-        assert_eq!(xs, ys);
-        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
-        assert!(mean.abs() < 0.03, "mean {mean}");
-        assert!((var - 1.0).abs() < 0.05, "var {var}");
+        assert!(xs.iter().all(|&x| x == b.standard_normal()), "seed 7 twice");
+        let mut c = Rng::new(8);
+        assert!(
+            xs.iter().take(8).any(|&x| x != c.standard_normal()),
+            "seeds 7 and 8"
+        );
+        // Standard errors for n = 20000: mean 1/√n = 0.0071, variance √(2/n) = 0.010; the
+        // fractions within 1, 2, 3 σ of a Gaussian are 0.6827, 0.9545, 0.9973, with standard
+        // errors √(p(1 − p)/n) = 0.0033, 0.0015, 0.0004. Tolerances are about 4.5 of them.
+        let (mean, var, within) = moments(&xs, 0.0, 1.0);
+        assert!(mean.abs() < 0.032, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.045, "variance {var}");
+        let expected = [(0.6827, 0.015), (0.9545, 0.007), (0.9973, 0.002)];
+        for (got, (want, tol)) in within.into_iter().zip(expected) {
+            assert!((got - want).abs() < tol, "fraction {got} for {want}");
+        }
+    }
+
+    #[test]
+    fn uniform_and_normal_draws_have_their_parameters() {
+        let mut r = Rng::keyed(1, 2, 3, *b"testtest");
+        let n = 20000;
+        // Uniform on [2, 5): mean 3.5, variance 9/12 = 0.75 (standard errors 0.0061, 0.0047).
+        let us: Vec<f64> = (0..n).map(|_| r.uniform(2.0, 5.0)).collect();
+        assert!(us.iter().all(|u| (2.0..5.0).contains(u)));
+        let (mean, var, _) = moments(&us, 3.5, 1.0);
+        assert!(
+            (mean - 3.5).abs() < 0.03 && (var - 0.75).abs() < 0.025,
+            "{mean} {var}"
+        );
+        // Normal(−1, 0.25): the same checks as the standard normal, scaled.
+        let zs: Vec<f64> = (0..n).map(|_| r.normal(-1.0, 0.25)).collect();
+        let (mean, var, within) = moments(&zs, -1.0, 0.25);
+        assert!((mean + 1.0).abs() < 0.008, "mean {mean}");
+        assert!((var - 0.0625).abs() < 0.003, "variance {var}");
+        assert!((within[0] - 0.6827).abs() < 0.015, "{within:?}");
+        // Degenerate and invalid parameters.
+        assert_eq!(r.uniform(4.0, 4.0), 4.0);
+        assert_eq!(r.normal(4.0, 0.0), 4.0);
+        assert!(r.uniform(5.0, 4.0).is_nan() && r.normal(0.0, -1.0).is_nan());
+        assert!(r.uniform(-f64::MAX, f64::MAX).is_nan());
+    }
+
+    #[test]
+    fn measured_positions_carry_the_noise_of_the_seed() {
+        let mut s = Scenario::lab();
+        s.experiment.position_noise_m = 0.01;
+        s.experiment.seed = 3;
+        let (mut a, mut b) = (World::new(&s), World::new(&s));
+        let truth = a.position;
+        let ma: Vec<[f64; 3]> = (0..2000).map(|_| a.measured_position()).collect();
+        let mb: Vec<[f64; 3]> = (0..2000).map(|_| b.measured_position()).collect();
+        assert_eq!(ma, mb, "the same seed, the same noise");
+        // Per axis, the error over 2000 samples has standard deviation 0.01 m (within 10 %:
+        // the standard error of a standard deviation is σ/√(2n) = 1.6 %).
+        for axis in 0..3 {
+            let e: Vec<f64> = ma.iter().map(|m| m[axis] - truth[axis]).collect();
+            let (mean, var, _) = moments(&e, 0.0, 0.01);
+            assert!(mean.abs() < 0.001, "axis {axis}: mean {mean}");
+            assert!(
+                (var.sqrt() - 0.01).abs() < 0.001,
+                "axis {axis}: std {}",
+                var.sqrt()
+            );
+        }
+        s.experiment.position_noise_m = 0.0;
+        assert_eq!(World::new(&s).measured_position(), truth);
     }
 }

@@ -174,50 +174,60 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| format!("{x}"))
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
+/// `summary.csv`: one line per group in grid order, then `overall`; the swept values as text
+/// (strings unquoted), empty where a group has none.
 fn write_csv(path: &Path, s: &BatchSummary) -> Result<(), BatchError> {
-    let mut text = String::from("group");
-    for p in &s.meta.sweep_paths {
-        text.push(',');
-        text.push_str(&csv_field(p));
-    }
-    text.push_str(",runs,succeeded,success_rate,collision_rate,clearance_min_m,clearance_p5_m,clearance_median_m,solve_ms_median,solve_ms_p95,solve_ms_max,legs_mean,plan_duration_mean_s\n");
-    for g in s.groups.iter().chain(std::iter::once(&s.overall)) {
-        text.push_str(&csv_field(&g.group));
-        for p in &s.meta.sweep_paths {
-            text.push(',');
-            if let Some(v) = g.sweep.get(p) {
-                let v = match v {
-                    Json::String(s) => s.clone(),
-                    other => other.to_string(),
-                };
-                text.push_str(&csv_field(&v));
+    let file = std::fs::File::create(path).map_err(|e| BatchError::io(path, e))?;
+    let mut w = csv::Writer::from_writer(file);
+    let rows = |w: &mut csv::Writer<std::fs::File>| -> csv::Result<()> {
+        let mut header = vec!["group"];
+        header.extend(s.meta.sweep_paths.iter().map(String::as_str));
+        header.extend([
+            "runs",
+            "succeeded",
+            "success_rate",
+            "collision_rate",
+            "clearance_min_m",
+            "clearance_p5_m",
+            "clearance_median_m",
+            "solve_ms_median",
+            "solve_ms_p95",
+            "solve_ms_max",
+            "legs_mean",
+            "plan_duration_mean_s",
+        ]);
+        w.write_record(&header)?;
+        for g in s.groups.iter().chain(std::iter::once(&s.overall)) {
+            w.write_field(&g.group)?;
+            for p in &s.meta.sweep_paths {
+                match g.sweep.get(p) {
+                    Some(Json::String(v)) => w.write_field(v)?,
+                    Some(other) => w.write_field(other.to_string())?,
+                    None => w.write_field("")?,
+                }
             }
+            w.write_field(g.runs.to_string())?;
+            w.write_field(g.succeeded.to_string())?;
+            w.write_field(format!("{}", g.success_rate))?;
+            for v in [
+                g.collision_rate,
+                g.clearance_min_m,
+                g.clearance_p5_m,
+                g.clearance_median_m,
+                g.solve_ms_median,
+                g.solve_ms_p95,
+                g.solve_ms_max,
+                g.legs_mean,
+                g.plan_duration_mean_s,
+            ] {
+                w.write_field(opt(v))?;
+            }
+            w.write_record(None::<&[u8]>)?;
         }
-        text.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            g.runs,
-            g.succeeded,
-            g.success_rate,
-            opt(g.collision_rate),
-            opt(g.clearance_min_m),
-            opt(g.clearance_p5_m),
-            opt(g.clearance_median_m),
-            opt(g.solve_ms_median),
-            opt(g.solve_ms_p95),
-            opt(g.solve_ms_max),
-            opt(g.legs_mean),
-            opt(g.plan_duration_mean_s),
-        ));
-    }
-    write_file(path, text.as_bytes())
+        w.flush()?;
+        Ok(())
+    };
+    rows(&mut w).map_err(|e| BatchError::io(path, e.into()))
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), BatchError> {

@@ -22,8 +22,10 @@
 //! replicate fastest. Run `i` is computed from `(SPEC, i)` when it is needed (the index is
 //! decomposed into one value per sweep and the replicate; the draws are seeded from `i`), so no
 //! list of runs is ever built: a batch may have up to [`MAX_RUNS`] (2^53) runs, of which one
-//! invocation (a shard) runs at most [`MAX_SELECTED_RUNS`]. Draws come from a generator seeded with `(seed, run index, parameter)`, so
-//! neither the number of workers, the executor nor sharding changes them.
+//! invocation (a shard) runs at most [`MAX_SELECTED_RUNS`]. Each draw comes from the start of a
+//! ChaCha12 stream keyed by `(seed, run index, parameter)` ([`crate::world::Rng::keyed`]), so
+//! neither the number of workers, the executor nor sharding changes it, and it is the same on
+//! every platform; `batch.json` records the generator ([`crate::world::GENERATOR`]).
 
 pub mod aggregate;
 pub mod executor;

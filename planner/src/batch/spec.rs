@@ -32,6 +32,7 @@ use serde_json::Value as Json;
 
 use super::{fnv1a64, BatchError};
 use crate::scenario::{path_exists, set_path, Scenario};
+use crate::world::Rng;
 
 /// Largest number of runs of a batch SPEC (the sweep lengths times the Monte Carlo count): 2^53.
 ///
@@ -238,6 +239,12 @@ pub struct BatchMeta {
     pub sweep_values: Vec<Vec<Json>>,
     /// Monte Carlo replicates per grid point (1 without Monte Carlo).
     pub replicates: usize,
+    /// The random-number generator of the Monte Carlo draws and the position noise
+    /// ([`crate::world::GENERATOR`]); `None` in a folder written before it was recorded (by
+    /// the generator before ChaCha12). Results of different generators do not mix. Not part of
+    /// the fingerprint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<String>,
     /// Where the runs of the invocation that last wrote the folder executed (`None`: not
     /// recorded — the SPEC alone, a folder written before executors existed, or a merge of
     /// shards that used different executors). Not part of the fingerprint.
@@ -433,12 +440,13 @@ fn param(p: &ParamFile, field: &str) -> Result<Distribution, BatchError> {
                     format!("must be ≥ 0, got {std}"),
                 ));
             }
-            // The largest |z| of the Box–Muller draw is √(−2 ln 2⁻⁵³) < 9.
-            if !(mean.abs() + 9.0 * std).is_finite() {
+            // The largest |z| of the ziggurat draw is in its tail, R + (53 ln 2)/R with
+            // R = 3.6541528853610088 and the smallest open-interval uniform 2⁻⁵³: 13.71 < 14.
+            if !(mean.abs() + 14.0 * std).is_finite() {
                 return Err(BatchError::spec(
                     format!("{field}.std"),
                     format!(
-                        "draws of mean {mean:e} ± 9 × std {std:e} are not finite numbers \
+                        "draws of mean {mean:e} ± 14 × std {std:e} are not finite numbers \
                          (they overflow)"
                     ),
                 ));
@@ -485,33 +493,18 @@ fn compact(v: &Json) -> String {
 
 // ---- deterministic draws ------------------------------------------------------------------
 
-fn splitmix(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+/// The 8-byte domain of the keys of Monte Carlo draws: the draw of parameter `k` for run `i` is
+/// drawn from the start of the stream [`Rng::keyed`]`(seed, i, k, DRAW_DOMAIN)`.
+pub const DRAW_DOMAIN: [u8; 8] = *b"mc-draws";
 
-/// A uniform number in (0, 1] from the generator.
-fn unit(state: &mut u64) -> f64 {
-    ((splitmix(state) >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-}
-
-/// The draw of parameter `k` for run `index`: a generator seeded from `(seed, index, k)` alone.
+/// The draw of parameter `k` for run `index`, from the start of the ChaCha12 stream keyed by
+/// `(seed, index, k, "mc-draws")` ([`crate::world::Rng::keyed`]), so it depends on these alone —
+/// not on the other parameters, the number of workers, the executor or the shard.
 fn draw(seed: u64, index: usize, k: usize, dist: Distribution) -> f64 {
-    let mut s = seed;
-    let a = splitmix(&mut s);
-    let mut s = a ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03);
-    let b = splitmix(&mut s);
-    let mut state = b ^ (k as u64).wrapping_mul(0x8cb9_2ba7_2f3d_8dd7);
+    let mut rng = Rng::keyed(seed, index as u64, k as u64, DRAW_DOMAIN);
     match dist {
-        Distribution::Uniform { low, high } => low + (high - low) * (1.0 - unit(&mut state)),
-        Distribution::Normal { mean, std } => {
-            // Box–Muller.
-            let (u1, u2) = (unit(&mut state), unit(&mut state));
-            mean + std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
+        Distribution::Uniform { low, high } => rng.uniform(low, high),
+        Distribution::Normal { mean, std } => rng.normal(mean, std),
     }
 }
 
@@ -793,6 +786,7 @@ impl BatchSpec {
                 .map(|s| s.values.iter().map(to_json).collect())
                 .collect(),
             replicates: self.replicates(),
+            generator: Some(crate::world::GENERATOR.to_string()),
             executor: None,
         }
     }

@@ -142,6 +142,14 @@ fn write_meta(dir: &Path, meta: &BatchMeta) -> Result<(), BoxError> {
     Ok(())
 }
 
+/// The generator of a folder's `batch.json`, for messages.
+fn generator_name(meta: &BatchMeta) -> String {
+    match &meta.generator {
+        Some(g) => format!("generator {g}"),
+        None => "the generator before ChaCha12 (not recorded in its batch.json)".to_string(),
+    }
+}
+
 /// Appends whole lines to results.ndjson: one write call per line, then flush.
 struct Appender {
     file: std::fs::File,
@@ -184,6 +192,21 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
     let results_path = out.join("results.ndjson");
 
     std::fs::create_dir_all(out).map_err(io(out))?;
+    let old_meta = read_meta(out)?;
+    if let Some(old) = &old_meta {
+        let has_results = std::fs::metadata(&results_path).is_ok_and(|m| m.len() > 0);
+        if old.generator != meta.generator && (args.resume || has_results) {
+            return Err(BatchError::Mismatch(format!(
+                "{} holds results drawn with {}; this build draws with {}: the Monte Carlo \
+                 draws and the position noise differ, so the results do not mix (choose \
+                 another --out)",
+                out.display(),
+                generator_name(old),
+                generator_name(&meta)
+            ))
+            .into());
+        }
+    }
     // What is already done, read as a stream: the indices of the selected runs (sorted), and the
     // count of every record. With --resume, records of another SPEC, or with an index or id
     // this SPEC does not have, are refused.
@@ -203,7 +226,7 @@ fn batch(spec_path: &Path, out: &Path, args: &BatchArgs) -> Result<ExitCode, Box
     })?;
     done.sort_unstable();
     done.dedup();
-    if let Some(old) = read_meta(out)? {
+    if let Some(old) = old_meta {
         if old.fingerprint != meta.fingerprint && (args.resume || existing.records > 0) {
             return Err(BatchError::Mismatch(format!(
                 "{} holds results of a different batch (`{}`, fingerprint {}; this SPEC has {})",
@@ -699,6 +722,17 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<ExitCode, BoxError> {
                     dirs[0].display(),
                     first.name,
                     first.fingerprint
+                ))
+                .into());
+            }
+            if first.generator != m.generator {
+                return Err(BatchError::Mismatch(format!(
+                    "{} holds results drawn with {}, {} with {}: the Monte Carlo draws and the \
+                     position noise differ, so the results do not mix",
+                    d.display(),
+                    generator_name(&m),
+                    dirs[0].display(),
+                    generator_name(first)
                 ))
                 .into());
             }

@@ -4,7 +4,7 @@ use crate::common::{at_path, outln, ScenarioArgs};
 use clap::Args;
 use planner::batch::record::{no_plan_reason, plan_never_adopted};
 use planner::closed_loop::{self, Clock, LoopConfig, RunResult};
-use planner::report::{create_file, draw_histogram, draw_lines, draw_top_view, TopView};
+use planner::report::{draw_histogram, draw_lines, draw_top_view, write_steps_csv, TopView};
 use planner::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -165,7 +165,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     )
     .map_err(at_path("cannot write", &summary_path))?;
     if !args.summary_only {
-        write_trajectory_csv(&out.join("trajectory.csv"), &result)?;
+        write_steps_csv(&out.join("trajectory.csv"), &result.steps)?;
         plots(&out, &scenario, &result)?;
     }
 
@@ -296,35 +296,6 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     } else {
         ExitCode::from(1)
     })
-}
-
-fn write_trajectory_csv(path: &Path, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
-    let mut f = create_file(path)?;
-    write_steps(&mut f, r).map_err(at_path("cannot write", path))?;
-    Ok(())
-}
-
-fn write_steps(f: &mut impl Write, r: &RunResult) -> std::io::Result<()> {
-    let n = r.steps.first().map_or(0, |s| s.obstacles.len());
-    let mut header = String::from("t,x,y,z,u_opt_x,u_opt_y,u_opt_z,u_cmd_x,u_cmd_y,u_cmd_z");
-    for k in 0..n {
-        header.push_str(&format!(",obs{k}_x,obs{k}_y,obs{k}_z"));
-    }
-    header.push_str(",clearance");
-    writeln!(f, "{header}")?;
-    for s in &r.steps {
-        let mut line = format!("{:.4}", s.t);
-        for v in s.position.iter().chain(&s.u_opt).chain(&s.u_cmd) {
-            line.push_str(&format!(",{v:.5}"));
-        }
-        for o in &s.obstacles {
-            line.push_str(&format!(",{:.5},{:.5},{:.5}", o[0], o[1], o[2]));
-        }
-        line.push_str(&format!(",{:.5}", s.clearance));
-        writeln!(f, "{line}")?;
-    }
-    f.flush()?;
-    Ok(())
 }
 
 fn plots(out: &Path, scenario: &Scenario, r: &RunResult) -> Result<(), Box<dyn std::error::Error>> {
