@@ -1,4 +1,5 @@
-//! Artificial potential field (APF) correction of the optimal command (paper §III-B, DESIGN §6).
+//! Artificial potential field (APF) correction of the optimal command (paper §III-B,
+//! docs/design.md §6).
 //!
 //! Field of obstacle k: `F_k = ½ (1 + tanh(α R_k − ‖r_k‖)) − η` with `r_k = x − p_k`; command
 //! `u_cmd = u_opt + Σ_k F_k r_k / ‖r_k‖`. Far from an obstacle `F_k → −η`: a small pull *toward*
@@ -79,7 +80,7 @@ pub fn correction(settings: &ApfSettings, x: [f64; 3], obstacles: &[([f64; 3], f
 }
 
 /// The corrected command `u_cmd = u_opt + Σ_k F_k r_k / ‖r_k‖` (not clipped to the control box;
-/// the caller clips, DESIGN §6).
+/// the caller clips, docs/design.md §6).
 #[inline]
 pub fn corrected_command(
     settings: &ApfSettings,

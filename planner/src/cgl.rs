@@ -1,6 +1,6 @@
 //! Chebyshev–Gauss–Lobatto (CGL) nodes on `[0, 1]` and the operators of the pseudospectral
-//! transcription (DESIGN §2): the differentiation matrix of the Lagrange basis, barycentric
-//! interpolation of values and derivatives, and Clenshaw–Curtis quadrature weights.
+//! transcription (docs/design.md §2): the differentiation matrix of the Lagrange basis,
+//! barycentric interpolation of values and derivatives, and Clenshaw–Curtis quadrature weights.
 //!
 //! The nodes are ascending, `τ_i = (1 − cos(π i / N)) / 2` for `i = 0..=N`, so `τ_0 = 0` and
 //! `τ_N = 1` exactly. The paper writes `cos(π k / n)` on `[−1, 1]`, i.e. the same set in descending

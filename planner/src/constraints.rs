@@ -1,6 +1,6 @@
-//! The collision-avoidance constraints (paper §III-A, DESIGN §3) and the other nonlinear pieces
-//! of the transcription, each written once over any dual number so that the same code yields
-//! values, exact gradients and exact Hessians.
+//! The collision-avoidance constraints (paper §III-A, docs/design.md §3) and the other nonlinear
+//! pieces of the transcription, each written once over any dual number so that the same code
+//! yields values, exact gradients and exact Hessians.
 //!
 //! Every obstacle constraint is evaluated in the obstacle's frame: with the predicted obstacle
 //! positions `p(t_i)`, `p(t_{i+1})` at the two node times, `a = C_i − p(t_i)` and

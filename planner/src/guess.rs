@@ -1,4 +1,4 @@
-//! The initial guess of one phase (paper §III-A, last paragraph; DESIGN §4 steps 1–4).
+//! The initial guess of one phase (paper §III-A, last paragraph; docs/design.md §4 steps 1–4).
 //!
 //! 1. [`straight_line`]: the nodes on the straight line from start to goal, `u_i = x_i`, and
 //!    `T` the straight-line time at the per-axis speed bound;
@@ -313,8 +313,9 @@ fn rules_satisfied(x: &[[f64; 3]], spheres: &[Sphere], margin: f64) -> bool {
     true
 }
 
-/// The whole initial guess of DESIGN §4: [`straight_line`], then rounds of [`push_nodes_out`] and
-/// [`push_segments_out`] until both rules hold (at most [`MAX_PASSES`] rounds), then [`shorten`];
+/// The whole initial guess of docs/design.md §4: [`straight_line`], then rounds of
+/// [`push_nodes_out`] and [`push_segments_out`] until both rules hold (at most [`MAX_PASSES`]
+/// rounds), then [`shorten`];
 /// finally `u_i = x_i` and `T` = [`path_time`] of the guess polygon at the speed bound.
 pub fn initial_guess(
     cgl: &Cgl,

@@ -15,7 +15,6 @@
 //! ```
 
 #![forbid(unsafe_code)]
-#![warn(missing_docs)]
 
 pub mod apf;
 pub mod batch;
@@ -33,6 +32,7 @@ pub mod planner;
 pub mod realtime;
 pub mod report;
 pub mod scenario;
+pub mod slot;
 pub mod transcription;
 pub mod world;
 

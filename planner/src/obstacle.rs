@@ -1,4 +1,4 @@
-//! Motion predictions of an obstacle (DESIGN §3, "moving obstacles").
+//! Motion predictions of an obstacle (docs/design.md §3, "moving obstacles").
 //!
 //! The collision constraints evaluate the obstacle at `t_i = t_0 + τ_i T`, which depends on the
 //! NLP variable `T`; so the prediction is written generically over the dual scalar

@@ -49,7 +49,7 @@ pub struct SolverConfig {
 /// How a solve should start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolveMode {
-    /// From a fresh initial guess (DESIGN §4).
+    /// From a fresh initial guess (docs/design.md §4).
     Cold,
     /// From the previous converged solution shifted by the elapsed time, with its multipliers;
     /// falls back to cold when there is none or the goal changed, and retries cold when the warm
@@ -758,8 +758,8 @@ impl Planner {
     }
 
     /// The point the next warm solve starts from: the last converged plan's polynomials evaluated
-    /// on the new nodes of `[t0, T_prev]` (DESIGN §4), the start node pinned to the measured
-    /// state, with that plan's multipliers. `None` when there is no plan to shift (none yet, a
+    /// on the new nodes of `[t0, T_prev]` (docs/design.md §4), the start node pinned to the
+    /// measured state, with that plan's multipliers. `None` when there is no plan to shift (none yet, a
     /// new goal, or the plan has run out), and the warm solve then starts cold.
     pub fn warm_start_point(&self) -> Option<Iterate> {
         let prev = self.last_good.as_ref()?;

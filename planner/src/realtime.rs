@@ -2,9 +2,9 @@
 //! soon as its previous solve is done; the control loop reads the newest finished plan whenever it
 //! likes and is never blocked by a solve.
 
-use crate::closed_loop::SolveRecord;
 use crate::obstacle::ObstacleModel;
 use crate::planner::{Budget, Plan, Planner, SolveMode};
+use crate::slot::SolveRecord;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;

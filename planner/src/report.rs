@@ -1,8 +1,9 @@
 //! Pictures and tables of plans and runs: SVG plots (plotters) and CSV.
 
-use crate::closed_loop::{SolveRecord, Step};
+use crate::closed_loop::Step;
 use crate::obstacle::ObstacleModel;
 use crate::plan::Trajectory;
+use crate::slot::SolveRecord;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::io::Write;

@@ -1,6 +1,6 @@
 //! Scenario files (TOML): the UAV task, bounds, obstacles with their true motion, transcription,
 //! solver and experiment settings. `scenarios/lab.toml` is the commented reference file; the
-//! built-in [`Scenario::lab`] is identical to it (DESIGN §7).
+//! built-in [`Scenario::lab`] is identical to it (docs/design.md §7).
 //!
 //! Every table rejects unknown keys (`deny_unknown_fields`), so a typo is an error rather than a
 //! silently ignored setting. Missing optional keys take the documented defaults. Loading always
@@ -165,7 +165,7 @@ pub struct Uav {
     pub start_velocity: [f64; 3],
 }
 
-/// Default autopilot gains: `[1.0, 1.0, 1.0]` 1/s (DESIGN §7).
+/// Default autopilot gains: `[1.0, 1.0, 1.0]` 1/s (docs/design.md §7).
 pub fn default_gains() -> [f64; 3] {
     [1.0, 1.0, 1.0]
 }
@@ -283,7 +283,7 @@ pub enum ObstacleMotion {
     },
 }
 
-/// Which collision constraint the transcription uses (DESIGN §3).
+/// Which collision constraint the transcription uses (docs/design.md §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ConstraintVariant {
@@ -303,7 +303,7 @@ pub enum CostKind {
     /// The paper's pure minimum time `Σ T_p` (`"time"`).
     Time,
     /// Minimum time plus `regularization` times a smoothness term (`"regularized"`), which makes
-    /// the optimum unique (DESIGN §1).
+    /// the optimum unique (docs/design.md §1).
     Regularized,
 }
 toml_names!(CostKind { Time => "time", Regularized => "regularized" });
@@ -331,7 +331,7 @@ pub enum LinearSolverKind {
 }
 toml_names!(LinearSolverKind { Mumps => "mumps", Builtin => "builtin" });
 
-/// How the simulated clock charges the time of a solve (DESIGN §6).
+/// How the simulated clock charges the time of a solve (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LatencyModel {
@@ -355,7 +355,7 @@ pub enum PredictorKind {
 }
 toml_names!(PredictorKind { Static => "static", ConstantVelocity => "constant-velocity", TurnRate => "turn-rate" });
 
-/// Which control of the latest solution is commanded (DESIGN §6).
+/// Which control of the latest solution is commanded (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum UOptMode {
@@ -399,7 +399,7 @@ pub struct Transcription {
     pub paper: bool,
 }
 
-/// Default number of nodes: 16 (DESIGN §7).
+/// Default number of nodes: 16 (docs/design.md §7).
 pub fn default_nodes() -> usize {
     16
 }
@@ -408,11 +408,11 @@ pub fn default_delta() -> f64 {
     0.05
 }
 /// Default constraint variant: [`ConstraintVariant::Segment`] (no Ipopt stalls in the reference
-/// loop, DESIGN §3).
+/// loop, docs/design.md §3).
 pub fn default_constraint() -> ConstraintVariant {
     ConstraintVariant::Segment
 }
-/// Default cost: [`CostKind::Regularized`] (unique optimum, DESIGN §1).
+/// Default cost: [`CostKind::Regularized`] (unique optimum, docs/design.md §1).
 pub fn default_cost() -> CostKind {
     CostKind::Regularized
 }
@@ -539,7 +539,7 @@ impl Default for SolverSettings {
     }
 }
 
-/// Closed-loop experiment settings (DESIGN §6, §7).
+/// Closed-loop experiment settings (docs/design.md §6, §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Experiment {
@@ -1065,7 +1065,7 @@ pub fn distance_to_box(p: &[f64; 3], l: &[f64; 3], u: &[f64; 3]) -> f64 {
 }
 
 impl Scenario {
-    /// The lab scenario of the paper with the values DESIGN §7 fixes; identical to
+    /// The lab scenario of the paper with the values docs/design.md §7 fixes; identical to
     /// `scenarios/lab.toml`.
     pub fn lab() -> Scenario {
         Scenario {

@@ -1,5 +1,5 @@
-//! The Chebyshev pseudospectral transcription (Fahroo & Ross 2002; paper §II-C, DESIGN §2) of the
-//! minimum-time problem into an NLP of the `autodiff` crate.
+//! The Chebyshev pseudospectral transcription (Fahroo & Ross 2002; paper §II-C,
+//! docs/design.md §2) of the minimum-time problem into an NLP of the `autodiff` crate.
 //!
 //! Variables, phase by phase (one phase per leg between waypoints):
 //! `x_0..x_N` (3 each), `u_0..u_N` (3 each), the phase duration `T_p` and its start time `S_p`.
@@ -600,7 +600,8 @@ impl Transcription {
         Some(x)
     }
 
-    /// A fresh initial guess (DESIGN §4) written into the NLP's starting point; returns it.
+    /// A fresh initial guess (docs/design.md §4) written into the NLP's starting point; returns
+    /// it.
     pub fn fresh_guess(&mut self, data: &ProblemData) -> Vec<f64> {
         let l = self.layout;
         let radii = data.effective_radii();
@@ -628,7 +629,8 @@ impl Transcription {
             for a in 0..3 {
                 let xa: Vec<f64> = g.x.iter().map(|p| p[a]).collect();
                 // u = x + ẋ/K with ẋ = D x / T: the guess then satisfies the collocation rows
-                // (DESIGN §4 starts from u = x; this consistent u saves Ipopt a dozen iterations).
+                // (docs/design.md §4 starts from u = x; this consistent u saves Ipopt a dozen
+                // iterations).
                 let dx = self.cgl.derivative_values(&xa);
                 for i in 0..l.nodes {
                     x[l.x(p, i, a)] = xa[i];

@@ -90,7 +90,7 @@ pub fn safe_file_name(name: &str) -> Option<String> {
 /// Which scenario, and overrides of its most used fields.
 #[derive(Debug, Args)]
 pub struct ScenarioArgs {
-    /// Scenario TOML file (default: the built-in lab scenario, DESIGN §7).
+    /// Scenario TOML file (default: the built-in lab scenario, docs/design.md §7).
     pub scenario: Option<PathBuf>,
     /// Select exactly the paper's choices (eq. 5 constraint, pure-time cost, u(0) command).
     #[arg(long)]
