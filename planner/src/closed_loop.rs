@@ -967,7 +967,7 @@ fn summarize(
         nodes_per_phase: size.degree.node_count(),
         variables: size.variables,
         constraints: size.constraints,
-        linear_solver: scenario.solver.linear_solver.as_str().into(),
+        linear_solver: scenario.solver.linear_solver.resolve().as_str().into(),
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),
         planning_margin_m: config.planning_margin_m,

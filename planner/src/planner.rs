@@ -4,7 +4,7 @@
 use crate::cgl::{Cgl, Degree};
 use crate::obstacle::ObstacleModel;
 use crate::plan::{Clearance, Phase, Trajectory};
-use crate::scenario::{HessianKind, LinearSolverKind, PredictorKind, Scenario};
+use crate::scenario::{HessianKind, PredictorKind, Scenario};
 use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
 use crate::PlanError;
 use autodiff::{hessian_options, HessianMode};
@@ -1020,10 +1020,7 @@ pub fn solver_config(scenario: &Scenario) -> SolverConfig {
         max_time_s: s.max_time_s,
         extra_options: Options::new(),
         warm_options: default_planner_warm_options(),
-        linear_solver: match s.linear_solver {
-            LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
-            LinearSolverKind::Builtin => ipopt::LinearSolver::Builtin,
-        },
+        linear_solver: s.linear_solver.to_ipopt(),
         max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
         elastic: s.elastic,
     }

@@ -323,13 +323,40 @@ toml_names!(HessianKind { Exact => "exact", Lbfgs => "lbfgs" });
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinearSolverKind {
+    /// The built-in solver when its library is found, else MUMPS (`"auto"`, the default): chosen
+    /// by [`LinearSolverKind::resolve`] when a planner is made, so that reading a scenario never
+    /// depends on what has been built.
+    Auto,
     /// Debian's MUMPS 5.5 (`"mumps"`): not thread-safe, solves are serialized process-wide.
     Mumps,
     /// The workspace's own sparse LDLᵀ behind Ipopt's MA27 interface (`"builtin"`): no global
     /// state, no lock.
     Builtin,
 }
-toml_names!(LinearSolverKind { Mumps => "mumps", Builtin => "builtin" });
+toml_names!(LinearSolverKind { Auto => "auto", Mumps => "mumps", Builtin => "builtin" });
+
+impl LinearSolverKind {
+    /// The solver `"auto"` stands for here and now: [`LinearSolverKind::Builtin`] when its
+    /// library is found (see `ipopt::builtin_library_path`), else [`LinearSolverKind::Mumps`];
+    /// the other kinds are themselves.
+    pub fn resolve(self) -> LinearSolverKind {
+        match self {
+            LinearSolverKind::Auto if ipopt::builtin_library_path().is_ok() => {
+                LinearSolverKind::Builtin
+            }
+            LinearSolverKind::Auto => LinearSolverKind::Mumps,
+            other => other,
+        }
+    }
+
+    /// The `ipopt` crate's solver for this kind, resolved (see [`LinearSolverKind::resolve`]).
+    pub fn to_ipopt(self) -> ipopt::LinearSolver {
+        match self.resolve() {
+            LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
+            LinearSolverKind::Builtin | LinearSolverKind::Auto => ipopt::LinearSolver::Builtin,
+        }
+    }
+}
 
 /// How the simulated clock charges the time of a solve (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -458,8 +485,9 @@ pub struct SolverSettings {
     /// `max_iter` of a warm-started re-solve (≥ 1). Default 100.
     #[serde(default = "default_warm_max_iterations")]
     pub warm_max_iterations: u32,
-    /// Linear solver: `"mumps"` or `"builtin"`. Default `"builtin"` when its library is found
-    /// (see [`default_linear_solver`]), else `"mumps"`.
+    /// Linear solver: `"auto"`, `"mumps"` or `"builtin"`. Default `"auto"`: the built-in one
+    /// when its library is found when the planner is made, else MUMPS (see
+    /// [`default_linear_solver`]); `summary.json` and the C result record which ran.
     #[serde(default = "default_linear_solver")]
     pub linear_solver: LinearSolverKind,
     /// Re-solves with inflated obstacles that make a converged plan's clearance certificate hold
@@ -503,8 +531,8 @@ pub fn default_max_iterations() -> u32 {
 pub fn default_max_time_s() -> f64 {
     1.0
 }
-/// Default linear solver: [`LinearSolverKind::Builtin`] when its library is found (see
-/// `ipopt::builtin_library_path`), else [`LinearSolverKind::Mumps`].
+/// Default linear solver: [`LinearSolverKind::Auto`], which a planner resolves to
+/// [`LinearSolverKind::Builtin`] when its library is found, else to [`LinearSolverKind::Mumps`].
 ///
 /// The built-in solver wins at every size of the lab problem measured (`cargo bench -p
 /// uavtraj-suite --bench kkt` and `cargo run --release -p planner --example receding -- N
@@ -513,11 +541,7 @@ pub fn default_max_time_s() -> f64 {
 /// re-solves converge within the 1 s CPU cap where MUMPS's do not. It also needs no
 /// process-wide lock.
 pub fn default_linear_solver() -> LinearSolverKind {
-    if ipopt::builtin_library_path().is_ok() {
-        LinearSolverKind::Builtin
-    } else {
-        LinearSolverKind::Mumps
-    }
+    LinearSolverKind::Auto
 }
 /// Default warm iteration cap: 100.
 pub fn default_warm_max_iterations() -> u32 {

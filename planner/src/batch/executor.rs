@@ -121,7 +121,7 @@ impl ExecutorSurvey {
     pub fn observe(&mut self, index: usize, scenario: &Scenario) {
         self.runs += 1;
         if !thread_safe(scenario) && self.first_unsafe.as_ref().is_none_or(|(i, _)| index < *i) {
-            self.first_unsafe = Some((index, scenario.solver.linear_solver.to_string()));
+            self.first_unsafe = Some((index, scenario.solver.linear_solver.resolve().to_string()));
         }
     }
 

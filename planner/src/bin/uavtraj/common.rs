@@ -124,8 +124,9 @@ pub struct ScenarioArgs {
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
-    /// Linear solver behind Ipopt: mumps (Debian's) or builtin (the workspace's sparse LDLᵀ).
-    /// Default: the scenario's `solver.linear_solver`, itself builtin when its library is found.
+    /// Linear solver behind Ipopt: mumps (Debian's), builtin (the workspace's sparse LDLᵀ) or
+    /// auto (builtin when its library is found). Default: the scenario's `solver.linear_solver`,
+    /// itself auto.
     #[arg(long, value_parser = parse_linear)]
     pub linear_solver: Option<planner::scenario::LinearSolverKind>,
 }
@@ -134,7 +135,10 @@ fn parse_linear(s: &str) -> Result<planner::scenario::LinearSolverKind, String> 
     match s {
         "mumps" => Ok(planner::scenario::LinearSolverKind::Mumps),
         "builtin" => Ok(planner::scenario::LinearSolverKind::Builtin),
-        other => Err(format!("unknown linear solver `{other}` (mumps, builtin)")),
+        "auto" => Ok(planner::scenario::LinearSolverKind::Auto),
+        other => Err(format!(
+            "unknown linear solver `{other}` (auto, mumps, builtin)"
+        )),
     }
 }
 
