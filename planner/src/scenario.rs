@@ -126,7 +126,7 @@ pub struct Scenario {
     pub obstacles: Vec<ObstacleSpec>,
     /// Pseudospectral transcription (`[transcription]`; every key has a default).
     #[serde(default)]
-    pub transcription: Transcription,
+    pub transcription: TranscriptionSettings,
     /// Ipopt settings (`[solver]`; every key has a default).
     #[serde(default)]
     pub solver: SolverSettings,
@@ -400,7 +400,7 @@ toml_names!(UOptMode { Elapsed => "elapsed", Initial => "initial", Adopted => "a
 /// Pseudospectral transcription settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Transcription {
+pub struct TranscriptionSettings {
     /// Polynomial degree `N` per phase (`N + 1` nodes), `2..=200`. Default 16.
     #[serde(default = "default_nodes")]
     pub nodes: usize,
@@ -452,9 +452,9 @@ pub fn default_epsilon() -> f64 {
     1e-6
 }
 
-impl Default for Transcription {
+impl Default for TranscriptionSettings {
     fn default() -> Self {
-        Transcription {
+        TranscriptionSettings {
             nodes: default_nodes(),
             delta: default_delta(),
             constraint: default_constraint(),
@@ -1119,7 +1119,7 @@ impl Scenario {
                     phase: 0.0,
                 },
             }],
-            transcription: Transcription::default(),
+            transcription: TranscriptionSettings::default(),
             solver: SolverSettings::default(),
             experiment: Experiment::default(),
         }
@@ -2007,7 +2007,7 @@ mod tests {
         assert_eq!(s.uav.gains, [1.0; 3]);
         assert_eq!(s.uav.start_velocity, [0.0; 3]);
         assert!(s.obstacles.is_empty());
-        assert_eq!(s.transcription, Transcription::default());
+        assert_eq!(s.transcription, TranscriptionSettings::default());
         assert_eq!(s.solver, SolverSettings::default());
         assert_eq!(s.experiment, Experiment::default());
         assert_eq!(s.transcription.nodes, 16);

@@ -16,7 +16,7 @@ use fuzz::{
 };
 use planner::scenario::{
     Bounds, Experiment, ObstacleMotion, ObstacleSpec, Scenario, ScenarioError, SolverSettings,
-    Transcription, Uav,
+    TranscriptionSettings, Uav,
 };
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
@@ -324,9 +324,9 @@ fn generated_scenario() -> impl Strategy<Value = Scenario> {
                 initial_speed: init,
             },
             obstacles,
-            transcription: Transcription {
+            transcription: TranscriptionSettings {
                 nodes,
-                ..Transcription::default()
+                ..TranscriptionSettings::default()
             },
             solver: SolverSettings::default(),
             experiment: Experiment {
