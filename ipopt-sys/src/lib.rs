@@ -94,7 +94,7 @@ pub type Eval_H_CB = Option<
     ) -> Bool,
 >;
 /// Intermediate callback, called once per iteration; returning `FALSE` stops the solve
-/// with [`ApplicationReturnStatus::User_Requested_Stop`].
+/// with [`status::User_Requested_Stop`].
 pub type Intermediate_CB = Option<
     unsafe extern "C" fn(
         alg_mod: Index,

@@ -8,7 +8,8 @@
 //! Rules kept by every entry point: it runs its body under `catch_unwind` (no panic crosses the
 //! boundary), checks every pointer for NULL, every number for NaN and every output buffer against
 //! its stated length before writing, and reports failures as a status code plus the message of
-//! [`uavtraj_last_error`]. All `unsafe` code of the project lives in this crate.
+//! [`uavtraj_last_error`]. Its `unsafe` code is this C boundary only; the other FFI boundaries
+//! are in the `ipopt-sys`, `ipopt` and `hsl` crates.
 
 mod apf;
 mod closed_loop;
