@@ -832,12 +832,23 @@ fn with_feasible_sigma(
 /// first [`ESCAPE_HORIZON_S`] after `data.t0`, densely sampled (the trajectory holds its end
 /// point after it ends).
 fn near_term_clearance(data: &ProblemData, radii: &[f64], trajectory: &Trajectory) -> f64 {
-    let steps = 200;
     let end = trajectory.end_time();
+    smallest_clearance(data, radii, 0, 200, |t| trajectory.position(t.min(end)))
+}
+
+/// The smallest clearance to the obstacles of `data` (radii `radii`) of the path `position` at
+/// the times `t0 + j H / steps`, `j = first..=steps`, `H` = [`ESCAPE_HORIZON_S`].
+fn smallest_clearance(
+    data: &ProblemData,
+    radii: &[f64],
+    first: usize,
+    steps: usize,
+    position: impl Fn(f64) -> [f64; 3],
+) -> f64 {
     let mut worst = f64::INFINITY;
-    for j in 0..=steps {
+    for j in first..=steps {
         let t = data.t0 + ESCAPE_HORIZON_S * j as f64 / steps as f64;
-        let x = trajectory.position(t.min(end));
+        let x = position(t);
         for (o, &r) in data.obstacles.iter().zip(radii) {
             let p = o.position_at_f64(t);
             let d = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
@@ -878,17 +889,7 @@ fn best_dash(data: &ProblemData, radii: &[f64]) -> [f64; 3] {
             pick(1, (code / 3) % 3),
             pick(2, code / 9),
         ];
-        let mut worst = f64::INFINITY;
-        for j in 1..=steps {
-            let t = data.t0 + ESCAPE_HORIZON_S * j as f64 / steps as f64;
-            let x = dash_position(data, v, t);
-            for (o, &r) in data.obstacles.iter().zip(radii) {
-                let p = o.position_at_f64(t);
-                let d =
-                    ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
-                worst = worst.min(d - r);
-            }
-        }
+        let worst = smallest_clearance(data, radii, 1, steps, |t| dash_position(data, v, t));
         if worst > best.1 {
             best = (v, worst);
         }
