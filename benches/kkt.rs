@@ -41,7 +41,7 @@ struct Kkt {
 }
 
 fn lab_kkt(nodes: usize, delta_c: f64) -> Kkt {
-    let mut planner = Planner::from_scenario(&lab(nodes)).expect("planner");
+    let mut planner = lab(nodes).planner().expect("planner");
     let nlp = planner.nlp_mut();
     let (nx, m) = (nlp.num_variables(), nlp.num_constraints());
     let mut x = vec![0.0; nx];
@@ -203,8 +203,8 @@ fn cold_solves(c: &mut Criterion) {
             ("builtin", LinearSolver::Builtin),
         ] {
             let s = lab(nodes);
-            let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
-            let mut config = planner::planner::solver_config(&s);
+            let data = s.problem_data(0.0, s.effective_predictor());
+            let mut config = s.solver_config();
             config.extra_options = Options::new().with_linear_solver(linear);
             let mut p =
                 Planner::new(Degree::new(nodes).expect("degree"), data, &config).expect("planner");
@@ -229,8 +229,8 @@ fn cold_solves(c: &mut Criterion) {
 
 fn lab_planner(nodes: usize, linear: LinearSolver, extra: Options) -> Planner {
     let s = lab(nodes);
-    let data = planner::planner::problem_data(&s, 0.0, s.effective_predictor());
-    let mut config = planner::planner::solver_config(&s);
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let mut config = s.solver_config();
     config.extra_options = extra.with_linear_solver(linear);
     Planner::new(Degree::new(nodes).expect("degree"), data, &config).expect("planner")
 }

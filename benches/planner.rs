@@ -8,7 +8,10 @@ use ipopt::Problem;
 use planner::apf::{correction, ApfSettings};
 use planner::bench::lab_with_obstacles;
 use planner::closed_loop::{run, LoopConfig};
-use planner::scenario::{ConstraintVariant, CostKind, HessianKind, Scenario};
+use planner::constraints::ConstraintVariant;
+use planner::planner::HessianKind;
+use planner::scenario::Scenario;
+use planner::transcription::CostKind;
 use planner::{Budget, Planner, SolveMode};
 use std::time::Duration;
 
@@ -20,7 +23,7 @@ fn scenario(n: usize, obstacles: usize) -> Scenario {
 
 /// A planner that has solved cold once, and its start/obstacles moved on by 0.1 s.
 fn warm_ready(s: &Scenario) -> Planner {
-    let mut p = Planner::from_scenario(s).expect("planner");
+    let mut p = s.planner().expect("planner");
     let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("cold");
     let pred = s.effective_predictor();
     p.set_start(plan.trajectory.position(0.1), 0.1)
@@ -41,7 +44,7 @@ fn cold_and_warm(c: &mut Criterion) {
     for n in [8, 16, 32, 64] {
         for obs in [1, 2, 4] {
             let s = scenario(n, obs);
-            let base = Planner::from_scenario(&s).expect("planner");
+            let base = s.planner().expect("planner");
             let once = base
                 .clone()
                 .solve(SolveMode::Cold, &Budget::default())
@@ -102,7 +105,7 @@ fn constraint_variants(c: &mut Criterion) {
             let mut s = scenario(n, 1);
             s.transcription.constraint = variant;
             let name = format!("{}/N{n}", variant.as_str());
-            let base = Planner::from_scenario(&s).expect("planner");
+            let base = s.planner().expect("planner");
             let cold = base
                 .clone()
                 .solve(SolveMode::Cold, &Budget::default())
@@ -141,7 +144,7 @@ fn constraint_variants(c: &mut Criterion) {
 fn receding_sequence(c: &mut Criterion) {
     let s = Scenario::lab();
     let pred = s.effective_predictor();
-    let mut base = Planner::from_scenario(&s).expect("planner");
+    let mut base = s.planner().expect("planner");
     let first = base
         .solve(SolveMode::Cold, &Budget::default())
         .expect("cold");
@@ -184,7 +187,7 @@ fn derivatives(c: &mut Criterion) {
     let mut g = c.benchmark_group("derivatives_fgJH");
     for n in [8, 16, 32, 64] {
         let s = scenario(n, 1);
-        let mut p = Planner::from_scenario(&s).expect("planner");
+        let mut p = s.planner().expect("planner");
         let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("cold");
         let nlp = p.nlp_mut();
         let (nv, m) = (nlp.num_variables(), nlp.num_constraints());
@@ -266,7 +269,7 @@ fn hessian_and_cost(c: &mut Criterion) {
         let mut s = Scenario::lab();
         s.solver.hessian = hessian;
         s.transcription.cost = cost;
-        let base = Planner::from_scenario(&s).expect("planner");
+        let base = s.planner().expect("planner");
         let cold = base
             .clone()
             .solve(SolveMode::Cold, &Budget::default())

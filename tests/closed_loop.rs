@@ -1,7 +1,8 @@
 //! End-to-end tests of the closed loop (issue: APF, background re-solves, the 150 s lab).
 
 use planner::closed_loop::{run, FaultInjection, LoopConfig};
-use planner::scenario::{LatencyModel, ObstacleMotion, PredictorKind, Scenario};
+use planner::obstacle::PredictorKind;
+use planner::scenario::{LatencyModel, ObstacleMotion, Scenario};
 use planner::PlanError;
 
 fn lab_config(s: &Scenario) -> LoopConfig {

@@ -402,8 +402,8 @@ fn the_builtin_solver_is_not_the_default_and_contradictions_are_rejected() {
 /// answers, not speed, and MUMPS needs most of the default 1 s at N = 32 (it hit the cap once on
 /// a busy machine).
 fn cold_plan(s: &Scenario, l: &LinearSolver) -> planner::Plan {
-    let data = planner::planner::problem_data(s, 0.0, s.effective_predictor());
-    let mut config = planner::planner::solver_config(s);
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let mut config = s.solver_config();
     config.max_time_s = 30.0;
     config.extra_options = Options::new().with_linear_solver(l.clone());
     let mut p = Planner::new(
@@ -479,9 +479,9 @@ struct SolveDigest {
 fn lab_sequence(warm: usize) -> Vec<SolveDigest> {
     let mut s = Scenario::lab();
     s.transcription.nodes = 16;
-    s.solver.linear_solver = planner::scenario::LinearSolverKind::Builtin;
+    s.solver.linear_solver = planner::planner::LinearSolverKind::Builtin;
     let pred = s.effective_predictor();
-    let mut p = Planner::from_scenario(&s).expect("planner");
+    let mut p = s.planner().expect("planner");
     let digest = |plan: &planner::Plan| SolveDigest {
         status: plan.status,
         iterations: plan.total_iterations(),

@@ -2,10 +2,10 @@
 
 use autodiff::{check_derivatives, CheckSettings};
 use ipopt::Problem;
-use planner::obstacle::{ObstacleModel, Prediction};
-use planner::scenario::{
-    ConstraintVariant, CostKind, ObstacleMotion, ObstacleSpec, PredictorKind, Scenario,
-};
+use planner::constraints::ConstraintVariant;
+use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
+use planner::transcription::CostKind;
 use planner::{Budget, PlanError, Planner, SolveMode};
 
 fn lab_without_obstacles() -> Scenario {
@@ -22,7 +22,7 @@ fn static_obstacle(center: [f64; 3], radius: f64) -> ObstacleSpec {
 }
 
 fn solve(s: &Scenario) -> planner::Plan {
-    let mut p = Planner::from_scenario(s).expect("planner");
+    let mut p = s.planner().expect("planner");
     p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
 }
 
@@ -108,7 +108,7 @@ fn static_obstacles_are_avoided_and_the_certificate_is_right() {
     for obstacles in [one, two] {
         let mut s = Scenario::lab();
         s.obstacles = obstacles;
-        let mut planner = Planner::from_scenario(&s).unwrap();
+        let mut planner = s.planner().unwrap();
         let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
         assert!(plan.converged(), "{}", plan.status);
         assert!(
@@ -204,7 +204,7 @@ fn a_predicted_moving_obstacle_is_avoided_where_a_frozen_one_is_hit() {
 #[test]
 fn a_warm_re_solve_after_a_small_move_takes_at_most_half_the_cold_iterations() {
     let s = Scenario::lab();
-    let mut planner = Planner::from_scenario(&s).unwrap();
+    let mut planner = s.planner().unwrap();
     let cold = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(cold.converged());
     let dt = 0.1;
@@ -270,7 +270,7 @@ fn a_start_slightly_outside_the_position_box_still_solves() {
 
 #[test]
 fn invalid_inputs_give_named_errors() {
-    let mut p = Planner::from_scenario(&Scenario::lab()).unwrap();
+    let mut p = Scenario::lab().planner().unwrap();
     match p.set_start([f64::NAN, 0.0, 0.75], 0.0) {
         Err(PlanError::InvalidInput { field, .. }) => assert_eq!(field, "start[0]"),
         other => panic!("{other:?}"),
@@ -315,7 +315,7 @@ fn the_derivatives_of_the_whole_lab_problem_pass_the_checker() {
         let mut s = Scenario::lab();
         s.transcription.constraint = variant;
         s.transcription.nodes = 8;
-        let mut planner = Planner::from_scenario(&s).unwrap();
+        let mut planner = s.planner().unwrap();
         let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
         let report = check_derivatives(
             planner.nlp_mut(),

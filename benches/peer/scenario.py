@@ -1,7 +1,7 @@
 """The project's scenario TOML files, read independently of the Rust code.
 
 Mirrors `planner/src/scenario.rs` (schema, defaults, the `effective_*` choices, the true obstacle
-motions and the predictions built from them) and `planner/src/planner.rs::problem_data`.
+motions and the predictions built from them) and `Scenario::problem_data`.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@
 //! solver).
 
 use ipopt::OptionValue;
-use planner::planner::{problem_data, solver_config};
-use planner::scenario::{ConstraintVariant, Scenario};
+use planner::constraints::ConstraintVariant;
+use planner::scenario::Scenario;
 use planner::{Budget, Planner, SolveMode};
 
 fn parse(v: &str) -> OptionValue {
@@ -33,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => ConstraintVariant::Segment,
         };
     }
-    let mut config = solver_config(&s);
+    let mut config = s.solver_config();
     for a in args.iter().skip(2) {
         let (k, v) = a.split_once('=').ok_or("options are name=value")?;
         if k == "linear" {
@@ -49,7 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             None => config.extra_options.set(k, parse(v)),
         };
     }
-    let data = problem_data(&s, 0.0, s.effective_predictor());
+    let data = s.problem_data(0.0, s.effective_predictor());
     let mut planner = Planner::new(planner::Degree::new(s.transcription.nodes)?, data, &config)?;
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
     println!(

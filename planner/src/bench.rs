@@ -5,7 +5,7 @@
 
 use crate::apf::{correction, ApfSettings};
 use crate::closed_loop::{run, LoopConfig};
-use crate::planner::{Budget, Plan, Planner, SolveMode};
+use crate::planner::{Budget, Plan, SolveMode};
 use crate::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
 use crate::PlanError;
 use serde::Serialize;
@@ -200,7 +200,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Cold solves and the receding-horizon sequence of the lab problem at degree `n`.
 ///
-/// The planner is made by [`Planner::from_scenario`], as `uavtraj run` and `uavtraj solve` make
+/// The planner is made by [`Scenario::planner`](crate::scenario::Scenario::planner), as `uavtraj run` and `uavtraj solve` make
 /// theirs, so a row at `N` measures the problem those commands solve at `nodes = N`.
 pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanError> {
     let mut s = Scenario::lab();
@@ -208,7 +208,7 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
     let predictor = s.effective_predictor();
     let mut cold_ms = Vec::new();
     let mut cold_it = Vec::new();
-    let mut planner = Planner::from_scenario(&s)?;
+    let mut planner = s.planner()?;
     let mut first = None;
     // One cold solve first, unmeasured, so that the linear solver's library is loaded and its
     // counters readable for every measured solve.

@@ -11,10 +11,11 @@
 
 use crate::apf::{correction, ApfSettings};
 use crate::estimator::ObstacleEstimator;
+use crate::obstacle::PredictorKind;
 use crate::plan::Trajectory;
 use crate::planner::{Budget, Plan, Planner, SolveMode};
 use crate::realtime::{BackgroundOptimizer, PlanRequest};
-use crate::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
+use crate::scenario::{LatencyModel, Scenario, UOptMode};
 pub use crate::slot::SolveRecord;
 use crate::world::World;
 use crate::{Degree, PlanError};
@@ -592,9 +593,9 @@ fn run_simulated(
     let mut planner = if config.latency == LatencyModel::Fixed {
         let mut unbounded = scenario.clone();
         unbounded.solver.max_time_s = 1e6;
-        Planner::from_scenario(&unbounded)?
+        unbounded.planner()?
     } else {
-        Planner::from_scenario(scenario)?
+        scenario.planner()?
     };
     let mut targets = Targets {
         list: [scenario.uav.goal, scenario.uav.start],
@@ -748,7 +749,7 @@ fn run_realtime(
     let dt = 1.0 / config.control_rate_hz;
     let mut world = World::new(scenario);
     let mut est = estimators(scenario, config, &world, dt);
-    let mut planner = Planner::from_scenario(scenario)?;
+    let mut planner = scenario.planner()?;
     let mut targets = Targets {
         list: [scenario.uav.goal, scenario.uav.start],
         index: 0,

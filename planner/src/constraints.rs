@@ -7,9 +7,22 @@
 //! `b = C_{i+1} − p(t_{i+1})`. A static prediction gives exactly the paper's constraint.
 
 use crate::obstacle::ObstacleModel;
-use crate::scenario::ConstraintVariant;
 use autodiff::Element;
 use num_dual::DualNum;
+use serde::{Deserialize, Serialize};
+
+/// Which collision constraint the transcription uses (docs/design.md §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConstraintVariant {
+    /// The paper's eq. 5: `½ Γ (R − d) ≤ 0` (`"paper"`).
+    Paper,
+    /// `½ Γ (R² − d²) ≤ 0` (`"paper-squared"`).
+    PaperSquared,
+    /// Squared distance to the closest point of the segment `≥ R²` (`"segment"`, not the paper).
+    Segment,
+}
+toml_names!(ConstraintVariant { Paper => "paper", PaperSquared => "paper-squared", Segment => "segment" });
 
 fn sub<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3]) -> [D; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]

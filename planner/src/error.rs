@@ -1,4 +1,3 @@
-use crate::scenario::ScenarioError;
 use thiserror::Error;
 
 /// Why the planner could not produce a plan.
@@ -7,9 +6,6 @@ use thiserror::Error;
 /// [`crate::Plan`] whose status says so, with its trajectory kept.
 #[derive(Debug, Error)]
 pub enum PlanError {
-    /// The scenario is invalid.
-    #[error(transparent)]
-    Scenario(#[from] ScenarioError),
     /// An input value is invalid (NaN, negative radius, goal inside an obstacle…).
     #[error("invalid {field}: {reason}")]
     InvalidInput {

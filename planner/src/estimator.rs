@@ -1,8 +1,8 @@
 //! An obstacle tracker that gives the planner position, velocity and turn rate from past
 //! observations only — what a real tracker would give — never the true future.
 
+use crate::obstacle::PredictorKind;
 use crate::obstacle::{ObstacleModel, Prediction};
-use crate::scenario::PredictorKind;
 use std::collections::VecDeque;
 
 /// Below this |cross product| / (chord lengths) the three points count as collinear.

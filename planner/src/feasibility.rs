@@ -129,8 +129,9 @@ fn segment_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::constraints::ConstraintVariant;
     use crate::obstacle::{ObstacleModel, Prediction};
-    use crate::scenario::{ConstraintVariant, CostKind};
+    use crate::transcription::CostKind;
 
     fn data(start: [f64; 3], obstacle: ObstacleModel) -> ProblemData {
         ProblemData {

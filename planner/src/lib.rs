@@ -8,13 +8,16 @@
 //!
 //! ```no_run
 //! use planner::{scenario::Scenario, Budget, Planner, SolveMode};
-//! let mut p = Planner::from_scenario(&Scenario::lab())?;
+//! let mut p = Scenario::lab().planner()?;
 //! let plan = p.solve(SolveMode::Cold, &Budget::default())?;
 //! println!("T = {:.3} s, {} iterations, clearance {:.3} m", plan.duration(), plan.iterations(), plan.min_clearance());
 //! # Ok::<(), planner::PlanError>(())
 //! ```
 
 #![forbid(unsafe_code)]
+
+#[macro_use]
+mod names;
 
 pub mod apf;
 pub mod batch;

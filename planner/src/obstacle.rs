@@ -7,6 +7,19 @@
 use num_dual::DualNum;
 use serde::{Deserialize, Serialize};
 
+/// Which motion model the planner fits to the observed obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PredictorKind {
+    /// Frozen at the last observed position, as in the paper (`"static"`).
+    Static,
+    /// Constant velocity (`"constant-velocity"`).
+    ConstantVelocity,
+    /// Constant speed and turn rate about the vertical (`"turn-rate"`).
+    TurnRate,
+}
+toml_names!(PredictorKind { Static => "static", ConstantVelocity => "constant-velocity", TurnRate => "turn-rate" });
+
 /// Below this magnitude (rad/s) a turn rate is treated by a series expansion that reduces to
 /// constant velocity at zero, continuously and with continuous derivatives.
 pub const TURN_RATE_EPSILON: f64 = 1e-9;

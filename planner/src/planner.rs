@@ -4,14 +4,64 @@
 use crate::cgl::{Cgl, Degree};
 use crate::obstacle::ObstacleModel;
 use crate::plan::{Clearance, Phase, Trajectory};
-use crate::scenario::{HessianKind, PredictorKind, Scenario};
 use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
 use crate::PlanError;
 use autodiff::{hessian_options, HessianMode};
 use ipopt::{Control, Iterate, IterationInfo, Options, Solver, Start, Status};
+use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// Hessian of the Lagrangian given to Ipopt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HessianKind {
+    /// Exact, by dual numbers (`"exact"`).
+    Exact,
+    /// Ipopt's limited-memory quasi-Newton approximation (`"lbfgs"`).
+    Lbfgs,
+}
+toml_names!(HessianKind { Exact => "exact", Lbfgs => "lbfgs" });
+
+/// The sparse linear solver behind Ipopt's Newton steps (see `ipopt::LinearSolver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolverKind {
+    /// The built-in solver when its library is found, else MUMPS (`"auto"`, the default): chosen
+    /// by [`LinearSolverKind::resolve`] when a planner is made, so that reading a scenario never
+    /// depends on what has been built.
+    Auto,
+    /// Debian's MUMPS 5.5 (`"mumps"`): not thread-safe, solves are serialized process-wide.
+    Mumps,
+    /// The workspace's own sparse LDLᵀ behind Ipopt's MA27 interface (`"builtin"`): no global
+    /// state, no lock.
+    Builtin,
+}
+toml_names!(LinearSolverKind { Auto => "auto", Mumps => "mumps", Builtin => "builtin" });
+
+impl LinearSolverKind {
+    /// The solver `"auto"` stands for here and now: [`LinearSolverKind::Builtin`] when its
+    /// library is found (see `ipopt::builtin_library_path`), else [`LinearSolverKind::Mumps`];
+    /// the other kinds are themselves.
+    pub fn resolve(self) -> LinearSolverKind {
+        match self {
+            LinearSolverKind::Auto if ipopt::builtin_library_path().is_ok() => {
+                LinearSolverKind::Builtin
+            }
+            LinearSolverKind::Auto => LinearSolverKind::Mumps,
+            other => other,
+        }
+    }
+
+    /// The `ipopt` crate's solver for this kind, resolved (see [`LinearSolverKind::resolve`]).
+    pub fn to_ipopt(self) -> ipopt::LinearSolver {
+        match self.resolve() {
+            LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
+            LinearSolverKind::Builtin | LinearSolverKind::Auto => ipopt::LinearSolver::Builtin,
+        }
+    }
+}
 
 /// Solver settings of a planner (the `[solver]` table of a scenario).
 #[derive(Debug, Clone, PartialEq)]
@@ -348,16 +398,6 @@ impl Planner {
             last_escape: None,
             last_good: None,
         })
-    }
-
-    /// A planner for a scenario: its start, goal, waypoints, bounds and its obstacles at `t = 0`
-    /// predicted with the experiment's predictor.
-    pub fn from_scenario(scenario: &Scenario) -> Result<Self, PlanError> {
-        let data = problem_data(scenario, 0.0, scenario.effective_predictor());
-        // `transcription.nodes` is the degree N (N + 1 nodes), as everywhere else.
-        let degree = Degree::new(scenario.transcription.nodes)
-            .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
-        Self::new(degree, data, &solver_config(scenario))
     }
 
     /// The polynomial degree `N` of every phase (`N + 1` nodes).
@@ -1008,50 +1048,6 @@ fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
 /// `mu_strategy adaptive` reached 6.2 but costs more per iteration.
 pub fn default_planner_warm_options() -> Options {
     Options::new().with("mu_init", 1e-9).with("tol", 1e-7)
-}
-
-/// The solver settings of a scenario.
-pub fn solver_config(scenario: &Scenario) -> SolverConfig {
-    let s = &scenario.solver;
-    SolverConfig {
-        hessian: s.hessian,
-        tolerance: s.tolerance,
-        max_iterations: i32::try_from(s.max_iterations).unwrap_or(i32::MAX),
-        warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
-        max_time_s: s.max_time_s,
-        extra_options: Options::new(),
-        warm_options: default_planner_warm_options(),
-        linear_solver: s.linear_solver.to_ipopt(),
-        max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
-        elastic: s.elastic,
-    }
-}
-
-/// The problem of a scenario at time `t` (start, goal, bounds, obstacles predicted from their
-/// true state at `t` with `predictor`).
-pub fn problem_data(scenario: &Scenario, t: f64, predictor: PredictorKind) -> ProblemData {
-    let tr = &scenario.transcription;
-    let b = &scenario.bounds;
-    ProblemData {
-        start: scenario.uav.start,
-        t0: t,
-        goal: scenario.uav.goal,
-        waypoints: scenario.uav.waypoints.clone(),
-        gains: scenario.uav.gains,
-        position_box: (b.position_lower, b.position_upper),
-        control_box: (b.control_lower, b.control_upper),
-        velocity_box: (b.velocity_lower, b.velocity_upper),
-        initial_speed: b.initial_speed,
-        start_velocity: scenario.uav.start_velocity,
-        obstacles: (0..scenario.obstacles.len())
-            .map(|k| scenario.prediction_at(k, t, predictor))
-            .collect(),
-        delta: tr.delta,
-        eps: tr.epsilon,
-        variant: scenario.effective_constraint(),
-        cost: scenario.effective_cost(),
-        regularization: scenario.effective_regularization(),
-    }
 }
 
 fn finite3(field: &str, v: [f64; 3]) -> Result<(), PlanError> {

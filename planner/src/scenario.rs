@@ -18,7 +18,15 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::apf::{ApfSettings, PAPER_ALPHA, PAPER_ETA};
-use crate::obstacle::{ObstacleModel, Prediction};
+use crate::cgl::Degree;
+use crate::constraints::ConstraintVariant;
+use crate::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use crate::planner::{
+    default_planner_warm_options, HessianKind, LinearSolverKind, Planner, SolverConfig,
+    MAX_REFINEMENTS,
+};
+use crate::transcription::{CostKind, ProblemData};
+use crate::PlanError;
 
 /// Two consecutive route points closer than this (m) count as identical.
 pub const MIN_LEG_LENGTH: f64 = 1e-6;
@@ -83,6 +91,17 @@ pub enum ScenarioError {
         #[source]
         source: std::io::Error,
     },
+}
+
+/// A scenario the planner or the closed loop refuses is an invalid input of theirs; the field
+/// path stays the same.
+impl From<ScenarioError> for PlanError {
+    fn from(e: ScenarioError) -> Self {
+        match e {
+            ScenarioError::Invalid { field, reason } => PlanError::InvalidInput { field, reason },
+            other => PlanError::invalid("scenario", other.to_string()),
+        }
+    }
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
@@ -283,81 +302,6 @@ pub enum ObstacleMotion {
     },
 }
 
-/// Which collision constraint the transcription uses (docs/design.md §3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ConstraintVariant {
-    /// The paper's eq. 5: `½ Γ (R − d) ≤ 0` (`"paper"`).
-    Paper,
-    /// `½ Γ (R² − d²) ≤ 0` (`"paper-squared"`).
-    PaperSquared,
-    /// Squared distance to the closest point of the segment `≥ R²` (`"segment"`, not the paper).
-    Segment,
-}
-toml_names!(ConstraintVariant { Paper => "paper", PaperSquared => "paper-squared", Segment => "segment" });
-
-/// The cost of the NLP.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CostKind {
-    /// The paper's pure minimum time `Σ T_p` (`"time"`).
-    Time,
-    /// Minimum time plus `regularization` times a smoothness term (`"regularized"`), which makes
-    /// the optimum unique (docs/design.md §1).
-    Regularized,
-}
-toml_names!(CostKind { Time => "time", Regularized => "regularized" });
-
-/// Hessian of the Lagrangian given to Ipopt.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum HessianKind {
-    /// Exact, by dual numbers (`"exact"`).
-    Exact,
-    /// Ipopt's limited-memory quasi-Newton approximation (`"lbfgs"`).
-    Lbfgs,
-}
-toml_names!(HessianKind { Exact => "exact", Lbfgs => "lbfgs" });
-
-/// The sparse linear solver behind Ipopt's Newton steps (see `ipopt::LinearSolver`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LinearSolverKind {
-    /// The built-in solver when its library is found, else MUMPS (`"auto"`, the default): chosen
-    /// by [`LinearSolverKind::resolve`] when a planner is made, so that reading a scenario never
-    /// depends on what has been built.
-    Auto,
-    /// Debian's MUMPS 5.5 (`"mumps"`): not thread-safe, solves are serialized process-wide.
-    Mumps,
-    /// The workspace's own sparse LDLᵀ behind Ipopt's MA27 interface (`"builtin"`): no global
-    /// state, no lock.
-    Builtin,
-}
-toml_names!(LinearSolverKind { Auto => "auto", Mumps => "mumps", Builtin => "builtin" });
-
-impl LinearSolverKind {
-    /// The solver `"auto"` stands for here and now: [`LinearSolverKind::Builtin`] when its
-    /// library is found (see `ipopt::builtin_library_path`), else [`LinearSolverKind::Mumps`];
-    /// the other kinds are themselves.
-    pub fn resolve(self) -> LinearSolverKind {
-        match self {
-            LinearSolverKind::Auto if ipopt::builtin_library_path().is_ok() => {
-                LinearSolverKind::Builtin
-            }
-            LinearSolverKind::Auto => LinearSolverKind::Mumps,
-            other => other,
-        }
-    }
-
-    /// The `ipopt` crate's solver for this kind, resolved (see [`LinearSolverKind::resolve`]).
-    pub fn to_ipopt(self) -> ipopt::LinearSolver {
-        match self.resolve() {
-            LinearSolverKind::Mumps => ipopt::LinearSolver::Mumps,
-            LinearSolverKind::Builtin | LinearSolverKind::Auto => ipopt::LinearSolver::Builtin,
-        }
-    }
-}
-
 /// How the simulated clock charges the time of a solve (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -368,19 +312,6 @@ pub enum LatencyModel {
     Measured,
 }
 toml_names!(LatencyModel { Fixed => "fixed", Measured => "measured" });
-
-/// Which motion model the planner fits to the observed obstacle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PredictorKind {
-    /// Frozen at the last observed position, as in the paper (`"static"`).
-    Static,
-    /// Constant velocity (`"constant-velocity"`).
-    ConstantVelocity,
-    /// Constant speed and turn rate about the vertical (`"turn-rate"`).
-    TurnRate,
-}
-toml_names!(PredictorKind { Static => "static", ConstantVelocity => "constant-velocity", TurnRate => "turn-rate" });
 
 /// Which control of the latest solution is commanded (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -1089,6 +1020,60 @@ pub fn distance_to_box(p: &[f64; 3], l: &[f64; 3], u: &[f64; 3]) -> f64 {
 }
 
 impl Scenario {
+    /// A planner for this scenario: its start, goal, waypoints, bounds and its obstacles at
+    /// `t = 0` predicted with the experiment's predictor, and its `[solver]` settings.
+    pub fn planner(&self) -> Result<Planner, PlanError> {
+        let data = self.problem_data(0.0, self.effective_predictor());
+        // `transcription.nodes` is the degree N (N + 1 nodes), as everywhere else.
+        let degree = Degree::new(self.transcription.nodes)
+            .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
+        Planner::new(degree, data, &self.solver_config())
+    }
+
+    /// The planner's settings from the `[solver]` table.
+    pub fn solver_config(&self) -> SolverConfig {
+        let s = &self.solver;
+        SolverConfig {
+            hessian: s.hessian,
+            tolerance: s.tolerance,
+            max_iterations: i32::try_from(s.max_iterations).unwrap_or(i32::MAX),
+            warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
+            max_time_s: s.max_time_s,
+            extra_options: ipopt::Options::new(),
+            warm_options: default_planner_warm_options(),
+            linear_solver: s.linear_solver.to_ipopt(),
+            max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
+            elastic: s.elastic,
+        }
+    }
+
+    /// The problem at time `t`: start, goal, bounds, and the obstacles predicted from their true
+    /// state at `t` with `predictor`.
+    pub fn problem_data(&self, t: f64, predictor: PredictorKind) -> ProblemData {
+        let tr = &self.transcription;
+        let b = &self.bounds;
+        ProblemData {
+            start: self.uav.start,
+            t0: t,
+            goal: self.uav.goal,
+            waypoints: self.uav.waypoints.clone(),
+            gains: self.uav.gains,
+            position_box: (b.position_lower, b.position_upper),
+            control_box: (b.control_lower, b.control_upper),
+            velocity_box: (b.velocity_lower, b.velocity_upper),
+            initial_speed: b.initial_speed,
+            start_velocity: self.uav.start_velocity,
+            obstacles: (0..self.obstacles.len())
+                .map(|k| self.prediction_at(k, t, predictor))
+                .collect(),
+            delta: tr.delta,
+            eps: tr.epsilon,
+            variant: self.effective_constraint(),
+            cost: self.effective_cost(),
+            regularization: self.effective_regularization(),
+        }
+    }
+
     /// The lab scenario of the paper with the values docs/design.md §7 fixes; identical to
     /// `scenarios/lab.toml`.
     pub fn lab() -> Scenario {

@@ -13,15 +13,28 @@
 //! (nonlinear elements), then the phase-chaining rows.
 
 use crate::cgl::Cgl;
+use crate::constraints::ConstraintVariant;
 use crate::constraints::{
     CollocationDynamics, ElasticNode, ElasticSegment, NodeConstraint, SegmentConstraint,
     VelocityRegularization,
 };
 use crate::guess::{initial_guess, Sphere};
 use crate::obstacle::ObstacleModel;
-use crate::scenario::{ConstraintVariant, CostKind};
 use crate::PlanError;
 use autodiff::{GroupId, Nlp, NlpBuilder, Target};
+use serde::{Deserialize, Serialize};
+
+/// The cost of the NLP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CostKind {
+    /// The paper's pure minimum time `Σ T_p` (`"time"`).
+    Time,
+    /// Minimum time plus `regularization` times a smoothness term (`"regularized"`), which makes
+    /// the optimum unique (docs/design.md §1).
+    Regularized,
+}
+toml_names!(CostKind { Time => "time", Regularized => "regularized" });
 
 /// Shortest phase duration the NLP allows, seconds (T = 0 makes the collocation degenerate).
 pub const MIN_PHASE_DURATION: f64 = 1e-2;

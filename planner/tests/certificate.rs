@@ -8,7 +8,7 @@
 //! distance to the sphere's centre directly, not with the planner's certificate.
 
 use planner::scenario::Scenario;
-use planner::{Budget, Outcome, Planner, SolveMode};
+use planner::{Budget, Outcome, SolveMode};
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_uavtraj");
@@ -50,7 +50,7 @@ fn sampled_clearance(plan: &planner::Plan) -> f64 {
 
 fn solve(text: &str) -> planner::Plan {
     let s = Scenario::from_toml_str(text).unwrap();
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     p.solve(SolveMode::Cold, &Budget::default()).unwrap()
 }
 

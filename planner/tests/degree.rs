@@ -11,7 +11,7 @@ use cgl_lp::{minimum_time, Case};
 use planner::bench::{solve_row, BenchSettings};
 use planner::closed_loop::{run, LoopConfig};
 use planner::scenario::Scenario;
-use planner::{Budget, Planner, SolveMode};
+use planner::{Budget, SolveMode};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -57,7 +57,7 @@ fn the_rust_api_solves_degree_n_to_the_lp_optimum() {
     let case = Case::binding_control_box();
     for n in [4, 8, 16, 32] {
         let s = Scenario::from_toml_str(&case.toml(n)).unwrap();
-        let mut p = Planner::from_scenario(&s).unwrap();
+        let mut p = s.planner().unwrap();
         assert_eq!(p.degree().get(), n);
         assert_eq!(p.degree().node_count(), n + 1);
         assert_eq!(p.num_variables(), variables(n), "N = {n}");

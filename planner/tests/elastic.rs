@@ -4,7 +4,7 @@
 
 use planner::closed_loop::{self, LoopConfig};
 use planner::scenario::Scenario;
-use planner::{Budget, Outcome, Planner, SolveMode};
+use planner::{Budget, Outcome, SolveMode};
 
 /// `doc[table][key] = value`, adding the key when the lab file does not spell it out.
 fn set(doc: &mut toml::Table, table: &str, key: &str, value: toml::Value) {
@@ -50,7 +50,7 @@ position = [0.0, 0.0, 0.75]
 #[test]
 fn a_blocked_corridor_gives_the_elastic_plan_of_largest_clearance() {
     let s = corridor(true);
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(
         plan.regular_failed(),
@@ -88,7 +88,7 @@ fn a_blocked_corridor_gives_the_elastic_plan_of_largest_clearance() {
 #[test]
 fn without_the_elastic_re_solve_the_blocked_corridor_gives_no_plan() {
     let s = corridor(false);
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(!plan.converged());
     assert_eq!(plan.elastic, None);
@@ -126,7 +126,7 @@ velocity = [-0.3, 0.0, 0.0]
 #[test]
 fn an_obstacle_coming_head_on_down_a_corridor_gives_the_escape_of_largest_clearance() {
     let s = head_on(true);
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(plan.regular_failed(), "{:?}", plan.attempts);
     assert!(plan.converged(), "{:?}", plan.attempts);
@@ -162,7 +162,7 @@ fn an_obstacle_coming_head_on_down_a_corridor_gives_the_escape_of_largest_cleara
 #[test]
 fn without_the_fallbacks_the_head_on_obstacle_gives_no_plan() {
     let s = head_on(false);
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(!plan.converged());
     assert_eq!((plan.elastic, plan.escape), (None, None));
@@ -187,7 +187,7 @@ velocity = [1.4142135623730951, 1.4142135623730951, 0.0]
             doc["experiment"]["predictor"] = toml::Value::String("constant-velocity".into());
         },
     );
-    let mut p = Planner::from_scenario(&s).unwrap();
+    let mut p = s.planner().unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(plan.regular_failed(), "{:?}", plan.attempts);
     assert!(plan.infeasible, "{:?}", plan.attempts);

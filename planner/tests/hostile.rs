@@ -5,7 +5,7 @@
 use planner::batch::{execute, BatchError, BatchSpec, RunKind};
 use planner::closed_loop::{self, LoopConfig};
 use planner::scenario::{Scenario, ScenarioError};
-use planner::{Budget, Planner, SolveMode};
+use planner::{Budget, SolveMode};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
@@ -82,7 +82,7 @@ fn start_velocity_centres_the_initial_speed_bound() {
     s.uav.start_velocity = [0.4, 0.4, 0.0];
     s.bounds.initial_speed = Some([0.05; 3]);
     s.validate().unwrap();
-    let mut planner = Planner::from_scenario(&s).unwrap();
+    let mut planner = s.planner().unwrap();
     let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(plan.converged(), "{}", plan.status);
     let v = first_velocity(&plan, s.uav.gains);

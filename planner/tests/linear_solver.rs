@@ -3,8 +3,8 @@
 //! solver ran. One test, because it changes the process environment.
 
 use planner::closed_loop::{self, LoopConfig};
-use planner::scenario::{LinearSolverKind, Scenario};
-use planner::Planner;
+use planner::planner::LinearSolverKind;
+use planner::scenario::Scenario;
 
 const LAB: &str = include_str!("../../scenarios/lab.toml");
 
@@ -24,7 +24,7 @@ fn auto_is_resolved_when_the_planner_is_made_not_when_the_scenario_is_read() {
     let again = Scenario::from_toml_str(LAB).unwrap();
     assert_eq!(again.solver.linear_solver, LinearSolverKind::Auto);
     assert_eq!(LinearSolverKind::Auto.resolve(), LinearSolverKind::Mumps);
-    let p = Planner::from_scenario(&s).unwrap();
+    let p = s.planner().unwrap();
     assert_eq!(p.linear_solver(), ipopt::LinearSolver::Mumps);
     let r = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None).unwrap();
     assert_eq!(r.summary.linear_solver, "mumps");
@@ -32,7 +32,7 @@ fn auto_is_resolved_when_the_planner_is_made_not_when_the_scenario_is_read() {
     // The library `cargo test` builds, found again: the built-in solver.
     std::env::remove_var(ipopt::BUILTIN_LIBRARY_ENV);
     assert_eq!(LinearSolverKind::Auto.resolve(), LinearSolverKind::Builtin);
-    let p = Planner::from_scenario(&s).unwrap();
+    let p = s.planner().unwrap();
     assert_eq!(p.linear_solver(), ipopt::LinearSolver::Builtin);
     let r = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None).unwrap();
     assert_eq!(r.summary.linear_solver, "builtin");

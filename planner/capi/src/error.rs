@@ -147,7 +147,6 @@ impl From<ScenarioError> for CapiError {
 impl From<PlanError> for CapiError {
     fn from(e: PlanError) -> Self {
         match e {
-            PlanError::Scenario(s) => s.into(),
             e @ (PlanError::InvalidInput { .. } | PlanError::StructureChanged(_)) => {
                 Self::InvalidArgument(e.to_string())
             }

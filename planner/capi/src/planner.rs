@@ -4,10 +4,8 @@
 use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
-use planner::obstacle::{ObstacleModel, Prediction};
-use planner::scenario::{
-    distance_to_box, PredictorKind, Scenario, UOptMode, MAX_START_OUTSIDE_BOX,
-};
+use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::scenario::{distance_to_box, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
 use planner::{Budget, Plan, Planner, SolveMode};
 use std::ffi::{c_char, CStr};
 
@@ -142,7 +140,7 @@ pub struct UavtrajPlanner {
 
 impl UavtrajPlanner {
     fn from_scenario(s: &Scenario) -> Result<Self, CapiError> {
-        let planner = Planner::from_scenario(s)?;
+        let planner = s.planner()?;
         let linear_solver = UavtrajLinearSolver::from(&planner.linear_solver());
         let radii = planner.data().obstacles.iter().map(|o| o.radius).collect();
         let size = UavtrajProblemSize {

@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 use super::record::{execute, panic_message, Outcome};
 use super::spec::RunKind;
 use super::BatchError;
-use crate::planner::solver_config;
 use crate::scenario::Scenario;
 
 /// Stack size of each thread of the thread executor: Linux's default main-thread stack, 8 MiB.
@@ -103,7 +102,7 @@ pub struct ExecutorDecision {
 /// its linear solver needs no process-wide lock (the built-in one; MUMPS and a user-supplied
 /// HSL library keep the lock).
 pub fn thread_safe(scenario: &Scenario) -> bool {
-    !solver_config(scenario).linear_solver.needs_lock()
+    !scenario.solver_config().linear_solver.needs_lock()
 }
 
 /// What the executor choice needs to know of the runs of a batch, gathered one run at a time
@@ -311,7 +310,7 @@ where
 mod tests {
     use super::*;
 
-    fn lab(linear: crate::scenario::LinearSolverKind) -> Scenario {
+    fn lab(linear: crate::planner::LinearSolverKind) -> Scenario {
         let mut s = Scenario::lab();
         s.solver.linear_solver = linear;
         s
@@ -319,7 +318,7 @@ mod tests {
 
     #[test]
     fn auto_takes_threads_only_when_every_run_is_thread_safe() {
-        use crate::scenario::LinearSolverKind::{Builtin, Mumps};
+        use crate::planner::LinearSolverKind::{Builtin, Mumps};
         let (b, m) = (lab(Builtin), lab(Mumps));
         let pick = |c, runs: &[&Scenario]| {
             choose_executor(c, runs.iter().copied().enumerate()).map(|d| d.executor)

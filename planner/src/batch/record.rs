@@ -10,7 +10,7 @@ use super::spec::{Job, RunKind};
 use super::BatchError;
 use crate::closed_loop::{self, Clock, LoopConfig};
 use crate::scenario::Scenario;
-use crate::{Budget, Planner, SolveMode};
+use crate::{Budget, SolveMode};
 
 /// A solve-only run counts as colliding when its clearance certificate is below this, metres.
 pub const SOLVE_COLLISION_MARGIN_M: f64 = -1e-3;
@@ -160,7 +160,7 @@ fn closed(scenario: &Scenario) -> Outcome {
 
 fn solve(scenario: &Scenario) -> Outcome {
     let begun = std::time::Instant::now();
-    let plan = Planner::from_scenario(scenario).and_then(|mut p| {
+    let plan = scenario.planner().and_then(|mut p| {
         let plan = p.solve(SolveMode::Cold, &Budget::default())?;
         Ok((plan, p))
     });

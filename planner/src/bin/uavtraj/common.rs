@@ -1,7 +1,9 @@
 //! Options shared by the subcommands that take a scenario.
 
 use clap::Args;
-use planner::scenario::{ConstraintVariant, CostKind, Scenario};
+use planner::constraints::ConstraintVariant;
+use planner::scenario::Scenario;
+use planner::transcription::CostKind;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -128,14 +130,14 @@ pub struct ScenarioArgs {
     /// auto (builtin when its library is found). Default: the scenario's `solver.linear_solver`,
     /// itself auto.
     #[arg(long, value_parser = parse_linear)]
-    pub linear_solver: Option<planner::scenario::LinearSolverKind>,
+    pub linear_solver: Option<planner::planner::LinearSolverKind>,
 }
 
-fn parse_linear(s: &str) -> Result<planner::scenario::LinearSolverKind, String> {
+fn parse_linear(s: &str) -> Result<planner::planner::LinearSolverKind, String> {
     match s {
-        "mumps" => Ok(planner::scenario::LinearSolverKind::Mumps),
-        "builtin" => Ok(planner::scenario::LinearSolverKind::Builtin),
-        "auto" => Ok(planner::scenario::LinearSolverKind::Auto),
+        "mumps" => Ok(planner::planner::LinearSolverKind::Mumps),
+        "builtin" => Ok(planner::planner::LinearSolverKind::Builtin),
+        "auto" => Ok(planner::planner::LinearSolverKind::Auto),
         other => Err(format!(
             "unknown linear solver `{other}` (auto, mumps, builtin)"
         )),
@@ -190,7 +192,7 @@ impl ScenarioArgs {
             s.solver.elastic = false;
         }
         if self.lbfgs {
-            s.solver.hessian = planner::scenario::HessianKind::Lbfgs;
+            s.solver.hessian = planner::planner::HessianKind::Lbfgs;
         }
         if let Some(l) = self.linear_solver {
             s.solver.linear_solver = l;

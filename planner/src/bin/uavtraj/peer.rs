@@ -147,7 +147,7 @@ pub fn run_sequence(args: SequenceArgs) -> Result<ExitCode, Box<dyn std::error::
     }
     let scenario: Scenario = args.scenario.load()?;
     let predictor = scenario.effective_predictor();
-    let mut planner = Planner::from_scenario(&scenario)?;
+    let mut planner = scenario.planner()?;
     let layout = layout_json(&planner)?;
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
     let cold_x0 = initial_point(&mut planner);

@@ -4,10 +4,11 @@ use crate::common::{at_path, outln, ScenarioArgs};
 use clap::Args;
 use planner::batch::record::{no_plan_reason, plan_never_adopted};
 use planner::closed_loop::{self, Clock, LoopConfig, RunResult};
+use planner::obstacle::PredictorKind;
 use planner::report::{
     draw_histogram, draw_lines, draw_top_view, write_solves_csv, write_steps_csv, TopView,
 };
-use planner::scenario::{LatencyModel, PredictorKind, Scenario, UOptMode};
+use planner::scenario::{LatencyModel, Scenario, UOptMode};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

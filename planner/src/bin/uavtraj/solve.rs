@@ -4,7 +4,7 @@ use crate::common::{at_path, outln, ScenarioArgs};
 use autodiff::{check_derivatives, CheckSettings};
 use clap::Args;
 use planner::report::{draw_top_view, write_plan_csv, TopView};
-use planner::{Budget, Planner, SolveMode};
+use planner::{Budget, SolveMode};
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,7 +32,7 @@ pub struct SolveArgs {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let scenario = args.scenario.load()?;
-    let mut planner = Planner::from_scenario(&scenario)?;
+    let mut planner = scenario.planner()?;
     let plan = planner.solve(SolveMode::Cold, &Budget::default())?;
     // The cold solve started from the fresh guess, which is still the NLP's starting point.
     let emitted = if args.emit_iterates {
