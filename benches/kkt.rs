@@ -21,9 +21,9 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use ipopt::{LinearSolver, Options, Problem};
-use planner::scenario::Scenario;
 use planner::Degree;
 use planner::{Budget, Planner, SolveMode};
+use sim::scenario::Scenario;
 use std::time::Duration;
 
 fn lab(nodes: usize) -> Scenario {

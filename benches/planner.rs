@@ -5,14 +5,14 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use ipopt::Problem;
+use lab::bench::lab_with_obstacles;
 use planner::apf::{correction, ApfSettings};
-use planner::bench::lab_with_obstacles;
-use planner::closed_loop::{run, LoopConfig};
 use planner::constraints::ConstraintVariant;
 use planner::planner::HessianKind;
-use planner::scenario::Scenario;
 use planner::transcription::CostKind;
 use planner::{Budget, Planner, SolveMode};
+use sim::closed_loop::{run, LoopConfig};
+use sim::scenario::Scenario;
 use std::time::Duration;
 
 fn scenario(n: usize, obstacles: usize) -> Scenario {

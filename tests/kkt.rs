@@ -8,8 +8,8 @@
 
 use ipopt::test_problems::Hs071;
 use ipopt::{EvalError, Index, LinearSolver, Options, Problem, Solution, Solver, Start, Status};
-use planner::scenario::Scenario;
 use planner::{Budget, Degree, Planner, SolveMode};
+use sim::scenario::Scenario;
 
 fn solve_with(linear: LinearSolver, options: Options, problem: &mut dyn Problem) -> Solution {
     let solver = Solver::new(options.with("tol", 1e-10))

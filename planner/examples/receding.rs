@@ -7,8 +7,8 @@
 
 use ipopt::OptionValue;
 use planner::constraints::ConstraintVariant;
-use planner::scenario::Scenario;
 use planner::{Budget, Planner, SolveMode};
+use sim::scenario::Scenario;
 
 fn parse(v: &str) -> OptionValue {
     if let Ok(i) = v.parse::<i32>() {

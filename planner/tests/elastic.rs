@@ -2,9 +2,9 @@
 //! elastic re-solve, which keeps the largest common clearance, and a diagnosis that tells a
 //! proved-infeasible problem from a local failure of Ipopt.
 
-use planner::closed_loop::{self, LoopConfig};
-use planner::scenario::Scenario;
 use planner::{Budget, Outcome, SolveMode};
+use sim::closed_loop::{self, LoopConfig};
+use sim::scenario::Scenario;
 
 /// `doc[table][key] = value`, adding the key when the lab file does not spell it out.
 fn set(doc: &mut toml::Table, table: &str, key: &str, value: toml::Value) {
@@ -301,7 +301,7 @@ velocity = [0.008455893338367715, -0.014304405102079754, 0.0]
 
 #[test]
 fn escape_plans_fly_the_uav_out_of_a_squeeze_between_two_drones() {
-    let default = planner::scenario::default_planning_margin_m();
+    let default = sim::scenario::default_planning_margin_m();
     for margin in [default, 0.0] {
         let s = squeeze(margin, true);
         let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)

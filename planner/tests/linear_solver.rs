@@ -2,9 +2,9 @@
 //! is resolved when a planner is made, from what is installed then, and the run records which
 //! solver ran. One test, because it changes the process environment.
 
-use planner::closed_loop::{self, LoopConfig};
 use planner::planner::LinearSolverKind;
-use planner::scenario::Scenario;
+use sim::closed_loop::{self, LoopConfig};
+use sim::scenario::Scenario;
 
 const LAB: &str = include_str!("../../scenarios/lab.toml");
 

@@ -3,7 +3,7 @@
 use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
-use planner::closed_loop::command;
+use sim::closed_loop::command;
 
 /// Paper value of the APF's α (`F = ½ (1 + tanh(α R − ‖r‖)) − η`).
 pub const UAVTRAJ_APF_PAPER_ALPHA: f64 = 1.875;

@@ -4,12 +4,12 @@
 use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use crate::planner::{LoopSettings, UavtrajLinearSolver, UavtrajPlanner};
-use planner::closed_loop::{command, planned_command, SolveRecord};
-use planner::estimator::ObstacleEstimator;
 use planner::obstacle::PredictorKind;
 use planner::obstacle::{ObstacleModel, Prediction};
-use planner::realtime::{BackgroundOptimizer, PlanRequest};
 use planner::{Budget, Plan};
+use sim::closed_loop::{command, planned_command, SolveRecord};
+use sim::estimator::ObstacleEstimator;
+use sim::realtime::{BackgroundOptimizer, PlanRequest};
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -1,8 +1,8 @@
 //! Status codes, the Rust error behind them, the thread-local last-error message and the guard
 //! that every entry point runs its body in.
 
-use planner::scenario::ScenarioError;
 use planner::PlanError;
+use sim::scenario::ScenarioError;
 use std::cell::RefCell;
 use std::ffi::{c_char, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};

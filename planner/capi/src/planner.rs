@@ -5,8 +5,8 @@ use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
 use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
-use planner::scenario::{distance_to_box, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
 use planner::{Budget, Plan, Planner, SolveMode};
+use sim::scenario::{distance_to_box, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
 use std::ffi::{c_char, CStr};
 
 /// How `uavtraj_planner_solve` starts (pass the value as its `int32_t mode`).

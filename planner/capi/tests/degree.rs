@@ -1,7 +1,7 @@
 //! Through the C API too, `transcription.nodes = N` builds degree N (N + 1 nodes): the sizes
 //! follow the closed-form counts and the minimum time is the independent LP optimum.
 
-#[path = "../../tests/support/cgl_lp.rs"]
+#[path = "../../../tests/support/cgl_lp.rs"]
 mod cgl_lp;
 
 use cgl_lp::{minimum_time, Case};

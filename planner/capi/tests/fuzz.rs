@@ -10,7 +10,7 @@
 //! The short run is part of `cargo test`; `scripts/fuzz` runs many more cases
 //! (`UAVTRAJ_FUZZ_CASES`, see docs/fuzzing.md).
 
-#[path = "../../tests/support/fuzz_config.rs"]
+#[path = "../../../tests/support/fuzz_config.rs"]
 mod fuzz_config;
 
 use proptest::prelude::*;

@@ -1,0 +1,223 @@
+//! Options shared by the subcommands that take a scenario.
+
+use clap::Args;
+use planner::constraints::ConstraintVariant;
+use planner::transcription::CostKind;
+use sim::scenario::Scenario;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// `println!` that returns [`StdoutError`] from the enclosing function instead of panicking when
+/// standard output cannot be written (a full disk, a closed pipe).
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::common::write_stdout(format_args!($($arg)*))?
+    };
+}
+pub(crate) use outln;
+
+/// Standard output could not be written.
+#[derive(Debug)]
+pub struct StdoutError(pub std::io::Error);
+
+impl std::fmt::Display for StdoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write to standard output: {}", self.0)
+    }
+}
+
+impl std::error::Error for StdoutError {}
+
+/// Writes one line to standard output (see [`outln!`]).
+pub fn write_stdout(args: std::fmt::Arguments<'_>) -> Result<(), StdoutError> {
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(StdoutError)
+}
+
+/// A file system error with the path it happened on.
+#[derive(Debug)]
+pub struct PathError {
+    /// What was being done, e.g. `cannot create folder`.
+    pub what: &'static str,
+    /// The file or folder.
+    pub path: PathBuf,
+    /// The cause.
+    pub source: std::io::Error,
+}
+
+impl std::fmt::Display for PathError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} {}: {}", self.what, self.path.display(), self.source)
+    }
+}
+
+impl std::error::Error for PathError {}
+
+/// Maps an IO error on `path` to a [`PathError`].
+pub fn at_path<'a>(
+    what: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(std::io::Error) -> PathError + 'a {
+    move |source| PathError {
+        what,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A scenario name made safe as one file name: characters other than ASCII letters, digits, `-`,
+/// `_` and `.` become `_`, a leading `.` becomes `_` (no `..`, no hidden folder, no separator),
+/// at most 100 characters; `None` if nothing is left.
+pub fn safe_file_name(name: &str) -> Option<String> {
+    let mut s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(100)
+        .collect();
+    if s.starts_with('.') {
+        s.replace_range(0..1, "_");
+    }
+    (!s.is_empty()).then_some(s)
+}
+
+/// Which scenario, and overrides of its most used fields.
+#[derive(Debug, Args)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file (default: the built-in lab scenario, docs/design.md §7).
+    pub scenario: Option<PathBuf>,
+    /// Select exactly the paper's choices (eq. 5 constraint, pure-time cost, u(0) command).
+    #[arg(long)]
+    pub paper: bool,
+    /// Polynomial degree N per phase, i.e. N + 1 nodes (overrides transcription.nodes).
+    #[arg(
+        long,
+        visible_alias = "degree",
+        value_name = "N",
+        allow_negative_numbers = true
+    )]
+    pub nodes: Option<usize>,
+    /// Obstacle constraint: paper, paper-squared or segment (overrides transcription.constraint).
+    #[arg(long, value_parser = parse_variant)]
+    pub constraint: Option<ConstraintVariant>,
+    /// Cost: time or regularized (overrides transcription.cost).
+    #[arg(long, value_parser = parse_cost)]
+    pub cost: Option<CostKind>,
+    /// CPU-time cap of each solve, seconds (overrides solver.max_time_s).
+    #[arg(long, allow_negative_numbers = true)]
+    pub max_time: Option<f64>,
+    /// Re-solves with inflated obstacles that make a plan's clearance certificate hold, 0..=10
+    /// (overrides solver.max_refinements; 0 solves the plain NLP and only reports the
+    /// certificate).
+    #[arg(long, value_name = "R")]
+    pub max_refinements: Option<u32>,
+    /// No elastic re-solve and no escape plan when the plain NLP fails (sets
+    /// solver.elastic = false): a failed solve then gives no plan.
+    #[arg(long)]
+    pub no_elastic: bool,
+    /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
+    #[arg(long)]
+    pub lbfgs: bool,
+    /// Linear solver behind Ipopt: mumps (Debian's), builtin (the workspace's sparse LDLᵀ) or
+    /// auto (builtin when its library is found). Default: the scenario's `solver.linear_solver`,
+    /// itself auto.
+    #[arg(long, value_parser = parse_linear)]
+    pub linear_solver: Option<planner::planner::LinearSolverKind>,
+}
+
+fn parse_linear(s: &str) -> Result<planner::planner::LinearSolverKind, String> {
+    match s {
+        "mumps" => Ok(planner::planner::LinearSolverKind::Mumps),
+        "builtin" => Ok(planner::planner::LinearSolverKind::Builtin),
+        "auto" => Ok(planner::planner::LinearSolverKind::Auto),
+        other => Err(format!(
+            "unknown linear solver `{other}` (auto, mumps, builtin)"
+        )),
+    }
+}
+
+fn parse_cost(s: &str) -> Result<CostKind, String> {
+    match s {
+        "time" => Ok(CostKind::Time),
+        "regularized" => Ok(CostKind::Regularized),
+        other => Err(format!("unknown cost `{other}` (time, regularized)")),
+    }
+}
+
+fn parse_variant(s: &str) -> Result<ConstraintVariant, String> {
+    match s {
+        "paper" => Ok(ConstraintVariant::Paper),
+        "paper-squared" => Ok(ConstraintVariant::PaperSquared),
+        "segment" => Ok(ConstraintVariant::Segment),
+        other => Err(format!(
+            "unknown constraint `{other}` (paper, paper-squared, segment)"
+        )),
+    }
+}
+
+impl ScenarioArgs {
+    /// Loads the scenario and applies the overrides (validated again afterwards).
+    pub fn load(&self) -> Result<Scenario, Box<dyn std::error::Error>> {
+        let mut s = match &self.scenario {
+            Some(path) => Scenario::from_file(path)?,
+            None => Scenario::lab(),
+        };
+        if self.paper {
+            s.transcription.paper = true;
+        }
+        if let Some(n) = self.nodes {
+            s.transcription.nodes = n;
+        }
+        if let Some(v) = self.constraint {
+            s.transcription.constraint = v;
+        }
+        if let Some(c) = self.cost {
+            s.transcription.cost = c;
+        }
+        if let Some(t) = self.max_time {
+            s.solver.max_time_s = t;
+        }
+        if let Some(r) = self.max_refinements {
+            s.solver.max_refinements = r;
+        }
+        if self.no_elastic {
+            s.solver.elastic = false;
+        }
+        if self.lbfgs {
+            s.solver.hessian = planner::planner::HessianKind::Lbfgs;
+        }
+        if let Some(l) = self.linear_solver {
+            s.solver.linear_solver = l;
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// A short name for reports: the scenario's name, else the file stem, else `lab`.
+    pub fn name(&self, s: &Scenario) -> String {
+        if s.name.is_empty() {
+            self.scenario
+                .as_ref()
+                .and_then(|p| p.file_stem())
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "lab".into())
+        } else {
+            s.name.clone()
+        }
+    }
+
+    /// The name of the default output folder `out/<name>`: [`ScenarioArgs::name`] made a safe
+    /// file name ([`safe_file_name`]), so that a free-text name such as `../../x` or `/tmp/x`
+    /// cannot write outside `out/`.
+    pub fn folder_name(&self, s: &Scenario) -> String {
+        safe_file_name(&self.name(s)).unwrap_or_else(|| "scenario".into())
+    }
+}

@@ -1,0 +1,328 @@
+//! End-to-end tests of the planner (issue: the paper's pseudospectral minimum-time problem).
+
+use autodiff::{check_derivatives, CheckSettings};
+use ipopt::Problem;
+use planner::constraints::ConstraintVariant;
+use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::transcription::CostKind;
+use planner::{Budget, PlanError, Planner, SolveMode};
+use sim::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
+
+fn lab_without_obstacles() -> Scenario {
+    let mut s = Scenario::lab();
+    s.obstacles.clear();
+    s
+}
+
+fn static_obstacle(center: [f64; 3], radius: f64) -> ObstacleSpec {
+    ObstacleSpec {
+        radius,
+        motion: ObstacleMotion::Static { position: center },
+    }
+}
+
+fn solve(s: &Scenario) -> planner::Plan {
+    let mut p = s.planner().expect("planner");
+    p.solve(SolveMode::Cold, &Budget::default()).expect("solve")
+}
+
+#[test]
+fn without_obstacles_the_pure_time_optimum_is_the_analytic_six_seconds() {
+    for n in [8, 16, 32] {
+        let mut s = lab_without_obstacles();
+        s.transcription.nodes = n;
+        s.transcription.cost = CostKind::Time;
+        let plan = solve(&s);
+        assert!(plan.converged(), "N = {n}: {}", plan.status);
+        assert!(
+            (plan.duration() - 6.0).abs() < 1e-6,
+            "N = {n}: T = {}",
+            plan.duration()
+        );
+    }
+}
+
+#[test]
+fn the_regularized_cost_stays_within_one_percent_of_the_minimum_time() {
+    for n in [8, 16, 32] {
+        let mut s = lab_without_obstacles();
+        s.transcription.nodes = n;
+        s.transcription.cost = CostKind::Regularized;
+        let plan = solve(&s);
+        assert!(plan.converged(), "N = {n}: {}", plan.status);
+        assert!(
+            (plan.duration() - 6.0).abs() < 0.06,
+            "N = {n}: T = {}",
+            plan.duration()
+        );
+    }
+}
+
+/// Every constraint row of the NLP at the plan's point lies within its bounds (to `tol`).
+fn assert_constraints_hold(planner: &mut Planner, x: &[f64], tol: f64) {
+    let nlp = planner.nlp_mut();
+    let m = nlp.num_constraints();
+    let (mut xl, mut xu, mut gl, mut gu) = (
+        vec![0.0; x.len()],
+        vec![0.0; x.len()],
+        vec![0.0; m],
+        vec![0.0; m],
+    );
+    Problem::bounds(nlp, &mut xl, &mut xu, &mut gl, &mut gu);
+    let mut g = vec![0.0; m];
+    nlp.constraints_at(x, &mut g);
+    for i in 0..m {
+        assert!(
+            g[i] >= gl[i] - tol && g[i] <= gu[i] + tol,
+            "row {i}: {} not in [{}, {}]",
+            g[i],
+            gl[i],
+            gu[i]
+        );
+    }
+}
+
+/// An independent dense check of the certificate: sample the trajectory finely and compare.
+fn independent_min_margin(plan: &planner::Plan, k: usize) -> f64 {
+    let traj = &plan.trajectory;
+    let o = &plan.obstacles[k];
+    let (t0, t1) = (traj.start_time(), traj.end_time());
+    (0..=20000)
+        .map(|i| {
+            let t = t0 + (t1 - t0) * i as f64 / 20000.0;
+            let x = traj.position(t);
+            let p = o.position_at_f64(t);
+            ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt()
+                - o.radius
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn static_obstacles_are_avoided_and_the_certificate_is_right() {
+    let one = vec![static_obstacle([0.0, 0.0, 0.75], 0.5)];
+    let two = vec![
+        static_obstacle([0.0, 0.0, 0.75], 0.5),
+        static_obstacle([0.9, -0.6, 0.75], 0.3),
+    ];
+    for obstacles in [one, two] {
+        let mut s = Scenario::lab();
+        s.obstacles = obstacles;
+        let mut planner = s.planner().unwrap();
+        let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+        assert!(plan.converged(), "{}", plan.status);
+        assert!(
+            plan.duration() > 6.0,
+            "an obstacle on the diagonal must cost time: T = {}",
+            plan.duration()
+        );
+        assert_constraints_hold(&mut planner, &plan.iterate.x, 1e-6);
+        assert_eq!(plan.clearance.len(), s.obstacles.len());
+        for c in &plan.clearance {
+            let dense = independent_min_margin(&plan, c.obstacle);
+            // The certificate samples 20 points per segment, the check 20000 along the whole path.
+            assert!(
+                c.min_margin_m >= dense - 1e-9,
+                "certificate {} below the dense minimum {dense}",
+                c.min_margin_m
+            );
+            assert!(
+                c.min_margin_m - dense < 2e-3,
+                "certificate {} misses the dense minimum {dense}",
+                c.min_margin_m
+            );
+            assert!(
+                dense > -0.02,
+                "the polynomial dips {dense} m into obstacle {}",
+                c.obstacle
+            );
+        }
+    }
+}
+
+#[test]
+fn waypoints_are_visited_in_order() {
+    let mut s = lab_without_obstacles();
+    s.uav.waypoints = vec![[1.5, -1.5, 0.75], [0.0, 0.0, 0.9]];
+    let plan = solve(&s);
+    assert!(plan.converged(), "{}", plan.status);
+    assert_eq!(plan.trajectory.phases.len(), 3);
+    let mut t = plan.trajectory.start_time();
+    for (k, w) in s.uav.waypoints.iter().enumerate() {
+        t += plan.trajectory.phases[k].duration;
+        let x = plan.trajectory.position(t);
+        for a in 0..3 {
+            assert!((x[a] - w[a]).abs() < 1e-6, "waypoint {k}: {x:?} vs {w:?}");
+        }
+    }
+    // Leg 1 is 3 m along y at 0.5 m/s: at least 6 s.
+    assert!(plan.trajectory.phases[0].duration >= 6.0 - 1e-6);
+}
+
+#[test]
+fn a_predicted_moving_obstacle_is_avoided_where_a_frozen_one_is_hit() {
+    let s = Scenario::from_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/moving-obstacle.toml"
+    ))
+    .unwrap();
+    let truth = |t: f64| s.obstacle_position(0, t);
+    let radius = s.obstacles[0].radius;
+    let min_true_margin = |plan: &planner::Plan| {
+        let tr = &plan.trajectory;
+        (0..=4000)
+            .map(|i| {
+                let t = tr.start_time() + tr.duration() * i as f64 / 4000.0;
+                let (x, p) = (tr.position(t), truth(t));
+                ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt()
+                    - radius
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut frozen = s.clone();
+    frozen.experiment.predictor = PredictorKind::Static;
+    let frozen_plan = solve(&frozen);
+    assert!(frozen_plan.converged());
+    let mut predicted = s.clone();
+    predicted.experiment.predictor = PredictorKind::ConstantVelocity;
+    let predicted_plan = solve(&predicted);
+    assert!(predicted_plan.converged(), "{}", predicted_plan.status);
+    let (mf, mp) = (
+        min_true_margin(&frozen_plan),
+        min_true_margin(&predicted_plan),
+    );
+    assert!(
+        mf < 0.0,
+        "the frozen-obstacle plan should hit the moving obstacle (margin {mf})"
+    );
+    assert!(
+        mp > -0.01,
+        "the predicted-obstacle plan should clear it (margin {mp})"
+    );
+}
+
+#[test]
+fn a_warm_re_solve_after_a_small_move_takes_at_most_half_the_cold_iterations() {
+    let s = Scenario::lab();
+    let mut planner = s.planner().unwrap();
+    let cold = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(cold.converged());
+    let dt = 0.1;
+    let start = cold.trajectory.position(dt);
+    planner.set_start(start, dt).unwrap();
+    planner
+        .set_obstacles(vec![s.prediction_at(0, dt, PredictorKind::TurnRate)])
+        .unwrap();
+    let warm = planner.solve(SolveMode::Warm, &Budget::default()).unwrap();
+    assert!(warm.converged(), "{}", warm.status);
+    assert!(warm.warm() && !warm.retried_cold());
+    assert!(
+        2 * warm.iterations() <= cold.iterations(),
+        "cold {} warm {}",
+        cold.iterations(),
+        warm.iterations()
+    );
+}
+
+#[test]
+fn every_variant_and_cost_converges_with_one_and_two_obstacles() {
+    for variant in [
+        ConstraintVariant::Paper,
+        ConstraintVariant::PaperSquared,
+        ConstraintVariant::Segment,
+    ] {
+        for cost in [CostKind::Time, CostKind::Regularized] {
+            for two in [false, true] {
+                let mut s = Scenario::lab();
+                s.transcription.constraint = variant;
+                s.transcription.cost = cost;
+                if two {
+                    s.obstacles.push(static_obstacle([0.9, -0.6, 0.75], 0.3));
+                }
+                let plan = solve(&s);
+                assert!(
+                    plan.converged(),
+                    "{variant:?} {cost:?} two={two}: {}",
+                    plan.status
+                );
+                assert!(
+                    plan.min_clearance() > -0.05,
+                    "{variant:?} {cost:?}: clearance {}",
+                    plan.min_clearance()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_start_slightly_outside_the_position_box_still_solves() {
+    let mut s = Scenario::lab();
+    s.uav.start = [-2.03, -1.5, 0.47];
+    let plan = solve(&s);
+    assert!(plan.converged(), "{}", plan.status);
+    let x0 = plan.trajectory.position(0.0);
+    assert!(
+        (x0[0] + 2.03).abs() < 1e-9 && (x0[2] - 0.47).abs() < 1e-9,
+        "start not pinned: {x0:?}"
+    );
+}
+
+#[test]
+fn invalid_inputs_give_named_errors() {
+    let mut p = Scenario::lab().planner().unwrap();
+    match p.set_start([f64::NAN, 0.0, 0.75], 0.0) {
+        Err(PlanError::InvalidInput { field, .. }) => assert_eq!(field, "start[0]"),
+        other => panic!("{other:?}"),
+    }
+    let bad = ObstacleModel {
+        position: [0.0, 0.0, 0.75],
+        radius: -0.5,
+        prediction: Prediction::Static,
+        t_ref: 0.0,
+    };
+    match p.set_obstacles(vec![bad]) {
+        Err(PlanError::InvalidInput { field, .. }) => assert_eq!(field, "obstacles[0].radius"),
+        other => panic!("{other:?}"),
+    }
+    match p.set_obstacles(vec![]) {
+        Err(PlanError::StructureChanged(_)) => {}
+        other => panic!("{other:?}"),
+    }
+    let inside = ObstacleModel {
+        position: [1.5, 1.5, 0.75],
+        radius: 0.5,
+        prediction: Prediction::Static,
+        t_ref: 0.0,
+    };
+    p.set_obstacles(vec![inside]).unwrap();
+    match p.solve(SolveMode::Cold, &Budget::default()) {
+        Err(PlanError::InvalidInput { field, reason }) => {
+            assert_eq!(field, "goal");
+            assert!(reason.contains("inside"), "{reason}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn the_derivatives_of_the_whole_lab_problem_pass_the_checker() {
+    for variant in [
+        ConstraintVariant::Paper,
+        ConstraintVariant::PaperSquared,
+        ConstraintVariant::Segment,
+    ] {
+        let mut s = Scenario::lab();
+        s.transcription.constraint = variant;
+        s.transcription.nodes = 8;
+        let mut planner = s.planner().unwrap();
+        let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+        let report = check_derivatives(
+            planner.nlp_mut(),
+            &plan.iterate.x,
+            &CheckSettings::default(),
+        )
+        .unwrap();
+        assert!(report.passes(1e-6), "{variant:?}:\n{report}");
+    }
+}
