@@ -6,7 +6,7 @@
 //! `libhsl.so`) in the same profile first:
 //!
 //! ```sh
-//! cargo build --release -p planner --bin uavtraj
+//! cargo build --release -p cli --bin uavtraj
 //! cargo build --release -p hsl
 //! cargo bench -p uavtraj-suite --bench batch
 //! ```
@@ -42,7 +42,7 @@ fn uavtraj() -> PathBuf {
         .find(|p| p.is_file())
         .unwrap_or_else(|| {
             panic!(
-                "no uavtraj binary near {}: run `cargo build --release -p planner --bin uavtraj` \
+                "no uavtraj binary near {}: run `cargo build --release -p cli --bin uavtraj` \
                  and `cargo build --release -p hsl` first, or set UAVTRAJ_BIN",
                 exe.display()
             )

@@ -519,7 +519,7 @@ def main(argv=None) -> int:
     warm_options = OUR_WARM_OPTIONS if a.casadi_warm == "ours" else None
     if not os.access(a.uavtraj, os.X_OK):
         print(f"{a.uavtraj} is not executable; build it with "
-              "`cargo build --release -p planner --bin uavtraj`", file=sys.stderr)
+              "`cargo build --release -p cli --bin uavtraj`", file=sys.stderr)
         return 2
 
     out = print

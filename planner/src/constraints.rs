@@ -7,6 +7,7 @@
 //! `b = C_{i+1} − p(t_{i+1})`. A static prediction gives exactly the paper's constraint.
 
 use crate::obstacle::ObstacleModel;
+use crate::vec3::{dot, sub};
 use autodiff::Element;
 use num_dual::DualNum;
 use serde::{Deserialize, Serialize};
@@ -23,14 +24,6 @@ pub enum ConstraintVariant {
     Segment,
 }
 toml_names!(ConstraintVariant { Paper => "paper", PaperSquared => "paper-squared", Segment => "segment" });
-
-fn sub<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3]) -> [D; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3]) -> D {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
 
 /// Projection parameter `s` of the obstacle (the origin of the obstacle frame) on the segment
 /// `a → b`, guarded by `ε²` against a zero-length segment.

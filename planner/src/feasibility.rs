@@ -8,6 +8,7 @@
 use crate::cgl::Cgl;
 use crate::obstacle::ObstacleModel;
 use crate::transcription::{Layout, ProblemData};
+use crate::vec3::norm;
 
 /// How far ahead [`infeasibility_proof`] looks, seconds.
 pub const PROOF_HORIZON_S: f64 = 10.0;
@@ -110,10 +111,6 @@ pub fn radius_shortfall(
     worst
 }
 
-fn norm(a: [f64; 3]) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-}
-
 /// Distance from the origin to the segment `a → b`.
 fn segment_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     let e = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
@@ -179,7 +176,7 @@ mod tests {
         for x in [2.0 - 0.5 * tau, 2.0] {
             for y in [2.0 - 0.5 * tau, 2.0] {
                 for z in [0.5, (0.5 + 0.5 * tau).min(1.0)] {
-                    let dd = ((x - c[0]).powi(2) + (y - c[1]).powi(2) + (z - c[2]).powi(2)).sqrt();
+                    let dd = crate::vec3::dist([x, y, z], c);
                     assert!(dd < 1.0, "corner ({x}, {y}, {z}) at {dd} m");
                 }
             }

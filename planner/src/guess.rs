@@ -17,6 +17,7 @@
 //! `margin = 0.05` keeps 5 % of `R` clear). Negative or NaN margins are treated as 0.
 
 use crate::cgl::{self, Cgl};
+use crate::vec3::{add, dot, lerp, norm, scale, sub};
 
 /// Shortest duration (s) a guess ever gets, so that `T > 0` even for coincident end points.
 pub const MIN_DURATION: f64 = 1e-3;
@@ -47,25 +48,6 @@ pub struct Guess {
     pub u: Vec<[f64; 3]>,
     /// Phase duration `T` (s), at least [`MIN_DURATION`].
     pub t: f64,
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-fn lerp(a: [f64; 3], b: [f64; 3], s: f64) -> [f64; 3] {
-    add(a, scale(sub(b, a), s))
 }
 
 fn clean_margin(margin: f64) -> f64 {
@@ -343,14 +325,11 @@ pub fn initial_guess(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vec3::dist;
 
     const START: [f64; 3] = [-1.5, -1.5, 0.75];
     const GOAL: [f64; 3] = [1.5, 1.5, 0.75];
     const V: [f64; 3] = [0.5, 0.5, 0.5];
-
-    fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-        norm(sub(a, b))
-    }
 
     #[test]
     fn straight_line_nodes_and_time() {

@@ -33,6 +33,7 @@ pub mod obstacle;
 pub mod plan;
 pub mod planner;
 pub mod transcription;
+pub mod vec3;
 
 pub use crate::cgl::Degree;
 pub use crate::planner::{Attempt, Budget, Outcome, Plan, Planner, SolveMode, SolverConfig};

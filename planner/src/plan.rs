@@ -3,6 +3,7 @@
 
 use crate::cgl::Cgl;
 use crate::obstacle::ObstacleModel;
+use crate::vec3::dist;
 use serde::Serialize;
 
 /// One phase (leg) of a trajectory.
@@ -131,9 +132,7 @@ impl Trajectory {
                 for &t in &times {
                     let x = self.position(t);
                     let p = o.position_at_f64(t);
-                    let d = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2))
-                        .sqrt();
-                    let m = d - o.radius;
+                    let m = dist(x, p) - o.radius;
                     if m < best.min_margin_m {
                         best = Clearance {
                             obstacle: k,

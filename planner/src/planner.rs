@@ -5,6 +5,7 @@ use crate::cgl::{Cgl, Degree};
 use crate::obstacle::ObstacleModel;
 use crate::plan::{Clearance, Phase, Trajectory};
 use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
+use crate::vec3::dist;
 use crate::PlanError;
 use autodiff::{hessian_options, HessianMode};
 use ipopt::{Control, Iterate, IterationInfo, Options, Solver, Start, Status};
@@ -891,8 +892,7 @@ fn smallest_clearance(
         let x = position(t);
         for (o, &r) in data.obstacles.iter().zip(radii) {
             let p = o.position_at_f64(t);
-            let d = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
-            worst = worst.min(d - r);
+            worst = worst.min(dist(x, p) - r);
         }
     }
     worst
@@ -1104,14 +1104,12 @@ fn validate_data(d: &ProblemData) -> Result<(), PlanError> {
     for (k, o) in d.obstacles.iter().enumerate() {
         validate_obstacle(k, o)?;
         let p = o.position_at_f64(d.t0);
-        let dist =
-            ((d.goal[0] - p[0]).powi(2) + (d.goal[1] - p[1]).powi(2) + (d.goal[2] - p[2]).powi(2))
-                .sqrt();
-        if dist < o.radius && matches!(o.prediction, crate::obstacle::Prediction::Static) {
+        let distance = dist(d.goal, p);
+        if distance < o.radius && matches!(o.prediction, crate::obstacle::Prediction::Static) {
             return Err(PlanError::invalid(
                 "goal",
                 format!(
-                    "lies inside static obstacle {k} (distance {dist:.3} m < R = {} m)",
+                    "lies inside static obstacle {k} (distance {distance:.3} m < R = {} m)",
                     o.radius
                 ),
             ));

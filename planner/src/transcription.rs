@@ -20,6 +20,7 @@ use crate::constraints::{
 };
 use crate::guess::{initial_guess, Sphere};
 use crate::obstacle::ObstacleModel;
+use crate::vec3::dist;
 use crate::PlanError;
 use autodiff::{GroupId, Nlp, NlpBuilder, Target};
 use serde::{Deserialize, Serialize};
@@ -119,10 +120,6 @@ impl ProblemData {
             })
             .collect()
     }
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// Where each variable of the NLP lives.

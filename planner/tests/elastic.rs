@@ -301,7 +301,7 @@ velocity = [0.008455893338367715, -0.014304405102079754, 0.0]
 
 #[test]
 fn escape_plans_fly_the_uav_out_of_a_squeeze_between_two_drones() {
-    let default = sim::scenario::default_planning_margin_m();
+    let default = sim::scenario::Experiment::default().planning_margin_m;
     for margin in [default, 0.0] {
         let s = squeeze(margin, true);
         let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None)

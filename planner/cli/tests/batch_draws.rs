@@ -194,7 +194,7 @@ fn a_parameter_s_draws_do_not_depend_on_the_other_parameters() {
     assert!((0..20).all(|i| other.job(i).draws != one.job(i).draws));
 }
 
-/// The `major.minor` of a package as `Cargo.lock` locks it for the planner.
+/// The `major.minor` of a package as `Cargo.lock` locks it for the generator's crate (sim).
 fn locked_minor(lock: &str, name: &str) -> String {
     let packages: Vec<&str> = lock.split("[[package]]").collect();
     let field = |p: &str, key: &str| -> Option<String> {
@@ -202,16 +202,16 @@ fn locked_minor(lock: &str, name: &str) -> String {
             .find_map(|l| l.strip_prefix(&format!("{key} = \"")))
             .map(|v| v.trim_end_matches('"').to_string())
     };
-    // The planner's dependency line names the version when several are locked.
-    let planner = packages
+    // The generator's crate (sim, world::Rng) names the version when several are locked.
+    let sim = packages
         .iter()
-        .find(|p| field(p, "name").as_deref() == Some("planner"))
-        .expect("planner in Cargo.lock");
-    let dep = planner
+        .find(|p| field(p, "name").as_deref() == Some("sim"))
+        .expect("sim in Cargo.lock");
+    let dep = sim
         .lines()
         .map(|l| l.trim().trim_matches(|c| c == '"' || c == ','))
         .find(|l| *l == name || l.starts_with(&format!("{name} ")))
-        .unwrap_or_else(|| panic!("planner does not depend on {name}"));
+        .unwrap_or_else(|| panic!("sim does not depend on {name}"));
     let version = match dep.split_once(' ') {
         Some((_, v)) => v.to_string(),
         None => packages

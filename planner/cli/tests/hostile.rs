@@ -170,7 +170,7 @@ fn three_vectors_take_exactly_three_numbers() {
     }
     // The same through the document tree (batch overrides): an appended fourth element.
     let mut doc = Scenario::lab().to_toml_value().unwrap();
-    sim::scenario::set_path(&mut doc, "uav.gains[3]", toml::Value::Float(-5.0)).unwrap();
+    lab::batch::path::set_path(&mut doc, "uav.gains[3]", toml::Value::Float(-5.0)).unwrap();
     assert_eq!(invalid_field(Scenario::from_toml_value(doc)).0, "uav.gains");
     // Integers are numbers.
     Scenario::from_toml_str(&lab_with("gains", "gains = [1, 1, 1]")).unwrap();

@@ -107,8 +107,7 @@ pub fn write_plan_csv(
             write_numbers(w, std::iter::once(t).chain(x).chain(u).chain(v), 6)?;
             for o in obstacles {
                 let p = o.position_at_f64(t);
-                let d =
-                    ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+                let d = planner::vec3::dist(x, p);
                 write_numbers(w, p.into_iter().chain([d - o.radius]), 6)?;
             }
             w.write_record(None::<&[u8]>)?;

@@ -18,6 +18,7 @@ use planner::apf::{correction, ApfSettings};
 use planner::obstacle::PredictorKind;
 use planner::plan::Trajectory;
 use planner::planner::{Budget, Plan, Planner, SolveMode};
+use planner::vec3::dist;
 use planner::{Degree, PlanError};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -468,10 +469,6 @@ impl Targets {
             self.done = true;
         }
     }
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 fn clip(u: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {

@@ -1,8 +1,8 @@
 //! An obstacle tracker that gives the planner position, velocity and turn rate from past
 //! observations only — what a real tracker would give — never the true future.
 
-use planner::obstacle::PredictorKind;
-use planner::obstacle::{ObstacleModel, Prediction};
+use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::vec3::dist;
 use std::collections::VecDeque;
 
 /// Below this |cross product| / (chord lengths) the three points count as collinear.
@@ -102,7 +102,7 @@ impl ObstacleEstimator {
     fn worst_residual(&self, model: &ObstacleModel) -> f64 {
         self.history
             .iter()
-            .map(|&(t, p)| distance(p, model.position_at_f64(t)))
+            .map(|&(t, p)| dist(p, model.position_at_f64(t)))
             .fold(0.0, f64::max)
     }
 
@@ -119,7 +119,7 @@ impl ObstacleEstimator {
             let (ts, ps) = h[s];
             let v = velocity((ts, ps));
             let explained = h.range(s + 1..n - 1).all(|&(t, p)| {
-                distance(p, [0, 1, 2].map(|a| ps[a] + v[a] * (t - ts))) <= MANOEUVRE_TOLERANCE_M
+                dist(p, [0, 1, 2].map(|a| ps[a] + v[a] * (t - ts))) <= MANOEUVRE_TOLERANCE_M
             });
             if !explained {
                 break;
@@ -135,10 +135,6 @@ impl ObstacleEstimator {
 /// has to absorb rounding and the circle fit's conditioning; a tracker with measurement noise
 /// needs it above the noise.
 pub const MANOEUVRE_TOLERANCE_M: f64 = 2e-3;
-
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
 
 /// Velocity at `p2` and turn rate from three timed points.
 fn fit(t0: f64, p0: [f64; 3], t1: f64, p1: [f64; 3], t2: f64, p2: [f64; 3]) -> ([f64; 3], f64) {
@@ -274,7 +270,7 @@ mod tests {
         // it about half a metre away).
         let t = 246.0 / 60.0 + 1.0;
         let p = m.position_at_f64(t);
-        assert!(distance(p, patrol(t)) < 1e-9, "{p:?} vs {:?}", patrol(t));
+        assert!(dist(p, patrol(t)) < 1e-9, "{p:?} vs {:?}", patrol(t));
     }
 
     #[test]

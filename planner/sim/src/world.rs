@@ -1,7 +1,9 @@
 //! The simulated world: the first-order plant integrated exactly per control step, with optional
 //! position noise and command delay, and the true obstacle motions of a scenario.
 
-use crate::scenario::Scenario;
+use crate::scenario::{ObstacleMotion, ObstacleSpec, Scenario};
+use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::vec3::{dist, sub};
 use rand::distr::{Distribution, Uniform};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -165,6 +167,133 @@ impl World {
     }
 }
 
+// The true motion of the obstacles: what the world moves them by, and what the predictions of
+// the tests and of `uavtraj solve` start from.
+
+impl ObstacleSpec {
+    /// True centre at time `t` (s).
+    pub fn position(&self, t: f64) -> [f64; 3] {
+        match &self.motion {
+            ObstacleMotion::Static { position } => *position,
+            ObstacleMotion::Line { position, velocity } => {
+                [0, 1, 2].map(|a| position[a] + velocity[a] * t)
+            }
+            ObstacleMotion::Circle {
+                center,
+                circle_radius,
+                angular_speed,
+                phase,
+            } => {
+                let (s, c) = (angular_speed * t + phase).sin_cos();
+                [
+                    center[0] + circle_radius * c,
+                    center[1] + circle_radius * s,
+                    center[2],
+                ]
+            }
+            ObstacleMotion::Waypoints {
+                points,
+                speed,
+                cyclic,
+            } => waypoint_state(points, *speed, *cyclic, t).0,
+        }
+    }
+
+    /// True velocity at time `t` (m/s); for waypoint motion the velocity of the leg being flown
+    /// (right-continuous at the corners).
+    pub fn velocity(&self, t: f64) -> [f64; 3] {
+        match &self.motion {
+            ObstacleMotion::Static { .. } => [0.0; 3],
+            ObstacleMotion::Line { velocity, .. } => *velocity,
+            ObstacleMotion::Circle {
+                circle_radius,
+                angular_speed,
+                phase,
+                ..
+            } => {
+                let (s, c) = (angular_speed * t + phase).sin_cos();
+                let v = circle_radius * angular_speed;
+                [-v * s, v * c, 0.0]
+            }
+            ObstacleMotion::Waypoints {
+                points,
+                speed,
+                cyclic,
+            } => waypoint_state(points, *speed, *cyclic, t).1,
+        }
+    }
+
+    /// True turn rate about the vertical (rad/s): `angular_speed` for a circle, 0 otherwise.
+    pub fn turn_rate(&self) -> f64 {
+        match self.motion {
+            ObstacleMotion::Circle { angular_speed, .. } => angular_speed,
+            _ => 0.0,
+        }
+    }
+
+    /// The exact model of kind `kind` built from the true state at time `t` (which becomes the
+    /// model's `t_ref`): position only (static), position and velocity (constant velocity), or
+    /// position, velocity and [`ObstacleSpec::turn_rate`] (turn rate).
+    pub fn prediction(&self, t: f64, kind: PredictorKind) -> ObstacleModel {
+        let prediction = match kind {
+            PredictorKind::Static => Prediction::Static,
+            PredictorKind::ConstantVelocity => Prediction::ConstantVelocity {
+                velocity: self.velocity(t),
+            },
+            PredictorKind::TurnRate => Prediction::ConstantTurnRate {
+                velocity: self.velocity(t),
+                turn_rate: self.turn_rate(),
+            },
+        };
+        ObstacleModel {
+            position: self.position(t),
+            radius: self.radius,
+            prediction,
+            t_ref: t,
+        }
+    }
+}
+
+/// Position and velocity on the piecewise-linear path through `points` at `speed`.
+fn waypoint_state(points: &[[f64; 3]], speed: f64, cyclic: bool, t: f64) -> ([f64; 3], [f64; 3]) {
+    let first = match points.first() {
+        Some(p) => *p,
+        None => return ([0.0; 3], [0.0; 3]),
+    };
+    let n = points.len();
+    let legs = if cyclic { n } else { n - 1 };
+    let leg = |k: usize| (points[k], points[(k + 1) % n]);
+    let total: f64 = (0..legs).map(|k| dist(leg(k).0, leg(k).1)).sum();
+    if total.is_nan() || total <= 0.0 || speed.is_nan() || speed <= 0.0 || !t.is_finite() {
+        return (first, [0.0; 3]);
+    }
+    let mut s = speed * t;
+    if cyclic {
+        s = s.rem_euclid(total);
+    } else if s < 0.0 {
+        return (first, [0.0; 3]);
+    } else if s >= total {
+        return (points[n - 1], [0.0; 3]);
+    }
+    for k in 0..legs {
+        let (a, b) = leg(k);
+        let l = dist(a, b);
+        if l <= 0.0 {
+            continue;
+        }
+        if s < l || k + 1 == legs {
+            let f = (s / l).min(1.0);
+            let d = sub(b, a);
+            return (
+                [0, 1, 2].map(|i| a[i] + f * d[i]),
+                [0, 1, 2].map(|i| speed * d[i] / l),
+            );
+        }
+        s -= l;
+    }
+    (first, [0.0; 3])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -271,5 +400,120 @@ mod tests {
         }
         s.experiment.position_noise_m = 0.0;
         assert_eq!(World::new(&s).measured_position(), truth);
+    }
+
+    #[test]
+    fn true_motion_of_all_four_kinds() {
+        let mut s = Scenario::lab();
+        // the lab circle: (0.5 cos t, 0.5 sin t, 0.75)
+        for t in [0.0, 0.7, 3.0, 100.0] {
+            let p = s.obstacle_position(0, t);
+            let v = s.obstacle_velocity(0, t);
+            assert!((p[0] - 0.5 * t.cos()).abs() < 1e-12 && (p[1] - 0.5 * t.sin()).abs() < 1e-12);
+            assert_eq!(p[2], 0.75);
+            assert!((v[0] + 0.5 * t.sin()).abs() < 1e-12 && (v[1] - 0.5 * t.cos()).abs() < 1e-12);
+            assert_eq!(v[2], 0.0);
+        }
+        s.obstacles = vec![
+            ObstacleSpec {
+                radius: 0.3,
+                motion: ObstacleMotion::Static {
+                    position: [1.0, 1.0, 0.75],
+                },
+            },
+            ObstacleSpec {
+                radius: 0.3,
+                motion: ObstacleMotion::Line {
+                    position: [1.5, -1.2, 0.75],
+                    velocity: [-0.35, 0.35, 0.0],
+                },
+            },
+            ObstacleSpec {
+                radius: 0.3,
+                motion: ObstacleMotion::Waypoints {
+                    points: vec![[0.0, 0.0, 0.75], [1.0, 0.0, 0.75], [1.0, 2.0, 0.75]],
+                    speed: 0.5,
+                    cyclic: true,
+                },
+            },
+            ObstacleSpec {
+                radius: 0.3,
+                motion: ObstacleMotion::Waypoints {
+                    points: vec![[0.0, 0.0, 0.75], [1.0, 0.0, 0.75], [1.0, 2.0, 0.75]],
+                    speed: 0.5,
+                    cyclic: false,
+                },
+            },
+        ];
+        assert_eq!(s.obstacle_position(0, 5.0), [1.0, 1.0, 0.75]);
+        assert_eq!(s.obstacle_velocity(0, 5.0), [0.0; 3]);
+        let p = s.obstacle_position(1, 2.0);
+        assert!((p[0] - 0.8).abs() < 1e-15 && (p[1] + 0.5).abs() < 1e-15);
+        assert_eq!(s.obstacle_velocity(1, 2.0), [-0.35, 0.35, 0.0]);
+        // cyclic triangle: legs 1, 2, √5 long → period (3 + √5)/0.5
+        let close = |a: [f64; 3], b: [f64; 3]| dist(a, b) < 1e-12;
+        assert!(close(s.obstacle_position(2, 1.0), [0.5, 0.0, 0.75]));
+        assert!(close(s.obstacle_velocity(2, 1.0), [0.5, 0.0, 0.0]));
+        assert!(close(s.obstacle_position(2, 4.0), [1.0, 1.0, 0.75]));
+        assert!(close(s.obstacle_velocity(2, 4.0), [0.0, 0.5, 0.0]));
+        let period = (3.0 + 5f64.sqrt()) / 0.5;
+        assert!(close(
+            s.obstacle_position(2, period + 4.0),
+            [1.0, 1.0, 0.75]
+        ));
+        assert!(close(
+            s.obstacle_position(2, -period + 1.0),
+            [0.5, 0.0, 0.75]
+        ));
+        let back = s.obstacle_position(2, 6.0 + 5f64.sqrt()); // half-way along the closing leg
+        assert!(close(back, [0.5, 1.0, 0.75]), "{back:?}");
+        let v = s.obstacle_velocity(2, 6.0 + 5f64.sqrt());
+        assert!(close(v, [-0.5 / 5f64.sqrt(), -1.0 / 5f64.sqrt(), 0.0]));
+        // non-cyclic: stops at the last point, waits at the first before t = 0
+        assert!(close(s.obstacle_position(3, 100.0), [1.0, 2.0, 0.75]));
+        assert_eq!(s.obstacle_velocity(3, 100.0), [0.0; 3]);
+        assert!(close(s.obstacle_position(3, -1.0), [0.0, 0.0, 0.75]));
+        assert!(close(s.obstacle_position(3, 4.0), [1.0, 1.0, 0.75]));
+    }
+
+    #[test]
+    fn predictions_from_the_true_state() {
+        let s = Scenario::lab();
+        let t0 = 2.5;
+        let st = s.prediction_at(0, t0, PredictorKind::Static);
+        assert_eq!(st.prediction, Prediction::Static);
+        assert_eq!(st.position, s.obstacle_position(0, t0));
+        assert_eq!((st.t_ref, st.radius), (t0, 0.5));
+        let cv = s.prediction_at(0, t0, PredictorKind::ConstantVelocity);
+        assert_eq!(
+            cv.prediction,
+            Prediction::ConstantVelocity {
+                velocity: s.obstacle_velocity(0, t0)
+            }
+        );
+        let tr = s.prediction_at(0, t0, PredictorKind::TurnRate);
+        assert_eq!(
+            tr.prediction,
+            Prediction::ConstantTurnRate {
+                velocity: s.obstacle_velocity(0, t0),
+                turn_rate: 1.0
+            }
+        );
+        // the turn-rate model of the circle is exact
+        for k in 0..=100 {
+            let t = t0 + 0.1 * k as f64;
+            assert!(dist(tr.position_at_f64(t), s.obstacle_position(0, t)) < 1e-12);
+        }
+        // a line: constant velocity and turn rate (ω = 0) are exact too
+        let file = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scenarios/moving-obstacle.toml"
+        );
+        let m = Scenario::from_file(file).unwrap();
+        let tr = m.prediction_at(0, 1.0, PredictorKind::TurnRate);
+        assert!(
+            matches!(tr.prediction, Prediction::ConstantTurnRate { turn_rate, .. } if turn_rate == 0.0)
+        );
+        assert!(dist(tr.position_at_f64(7.0), m.obstacle_position(0, 7.0)) < 1e-12);
     }
 }

@@ -29,6 +29,7 @@
 
 pub mod aggregate;
 pub mod executor;
+pub mod path;
 pub mod record;
 pub mod select;
 pub mod spec;

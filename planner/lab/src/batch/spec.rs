@@ -31,7 +31,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::{fnv1a64, BatchError};
-use sim::scenario::{path_exists, set_path, Scenario};
+use crate::batch::path::{path_exists, set_path};
+use sim::scenario::Scenario;
 use sim::world::Rng;
 
 /// Largest number of runs of a batch SPEC (the sweep lengths times the Monte Carlo count): 2^53.
