@@ -46,7 +46,7 @@ CASES = [
     ("moving-obstacle", "scenarios/moving-obstacle.toml", {}),
     ("box (no obstacle)", "benches/peer/scenarios/box.toml", {}),
 ]
-# `ipopt::default_warm_options` merged with `planner::default_planner_warm_options`: what our warm
+# `ipopt::default_warm_options` merged with `planner::warm::default_options`: what our warm
 # solves use. Only with --casadi-warm ours (a diagnostic; the benchmark leaves CasADi untuned).
 OUR_WARM_OPTIONS = {
     "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,

@@ -209,22 +209,6 @@ impl Element<6> for ElasticNode {
     }
 }
 
-/// The bilinear part of the collocation row of one axis at one node: `−T K (u − x)`
-/// (the `Σ_j D_ij x_j` part is a linear term).
-///
-/// Variables: `[T, u, x]`.
-#[derive(Debug, Clone)]
-pub struct CollocationDynamics {
-    /// The autopilot gain `K` of this axis.
-    pub gain: f64,
-}
-
-impl Element<3> for CollocationDynamics {
-    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 3]) -> D {
-        v[0] * (v[1] - v[2]) * -self.gain
-    }
-}
-
 /// The regularization term of one node: `w q_i T ‖K (u_i − x_i)‖²`, the Clenshaw–Curtis
 /// quadrature of `w ∫ ‖ẋ‖² dt`. Among the many minimum-time trajectories (only the bottleneck axis
 /// is tight) it picks the one with the least kinetic effort, which makes the optimum unique.

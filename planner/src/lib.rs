@@ -25,6 +25,7 @@ mod names;
 
 pub mod apf;
 pub mod cgl;
+pub mod collocation;
 pub mod constraints;
 mod error;
 pub mod feasibility;
@@ -34,8 +35,9 @@ pub mod plan;
 pub mod planner;
 pub mod transcription;
 pub mod vec3;
+pub mod warm;
 
 pub use crate::cgl::Degree;
-pub use crate::planner::{Attempt, Budget, Outcome, Plan, Planner, SolveMode, SolverConfig};
+pub use crate::planner::{Budget, Planner, SolveMode, SolverConfig};
 pub use error::PlanError;
-pub use plan::{Clearance, Trajectory};
+pub use plan::{Attempt, Clearance, Outcome, Plan, Trajectory};

@@ -3,9 +3,10 @@
 
 use crate::cgl::{Cgl, Degree};
 use crate::obstacle::ObstacleModel;
-use crate::plan::{Clearance, Phase, Trajectory};
-use crate::transcription::{ProblemData, Transcription, MIN_PHASE_DURATION};
+use crate::plan::{plan_of, trajectory_of, Attempt, Plan, Trajectory, CERTIFICATE_TOLERANCE_M};
+use crate::transcription::{ProblemData, Transcription};
 use crate::vec3::dist;
+use crate::warm;
 use crate::PlanError;
 use autodiff::{hessian_options, HessianMode};
 use ipopt::{Control, Iterate, IterationInfo, Options, Solver, Start, Status};
@@ -128,77 +129,6 @@ impl Budget {
     }
 }
 
-/// One Ipopt run within a [`Plan`]'s solve.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Attempt {
-    /// Started warm.
-    pub warm: bool,
-    /// The elastic re-solve after the plain NLP failed (see [`SolverConfig::elastic`]).
-    pub elastic: bool,
-    /// The escape solve after the elastic plan cut an obstacle (see [`Plan::escape`]).
-    pub escape: bool,
-    /// A re-solve with inflated obstacles that makes the certificate hold
-    /// (see [`Plan::certified`]), warm from the previous attempt's solution.
-    pub refinement: bool,
-    /// Ipopt's status.
-    pub status: Status,
-    /// Iterations.
-    pub iterations: i32,
-    /// Wall time of this attempt.
-    pub wall_time: Duration,
-    /// Time inside our callbacks.
-    pub callback_time: Duration,
-}
-
-/// The result of [`Planner::solve`]: the trajectory of the final attempt, whether or not it
-/// converged (check [`Plan::converged`]).
-#[derive(Debug, Clone)]
-pub struct Plan {
-    /// Status of the final attempt.
-    pub status: Status,
-    /// The attempts in order (a failed warm solve followed by its cold retry gives two).
-    pub attempts: Vec<Attempt>,
-    /// The trajectory.
-    pub trajectory: Trajectory,
-    /// Final objective value.
-    pub objective: f64,
-    /// Largest constraint or bound violation at the returned point.
-    pub constraint_violation: f64,
-    /// The clearance certificate per obstacle, against the predictions used in the solve.
-    pub clearance: Vec<Clearance>,
-    /// The obstacle predictions the plan was made for.
-    pub obstacles: Vec<ObstacleModel>,
-    /// Primal-dual point for warm starts.
-    pub iterate: Iterate,
-    /// The goal this plan flies to.
-    pub goal: [f64; 3],
-    /// Converged and its clearance certificate holds: the dense polynomial keeps every
-    /// obstacle's radius, to [`CERTIFICATE_TOLERANCE_M`]. A converged plan that is not certified
-    /// cuts a sphere between its nodes even after `solver.max_refinements` refinements (or starts
-    /// inside one); it is still the optimizer's best answer, but not a clean success.
-    pub certified: bool,
-    /// The plan comes from the elastic re-solve (the plain NLP failed): the radius reduction
-    /// `σ ≥ 0`, metres, its obstacle constraints needed. `Some(0.0)`-like values (below
-    /// [`CERTIFICATE_TOLERANCE_M`]) mean the plain problem was feasible after all and Ipopt's
-    /// failure was local.
-    pub elastic: Option<f64>,
-    /// The plain NLP failed and the problem is proved infeasible: every trajectory within the
-    /// velocity and position bounds enters an obstacle's predicted sphere (see
-    /// [`crate::feasibility::infeasibility_proof`]). False when it failed without such a proof
-    /// (a local failure of Ipopt, or an infeasibility the cheap proof does not see).
-    pub infeasible: bool,
-    /// The plan is an escape: every plan to the goal the planner found cut an obstacle within
-    /// [`ESCAPE_HORIZON_S`] (or there was none), so this one flies for that long to wherever the
-    /// smallest clearance over the horizon is largest, and ends there, short of the goal. The
-    /// value is that planned clearance (metres, at the nodes; [`Plan::clearance`] has the dense
-    /// one). The next solve plans to the goal again from where it has got to.
-    pub escape: Option<f64>,
-}
-
-/// How far the certificate may dip below zero and still hold, metres (solver tolerance, not
-/// safety margin: 0.1 mm).
-pub const CERTIFICATE_TOLERANCE_M: f64 = 1e-4;
-
 /// Re-solves at most this many times, by default, to make a converged plan's certificate hold
 /// (`solver.max_refinements`).
 pub const MAX_REFINEMENTS: usize = 3;
@@ -220,112 +150,6 @@ pub const ESCAPE_HORIZON_S: f64 = 2.0;
 /// An escape plan replaces a converged plan to the goal only when its smallest clearance over
 /// [`ESCAPE_HORIZON_S`] is larger by more than this, metres.
 pub const ESCAPE_GAIN_M: f64 = 1e-3;
-
-/// What a solve produced, for reports: `failed`, `elastic`, `converged_not_certified` or
-/// `certified`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    /// Ipopt did not converge (not even the elastic re-solve or the escape).
-    Failed,
-    /// No plan to the goal kept clear of the obstacles over the next [`ESCAPE_HORIZON_S`]; the
-    /// plan is an escape (see [`Plan::escape`]).
-    Escape,
-    /// The plain NLP failed; the plan is the elastic re-solve's, which needed its obstacle radii
-    /// reduced (see [`Plan::elastic`]). The best clearance available, not a clean success.
-    Elastic,
-    /// Converged, but the plan cuts a sphere between its nodes (see [`Plan::certified`]).
-    ConvergedNotCertified,
-    /// Converged and certified.
-    Certified,
-}
-
-impl Outcome {
-    /// The name used in JSON and tables.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Self::Failed => "failed",
-            Self::Elastic => "elastic",
-            Self::Escape => "escape",
-            Self::ConvergedNotCertified => "converged_not_certified",
-            Self::Certified => "certified",
-        }
-    }
-}
-
-impl Plan {
-    /// Ipopt converged (to the full or the acceptable tolerance).
-    pub fn converged(&self) -> bool {
-        self.status.is_success()
-    }
-    /// Failed, converged but not certified, or certified.
-    pub fn outcome(&self) -> Outcome {
-        match (self.converged(), self.certified, self.elastic) {
-            (false, ..) => Outcome::Failed,
-            _ if self.escape.is_some() => Outcome::Escape,
-            (true, true, _) => Outcome::Certified,
-            (true, false, Some(sigma)) if sigma > CERTIFICATE_TOLERANCE_M => Outcome::Elastic,
-            (true, false, _) => Outcome::ConvergedNotCertified,
-        }
-    }
-    /// The final status of the plain NLP (refinements and the elastic re-solve aside): what
-    /// Ipopt answered to the problem as posed.
-    pub fn regular_status(&self) -> Status {
-        self.attempts
-            .iter()
-            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
-            .map_or(self.status, |a| a.status)
-    }
-    /// The plain NLP failed (its plan, if any, comes from the elastic re-solve).
-    pub fn regular_failed(&self) -> bool {
-        !self.regular_status().is_success()
-    }
-    /// Total duration `Σ T_p`, seconds.
-    pub fn duration(&self) -> f64 {
-        self.trajectory.duration()
-    }
-    /// Iterations of all attempts.
-    pub fn total_iterations(&self) -> i32 {
-        self.attempts.iter().map(|a| a.iterations).sum()
-    }
-    /// Iterations of the final attempt.
-    pub fn iterations(&self) -> i32 {
-        self.attempts.last().map_or(0, |a| a.iterations)
-    }
-    /// Wall time of all attempts.
-    pub fn solve_time(&self) -> Duration {
-        self.attempts.iter().map(|a| a.wall_time).sum()
-    }
-    /// Time inside our callbacks, all attempts.
-    pub fn callback_time(&self) -> Duration {
-        self.attempts.iter().map(|a| a.callback_time).sum()
-    }
-    /// The final attempt (refinements aside) started warm.
-    pub fn warm(&self) -> bool {
-        self.attempts
-            .iter()
-            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
-            .is_some_and(|a| a.warm)
-    }
-    /// A warm attempt failed and the plan comes from its cold retry.
-    pub fn retried_cold(&self) -> bool {
-        self.attempts
-            .iter()
-            .filter(|a| !a.refinement && !a.elastic && !a.escape)
-            .count()
-            > 1
-    }
-    /// Re-solves with inflated obstacles that tried to make the certificate hold.
-    pub fn refinements(&self) -> usize {
-        self.attempts.iter().filter(|a| a.refinement).count()
-    }
-    /// The smallest clearance margin over all obstacles (∞ without obstacles).
-    pub fn min_clearance(&self) -> f64 {
-        self.clearance
-            .iter()
-            .map(|c| c.min_margin_m)
-            .fold(f64::INFINITY, f64::min)
-    }
-}
 
 /// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
 #[derive(Debug, Clone)]
@@ -798,49 +622,18 @@ impl Planner {
         run_ipopt(solver, self.transcription.nlp_mut(), start, budget)
     }
 
-    /// The point the next warm solve starts from: the last converged plan's polynomials evaluated
-    /// on the new nodes of `[t0, T_prev]` (docs/design.md §4), the start node pinned to the
-    /// measured state, with that plan's multipliers. `None` when there is no plan to shift (none yet, a
-    /// new goal, or the plan has run out), and the warm solve then starts cold.
+    /// The point the next warm solve starts from (see [`warm::shifted_start`]): the last
+    /// converged plan shifted to the present, with its multipliers. `None` when there is no plan
+    /// to shift (none yet, a new goal, or the plan has run out), and the warm solve then starts
+    /// cold.
     pub fn warm_start_point(&self) -> Option<Iterate> {
         let prev = self.last_good.as_ref()?;
-        if prev.goal != self.data.goal || prev.trajectory.phases.len() != self.data.phases() {
-            return None;
-        }
-        let l = self.transcription.layout;
-        let cgl = &self.transcription.cgl;
-        let first = &prev.trajectory.phases[0];
-        let elapsed = self.data.t0 - first.start_time;
-        let remaining = first.duration - elapsed;
-        if !(0.0..).contains(&elapsed) || remaining <= 2.0 * MIN_PHASE_DURATION {
-            return None;
-        }
-        let mut iterate = prev.iterate.clone();
-        let x = &mut iterate.x;
-        for (p, phase) in prev.trajectory.phases.iter().enumerate() {
-            let (s, t) = if p == 0 {
-                (self.data.t0, remaining)
-            } else {
-                (phase.start_time, phase.duration)
-            };
-            for (i, tau) in cgl.nodes().iter().enumerate() {
-                let time = s + tau * t;
-                let (xp, up) = (
-                    prev.trajectory.position(time),
-                    prev.trajectory.control(time),
-                );
-                for a in 0..3 {
-                    x[l.x(p, i, a)] = xp[a];
-                    x[l.u(p, i, a)] = up[a];
-                }
-            }
-            x[l.t(p)] = t;
-            x[l.s(p)] = s;
-        }
-        for a in 0..3 {
-            x[l.x(0, 0, a)] = self.data.start[a];
-        }
-        Some(iterate)
+        warm::shifted_start(
+            prev,
+            &self.data,
+            self.transcription.layout,
+            &self.transcription.cgl,
+        )
     }
 
     fn make_plan(&self, sol: ipopt::Solution, attempts: Vec<Attempt>) -> Plan {
@@ -947,53 +740,6 @@ fn tj_guess(tr: &Transcription, data: &ProblemData, trajectory: &Trajectory) -> 
     )
 }
 
-/// The plan of solution `sol` of a transcription with layout `l` and nodes `cgl` of `data`.
-/// The trajectory of the primal point `x` of a transcription with layout `l` and nodes `cgl`.
-fn trajectory_of(l: &crate::transcription::Layout, cgl: &Cgl, x: &[f64]) -> Trajectory {
-    let phases = (0..l.phases)
-        .map(|p| Phase {
-            start_time: x[l.s(p)],
-            duration: x[l.t(p)],
-            x: (0..l.nodes)
-                .map(|i| [0, 1, 2].map(|a| x[l.x(p, i, a)]))
-                .collect(),
-            u: (0..l.nodes)
-                .map(|i| [0, 1, 2].map(|a| x[l.u(p, i, a)]))
-                .collect(),
-        })
-        .collect();
-    Trajectory {
-        cgl: cgl.clone(),
-        phases,
-    }
-}
-
-fn plan_of(
-    l: &crate::transcription::Layout,
-    cgl: &Cgl,
-    data: &ProblemData,
-    sol: ipopt::Solution,
-    attempts: Vec<Attempt>,
-) -> Plan {
-    let trajectory = trajectory_of(l, cgl, &sol.iterate.x);
-    let clearance = trajectory.clearance(&data.obstacles);
-    Plan {
-        status: sol.status,
-        attempts,
-        trajectory,
-        objective: sol.stats.objective,
-        constraint_violation: sol.stats.constraint_violation,
-        clearance,
-        obstacles: data.obstacles.clone(),
-        iterate: sol.iterate,
-        goal: data.goal,
-        certified: false,
-        elastic: None,
-        infeasible: false,
-        escape: None,
-    }
-}
-
 /// One Ipopt run of `nlp` under `budget` (iterations, deadline, cancel flag, checked every
 /// iteration); a non-finite evaluation is reported as `invalid_number_detected`, keeping the point.
 fn run_ipopt(
@@ -1037,17 +783,6 @@ fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
         wall_time: sol.stats.wall_time,
         callback_time: sol.stats.callback_time,
     }
-}
-
-/// Warm-start options of the planner, over [`ipopt::default_warm_options`]: the barrier starts
-/// at `μ = 1e-9` (the previous solve ended near there) and warm solves stop at `tol = 1e-7`.
-///
-/// Measured on the lab receding-horizon sequence (20 re-solves after 0.1 s each, N = 16, `cargo
-/// run --release -p planner --example receding`): mean warm iterations 20.8 with Ipopt's
-/// `mu_init = 1e-4` warm default, 12.9 with 1e-6, 8.6 with 1e-8, 5.0 with 1e-9 + `tol 1e-7`;
-/// `mu_strategy adaptive` reached 6.2 but costs more per iteration.
-pub fn default_planner_warm_options() -> Options {
-    Options::new().with("mu_init", 1e-9).with("tol", 1e-7)
 }
 
 fn finite3(field: &str, v: [f64; 3]) -> Result<(), PlanError> {

@@ -13,10 +13,10 @@
 //! (nonlinear elements), then the phase-chaining rows.
 
 use crate::cgl::Cgl;
+use crate::collocation;
 use crate::constraints::ConstraintVariant;
 use crate::constraints::{
-    CollocationDynamics, ElasticNode, ElasticSegment, NodeConstraint, SegmentConstraint,
-    VelocityRegularization,
+    ElasticNode, ElasticSegment, NodeConstraint, SegmentConstraint, VelocityRegularization,
 };
 use crate::guess::{initial_guess, Sphere};
 use crate::obstacle::ObstacleModel;
@@ -277,25 +277,14 @@ impl Transcription {
         let quadrature = cgl.quadrature_weights().to_vec();
 
         for p in 0..layout.phases {
-            // Collocation: Σ_j D_ij x_j − T K (u_i − x_i) = 0.
-            for i in 0..nn {
-                for a in 0..3 {
-                    let row = b.add_constraint(0.0, 0.0);
-                    for j in 0..nn {
-                        let d = cgl.d(i, j);
-                        if d != 0.0 {
-                            b.add_linear(Target::Constraint(row), layout.x(p, j, a), d);
-                        }
-                    }
-                    collocation.push((
-                        CollocationDynamics {
-                            gain: data.gains[a],
-                        },
-                        [layout.t(p), layout.u(p, i, a), layout.x(p, i, a)],
-                        Target::Constraint(row),
-                    ));
-                }
-            }
+            collocation.extend(collocation::add_rows(
+                &mut b,
+                &cgl,
+                data.gains,
+                |i, a| layout.x(p, i, a),
+                |i, a| layout.u(p, i, a),
+                layout.t(p),
+            ));
             // Velocity box: v_L ≤ K (u_i − x_i) ≤ v_U.
             for i in 0..nn {
                 let rows = [0, 1, 2].map(|a| {
@@ -644,7 +633,7 @@ impl Transcription {
                 let dx = self.cgl.derivative_values(&xa);
                 for i in 0..l.nodes {
                     x[l.x(p, i, a)] = xa[i];
-                    let u = xa[i] + dx[i] / (t * data.gains[a]);
+                    let u = collocation::consistent_control(xa[i], dx[i], t, data.gains[a]);
                     x[l.u(p, i, a)] = if self.consistent_controls {
                         u.clamp(data.control_box.0[a], data.control_box.1[a])
                     } else {

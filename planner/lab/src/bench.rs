@@ -4,8 +4,8 @@
 //! quick, self-contained version that prints one table against the paper's figures.
 
 use planner::apf::{correction, ApfSettings};
-use planner::planner::{Budget, Plan, SolveMode};
 use planner::PlanError;
+use planner::{Budget, Plan, SolveMode};
 use serde::Serialize;
 use sim::closed_loop::{run, LoopConfig};
 use sim::scenario::{ObstacleMotion, ObstacleSpec, Scenario};

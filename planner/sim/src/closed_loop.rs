@@ -17,8 +17,8 @@ use crate::world::World;
 use planner::apf::{correction, ApfSettings};
 use planner::obstacle::PredictorKind;
 use planner::plan::Trajectory;
-use planner::planner::{Budget, Plan, Planner, SolveMode};
 use planner::vec3::dist;
+use planner::{Budget, Plan, Planner, SolveMode};
 use planner::{Degree, PlanError};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -412,7 +412,7 @@ impl Recorder {
             self.failures += 1;
         }
         let elastic = r.elastic.filter(|_| r.converged);
-        let cut = elastic.is_some_and(|sigma| sigma > planner::planner::CERTIFICATE_TOLERANCE_M);
+        let cut = elastic.is_some_and(|sigma| sigma > planner::plan::CERTIFICATE_TOLERANCE_M);
         if r.status != INJECTED && r.regular_failed {
             if r.infeasible {
                 self.infeasible += 1;

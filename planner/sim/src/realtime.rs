@@ -4,7 +4,7 @@
 
 use crate::slot::SolveRecord;
 use planner::obstacle::ObstacleModel;
-use planner::planner::{Budget, Plan, Planner, SolveMode};
+use planner::{Budget, Plan, Planner, SolveMode};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;

@@ -2,7 +2,7 @@
 //! ([`crate::closed_loop`]), the background optimizer ([`crate::realtime`]) and the reports.
 
 use planner::plan::Trajectory;
-use planner::planner::Plan;
+use planner::Plan;
 use std::sync::Arc;
 
 /// One optimizer slot: a solve, when it started and when its result became available.

@@ -23,10 +23,7 @@ use planner::apf::{ApfSettings, PAPER_ALPHA, PAPER_ETA};
 use planner::cgl::Degree;
 use planner::constraints::ConstraintVariant;
 use planner::obstacle::{ObstacleModel, PredictorKind};
-use planner::planner::{
-    default_planner_warm_options, HessianKind, LinearSolverKind, Planner, SolverConfig,
-    MAX_REFINEMENTS,
-};
+use planner::planner::{HessianKind, LinearSolverKind, Planner, SolverConfig, MAX_REFINEMENTS};
 use planner::transcription::{CostKind, ProblemData};
 use planner::PlanError;
 
@@ -522,7 +519,7 @@ impl Scenario {
             warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
             max_time_s: s.max_time_s,
             extra_options: ipopt::Options::new(),
-            warm_options: default_planner_warm_options(),
+            warm_options: planner::warm::default_options(),
             linear_solver: s.linear_solver.to_ipopt(),
             max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
             elastic: s.elastic,

@@ -1,0 +1,62 @@
+//! The warm start of a re-solve, in one place: the previous plan shifted to the present
+//! (docs/design.md §4) and the Ipopt options a warm solve runs with.
+
+use crate::cgl::Cgl;
+use crate::plan::Plan;
+use crate::transcription::{Layout, ProblemData, MIN_PHASE_DURATION};
+use ipopt::{Iterate, Options};
+
+/// Warm-start options of the planner, over [`ipopt::default_warm_options`]: the barrier starts
+/// at `μ = 1e-9` (the previous solve ended near there) and warm solves stop at `tol = 1e-7`.
+///
+/// Measured on the lab receding-horizon sequence (20 re-solves after 0.1 s each, N = 16, `cargo
+/// run --release -p planner --example receding`): mean warm iterations 20.8 with Ipopt's
+/// `mu_init = 1e-4` warm default, 12.9 with 1e-6, 8.6 with 1e-8, 5.0 with 1e-9 + `tol 1e-7`;
+/// `mu_strategy adaptive` reached 6.2 but costs more per iteration.
+pub fn default_options() -> Options {
+    Options::new().with("mu_init", 1e-9).with("tol", 1e-7)
+}
+
+/// The starting point of a warm re-solve of `data` from the converged plan `prev`: its
+/// polynomials evaluated on the new nodes of `[t0, T_prev]`, every later phase as it was, the
+/// start node pinned to the measured state, with `prev`'s multipliers (the rows and bounds keep
+/// their order, so they still fit). `None` when `prev` flies to another goal or over another
+/// number of legs, or when its first leg has run out (less than two shortest phases left): the
+/// warm solve then starts cold.
+pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> Option<Iterate> {
+    if prev.goal != data.goal || prev.trajectory.phases.len() != data.phases() {
+        return None;
+    }
+    let first = &prev.trajectory.phases[0];
+    let elapsed = data.t0 - first.start_time;
+    let remaining = first.duration - elapsed;
+    if !(0.0..).contains(&elapsed) || remaining <= 2.0 * MIN_PHASE_DURATION {
+        return None;
+    }
+    let mut iterate = prev.iterate.clone();
+    let x = &mut iterate.x;
+    for (p, phase) in prev.trajectory.phases.iter().enumerate() {
+        let (s, t) = if p == 0 {
+            (data.t0, remaining)
+        } else {
+            (phase.start_time, phase.duration)
+        };
+        for (i, tau) in cgl.nodes().iter().enumerate() {
+            let time = s + tau * t;
+            let (xp, up) = (
+                prev.trajectory.position(time),
+                prev.trajectory.control(time),
+            );
+            for a in 0..3 {
+                x[l.x(p, i, a)] = xp[a];
+                x[l.u(p, i, a)] = up[a];
+            }
+        }
+        x[l.t(p)] = t;
+        x[l.s(p)] = s;
+    }
+    for a in 0..3 {
+        x[l.x(0, 0, a)] = data.start[a];
+    }
+    Some(iterate)
+}
