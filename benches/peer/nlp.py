@@ -1,6 +1,6 @@
 """The uavtraj NLP written independently in CasADi.
 
-Mirrors, row by row, `planner/src/transcription.rs` (variables, bounds, collocation, velocity
+Mirrors, row by row, `planner/src/transcription.rs` and `planner/src/collocation.rs` (variables, bounds, collocation, velocity
 rows, obstacle rows, phase chaining, cost), `planner/src/constraints.rs` (the three obstacle
 constraint variants, the node constraint, the regularization), `planner/src/cgl.rs` (nodes,
 differentiation matrix, Clenshaw–Curtis weights) and `planner/src/obstacle.rs` (predictions at

@@ -1,6 +1,6 @@
 """The project's scenario TOML files, read independently of the Rust code.
 
-Mirrors `planner/sim/src/scenario.rs` (schema, defaults, the `effective_*` choices, the true obstacle
+Mirrors `planner/sim/src/scenario/` and `planner/sim/src/world.rs` (schema, defaults, the `effective_*` choices, the true obstacle
 motions and the predictions built from them) and `Scenario::problem_data`.
 """
 
