@@ -7,9 +7,10 @@ use crate::planner::{LoopSettings, UavtrajLinearSolver, UavtrajPlanner};
 use planner::obstacle::PredictorKind;
 use planner::obstacle::{ObstacleModel, Prediction};
 use planner::{Budget, Plan};
-use sim::closed_loop::{command, planned_command, SolveRecord};
+use sim::closed_loop::{command, planned_command};
 use sim::estimator::ObstacleEstimator;
 use sim::realtime::{BackgroundOptimizer, PlanRequest};
+use sim::slot::SolveRecord;
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -9,6 +9,8 @@
 //! batch whose every run failed); 2 an error (bad input, IO); 3 `run` never adopted a plan
 //! (every solve failed); 141 standard output was closed.
 
+#![forbid(unsafe_code)]
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 

@@ -12,7 +12,7 @@
 use crate::estimator::ObstacleEstimator;
 use crate::realtime::{BackgroundOptimizer, PlanRequest};
 use crate::scenario::{LatencyModel, Scenario, UOptMode};
-pub use crate::slot::SolveRecord;
+use crate::slot::SolveRecord;
 use crate::world::World;
 use planner::apf::{correction, ApfSettings};
 use planner::obstacle::PredictorKind;
