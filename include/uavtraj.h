@@ -426,12 +426,13 @@ UavtrajStatus uavtraj_apf_command(const double *x,
  * before starting so that commands follow a plan from the first step. The loop takes the goal,
  * obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
  * control box from the planner's scenario; every re-solve is warm and capped at
- * `solver.max_time_s` of wall time. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
+ * `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
  *
  * # Safety
  * `planner` must be NULL or a live handle; `out` NULL or valid for one pointer write.
  */
-UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner, struct UavtrajLoop **out);
+UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner,
+                                 struct UavtrajLoop **out);
 
 /**
  * Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer

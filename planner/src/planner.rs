@@ -116,8 +116,27 @@ pub struct Budget {
     pub max_iterations: Option<i32>,
     /// Stop an attempt after this much wall time.
     pub deadline: Option<Duration>,
+    /// Wall time of the whole [`Planner::solve`], every attempt together (the warm solve, its
+    /// cold retry, refinements, the elastic and escape re-solves): past it, the attempt under way
+    /// stops at its next iteration and no further attempt starts, and the plan is the best one in
+    /// hand. Without it a failed slot may run seven attempts, each up to [`Budget::deadline`].
+    pub total: Option<Duration>,
     /// Stop when this flag becomes true (checked every iteration).
     pub cancel: Option<Arc<AtomicBool>>,
+}
+
+/// A [`Budget`] during one [`Planner::solve`]: with the instant its [`Budget::total`] runs out.
+#[derive(Debug, Clone, Copy)]
+struct Limits<'a> {
+    budget: &'a Budget,
+    until: Option<Instant>,
+}
+
+impl Limits<'_> {
+    /// Cancelled, or the solve's total time is up: start no further attempt.
+    fn stopped(&self) -> bool {
+        self.budget.cancelled() || self.until.is_some_and(|u| Instant::now() >= u)
+    }
 }
 
 impl Budget {
@@ -299,6 +318,10 @@ impl Planner {
 
     /// Solves from the current start, obstacles and goal.
     pub fn solve(&mut self, mode: SolveMode, budget: &Budget) -> Result<Plan, PlanError> {
+        let budget = &Limits {
+            budget,
+            until: budget.total.map(|t| Instant::now() + t),
+        };
         validate_data(&self.data)?;
         self.transcription.update(&self.data)?;
         let mut attempts = Vec::new();
@@ -318,10 +341,11 @@ impl Planner {
             }
             failed_warm = Some(sol);
         }
-        let cancelled = budget.cancelled();
+        let stopped = budget.stopped();
         let sol = match failed_warm {
-            // Cancelled: no cold retry for a result nobody wants; report the failed warm solve.
-            Some(sol) if cancelled => sol,
+            // Cancelled (nobody wants the result) or out of time: no cold retry; report the
+            // failed warm solve.
+            Some(sol) if stopped => sol,
             _ => {
                 self.transcription.fresh_guess(&self.data);
                 let sol = self.run(Start::Cold, false, budget)?;
@@ -332,15 +356,14 @@ impl Planner {
         let mut plan = self.make_plan(sol, attempts);
         if !plan.converged() {
             plan.infeasible = crate::feasibility::infeasibility_proof(&self.data).is_some();
-            let cancelled = budget.cancelled();
-            if !cancelled {
+            if !budget.stopped() {
                 if let Some(elastic) = self.solve_elastic(warm_start.as_ref(), &plan, budget)? {
                     plan = elastic;
                 }
             }
         }
         let mut plan = self.certify(plan, budget)?;
-        if plan.regular_failed() && !budget.cancelled() {
+        if plan.regular_failed() && !budget.stopped() {
             if let Some(escape) = self.solve_escape(&mut plan, budget)? {
                 plan = escape;
             }
@@ -360,7 +383,7 @@ impl Planner {
     fn solve_escape(
         &mut self,
         current: &mut Plan,
-        budget: &Budget,
+        budget: &Limits<'_>,
     ) -> Result<Option<Plan>, PlanError> {
         if self.elastic.is_none() || self.data.obstacles.is_empty() {
             return Ok(None);
@@ -425,7 +448,7 @@ impl Planner {
         let mut attempts = current.attempts.clone();
         let mut best: Option<(f64, ipopt::Solution)> = None;
         for x0 in guesses {
-            if budget.cancelled() {
+            if budget.stopped() {
                 break;
             }
             let x = with_feasible_sigma(tr, x0, &data.obstacles, &radii);
@@ -471,7 +494,7 @@ impl Planner {
         &mut self,
         warm_start: Option<&Iterate>,
         failed: &Plan,
-        budget: &Budget,
+        budget: &Limits<'_>,
     ) -> Result<Option<Plan>, PlanError> {
         if self.elastic.is_none() || self.data.obstacles.is_empty() {
             return Ok(None);
@@ -502,7 +525,7 @@ impl Planner {
         let mut attempts = failed.attempts.clone();
         let mut best: Option<(f64, ipopt::Solution)> = None;
         for round in 0..2 {
-            if budget.cancelled()
+            if budget.stopped()
                 || best
                     .as_ref()
                     .is_some_and(|b| b.0 <= CERTIFICATE_TOLERANCE_M)
@@ -556,17 +579,20 @@ impl Planner {
     /// measured against the true radii. Obstacles the start already lies inside (their radius is
     /// shrunk for this solve) are not inflated: no plan can be certified there. A refinement that
     /// does not converge leaves the best plan so far, marked not certified. A cancelled solve is
-    /// not refined (nobody wants its result), as it gets no cold retry either.
-    fn certify(&mut self, mut plan: Plan, budget: &Budget) -> Result<Plan, PlanError> {
+    /// not refined (nobody wants its result), as it gets no cold retry either; nor is one out of
+    /// its [`Budget::total`].
+    fn certify(&mut self, mut plan: Plan, budget: &Limits<'_>) -> Result<Plan, PlanError> {
         plan.certified = plan.converged() && Self::holds(&plan);
-        let cancelled = budget.cancelled();
         // An elastic plan is not refined: the plain NLP it would refine has just failed.
-        if !plan.converged() || plan.certified || cancelled || plan.elastic.is_some() {
+        if !plan.converged() || plan.certified || budget.stopped() || plan.elastic.is_some() {
             return Ok(plan);
         }
         let radii = self.data.effective_radii();
         let mut inflated = self.data.clone();
         for _ in 0..self.max_refinements {
+            if budget.stopped() {
+                break;
+            }
             let mut grew = false;
             for c in &plan.clearance {
                 let k = c.obstacle;
@@ -616,7 +642,7 @@ impl Planner {
         &mut self,
         start: Start<'_>,
         warm: bool,
-        budget: &Budget,
+        budget: &Limits<'_>,
     ) -> Result<ipopt::Solution, PlanError> {
         let solver = if warm { &self.warm } else { &self.cold };
         run_ipopt(solver, self.transcription.nlp_mut(), start, budget)
@@ -746,14 +772,13 @@ fn run_ipopt(
     solver: &Solver,
     nlp: &mut autodiff::Nlp,
     start: Start<'_>,
-    budget: &Budget,
+    budget: &Limits<'_>,
 ) -> Result<ipopt::Solution, PlanError> {
     let begun = Instant::now();
     let mut observer = |info: &IterationInfo| {
-        let over_iter = budget.max_iterations.is_some_and(|m| info.iteration >= m);
-        let over_time = budget.deadline.is_some_and(|d| begun.elapsed() >= d);
-        let cancelled = budget.cancelled();
-        if over_iter || over_time || cancelled {
+        let over_iter = (budget.budget.max_iterations).is_some_and(|m| info.iteration >= m);
+        let over_time = (budget.budget.deadline).is_some_and(|d| begun.elapsed() >= d);
+        if over_iter || over_time || budget.stopped() {
             Control::Stop
         } else {
             Control::Continue

@@ -5,6 +5,7 @@
 use planner::{Budget, Outcome, SolveMode};
 use sim::closed_loop::{self, LoopConfig};
 use sim::scenario::Scenario;
+use std::time::Duration;
 
 /// `doc[table][key] = value`, adding the key when the lab file does not spell it out.
 fn set(doc: &mut toml::Table, table: &str, key: &str, value: toml::Value) {
@@ -166,6 +167,40 @@ fn without_the_fallbacks_the_head_on_obstacle_gives_no_plan() {
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(!plan.converged());
     assert_eq!((plan.elastic, plan.escape), (None, None));
+}
+
+#[test]
+fn the_total_budget_stops_the_fallbacks_and_keeps_the_plan_in_hand() {
+    // Unbounded, the head-on case runs the cold solve, the elastic re-solves and the escape.
+    let s = head_on(true);
+    let mut p = s.planner().unwrap();
+    let free = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(free.attempts.len() >= 3, "{:?}", free.attempts);
+    assert!(free.attempts.iter().any(|a| a.elastic) && free.escape.is_some());
+    // With no time at all, the cold solve stops at its first iteration and nothing follows it;
+    // its point comes back as the plan, not as an error.
+    let mut p = s.planner().unwrap();
+    let none = Budget {
+        total: Some(Duration::ZERO),
+        ..Budget::default()
+    };
+    let plan = p.solve(SolveMode::Cold, &none).unwrap();
+    assert_eq!(plan.attempts.len(), 1, "{:?}", plan.attempts);
+    assert!(plan.attempts[0].iterations <= 1, "{:?}", plan.attempts);
+    assert_eq!(plan.status, ipopt::Status::UserRequestedStop);
+    assert_eq!((plan.elastic, plan.escape), (None, None));
+    assert_eq!(plan.trajectory.phases.len(), 1);
+    // A warm solve out of time gets no cold retry: one attempt, the stopped warm one (a stopped
+    // warm solve with time left is retried cold).
+    let lab = Scenario::lab();
+    let mut p = lab.planner().unwrap();
+    assert!(p
+        .solve(SolveMode::Cold, &Budget::default())
+        .unwrap()
+        .converged());
+    let warm = p.solve(SolveMode::Warm, &none).unwrap();
+    assert_eq!(warm.attempts.len(), 1, "{:?}", warm.attempts);
+    assert!(warm.attempts[0].warm && !warm.converged());
 }
 
 #[test]

@@ -133,7 +133,7 @@ impl UavtrajLoop {
 /// before starting so that commands follow a plan from the first step. The loop takes the goal,
 /// obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
 /// control box from the planner's scenario; every re-solve is warm and capped at
-/// `solver.max_time_s` of wall time. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
+/// `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
 ///
 /// # Safety
 /// `planner` must be NULL or a live handle; `out` NULL or valid for one pointer write.
@@ -157,8 +157,10 @@ pub unsafe extern "C" fn uavtraj_loop_start(
             .ok_or_else(|| CapiError::Internal("planner vanished".into()))?;
         let goal = p.data().goal;
         let current = p.last_good().cloned().map(Arc::new);
+        let cap = Duration::from_secs_f64(h.settings.max_time_s);
         let budget = Budget {
-            deadline: Some(Duration::from_secs_f64(h.settings.max_time_s)),
+            deadline: Some(cap),
+            total: Some(cap),
             ..Budget::default()
         };
         let optimizer = BackgroundOptimizer::start(p, budget);

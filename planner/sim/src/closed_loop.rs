@@ -760,8 +760,12 @@ fn run_realtime(
         config.planning_margin_m,
     )?)?;
     let first = planner.solve(SolveMode::Cold, &Budget::default())?;
+    // A slot's attempts together, not each of them, get the cap: the loop flies a stale plan
+    // while they run.
+    let cap = Duration::from_secs_f64(scenario.solver.max_time_s);
     let budget = Budget {
-        deadline: Some(Duration::from_secs_f64(scenario.solver.max_time_s)),
+        deadline: Some(cap),
+        total: Some(cap),
         ..Budget::default()
     };
     let size = ProblemSize::of(&planner);

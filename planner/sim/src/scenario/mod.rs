@@ -382,7 +382,9 @@ pub struct SolverSettings {
     pub tolerance: f64,
     /// Ipopt's `max_iter` of a cold solve (≥ 1). Default 500.
     pub max_iterations: u32,
-    /// CPU-time cap of each solve (s, > 0; Ipopt's `max_cpu_time`). Default 1.0.
+    /// CPU-time cap of each solve (s, > 0; Ipopt's `max_cpu_time`). In real time (`uavtraj run
+    /// --realtime`, the C API's loop) it is also the wall-time budget of a whole optimizer slot,
+    /// all its attempts together ([`planner::Budget::total`]). Default 1.0.
     pub max_time_s: f64,
     /// `max_iter` of a warm-started re-solve (≥ 1). Default 100.
     pub warm_max_iterations: u32,
