@@ -1,6 +1,9 @@
 //! The scenario-file spelling of the unit enums that settings select (`"segment"`, `"exact"`…).
 
-/// Implements `as_str` and `Display` with the serde (kebab-case) spelling of a unit enum.
+/// Implements `as_str` and `Display` with the serde (kebab-case) spelling of a unit enum: the
+/// settings enums of this crate and of `sim` (exported for it, not part of the API).
+#[doc(hidden)]
+#[macro_export]
 macro_rules! toml_names {
     ($ty:ty { $($variant:ident => $name:literal),* $(,)? }) => {
         impl $ty {

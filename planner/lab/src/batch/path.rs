@@ -4,13 +4,6 @@
 
 use sim::scenario::{ObstacleMotion, ObstacleSpec, Scenario, ScenarioError};
 
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
-}
-
 /// Whether `doc` has a value at the field `path` (`obstacles[2].speed`): every key exists and every
 /// index is within its array. A malformed path has none.
 pub fn path_exists(doc: &toml::Value, path: &str) -> bool {
@@ -40,7 +33,7 @@ enum Seg<'a> {
 }
 
 fn parse_path(path: &str) -> Result<Vec<Seg<'_>>, ScenarioError> {
-    let bad = |why: &str| invalid(path, format!("malformed field path: {why}"));
+    let bad = |why: &str| ScenarioError::invalid(path, format!("malformed field path: {why}"));
     let mut segs = Vec::new();
     if path.is_empty() {
         return Err(bad("empty"));
@@ -154,12 +147,15 @@ pub fn set_path(
                     } else {
                         format!("`{walked}`")
                     };
-                    return Err(invalid(path, format!("unknown field `{key}` in {place}")));
+                    return Err(ScenarioError::invalid(
+                        path,
+                        format!("unknown field `{key}` in {place}"),
+                    ));
                 }
                 tmpl = t_child;
-                let table = cur
-                    .as_table_mut()
-                    .ok_or_else(|| invalid(path, format!("`{walked}` is not a table")))?;
+                let table = cur.as_table_mut().ok_or_else(|| {
+                    ScenarioError::invalid(path, format!("`{walked}` is not a table"))
+                })?;
                 if n == last {
                     table.insert(key.to_string(), value);
                     return Ok(());
@@ -170,7 +166,7 @@ pub fn set_path(
                             table.insert(key.to_string(), toml::Value::Table(toml::Table::new()));
                         }
                         _ => {
-                            return Err(invalid(
+                            return Err(ScenarioError::invalid(
                                 path,
                                 format!(
                                 "cannot set an element of `{walked}{}{key}`, which is not present",
@@ -184,9 +180,9 @@ pub fn set_path(
                     walked.push('.');
                 }
                 walked.push_str(key);
-                cur = table
-                    .get_mut(key)
-                    .ok_or_else(|| invalid(path, format!("`{walked}` is missing")))?;
+                cur = table.get_mut(key).ok_or_else(|| {
+                    ScenarioError::invalid(path, format!("`{walked}` is missing"))
+                })?;
             }
             Seg::Index(i) => {
                 tmpl = match tmpl {
@@ -194,11 +190,14 @@ pub fn set_path(
                     _ => None,
                 };
                 if tmpl.is_none() {
-                    return Err(invalid(path, format!("`{walked}` is not an array")));
+                    return Err(ScenarioError::invalid(
+                        path,
+                        format!("`{walked}` is not an array"),
+                    ));
                 }
-                let arr = cur
-                    .as_array_mut()
-                    .ok_or_else(|| invalid(path, format!("`{walked}` is not an array")))?;
+                let arr = cur.as_array_mut().ok_or_else(|| {
+                    ScenarioError::invalid(path, format!("`{walked}` is not an array"))
+                })?;
                 let len = arr.len();
                 if n == last {
                     if i < len {
@@ -206,7 +205,7 @@ pub fn set_path(
                     } else if i == len {
                         arr.push(value);
                     } else {
-                        return Err(invalid(
+                        return Err(ScenarioError::invalid(
                             path,
                             format!("index {i} past the end of `{walked}` (length {len})"),
                         ));
@@ -215,7 +214,7 @@ pub fn set_path(
                 }
                 walked.push_str(&format!("[{i}]"));
                 cur = arr.get_mut(i).ok_or_else(|| {
-                    invalid(path, format!("index {i} past the end (length {len})"))
+                    ScenarioError::invalid(path, format!("index {i} past the end (length {len})"))
                 })?;
             }
         }

@@ -13,7 +13,6 @@
 //! crate (`lab::batch::path`): [`Scenario::to_toml_value`], an edit, then
 //! [`Scenario::from_toml_value`].
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -107,30 +106,15 @@ impl From<ScenarioError> for PlanError {
     }
 }
 
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
+impl ScenarioError {
+    /// A [`ScenarioError::Invalid`] for the field at `field` (a path such as
+    /// `obstacles[0].radius`).
+    pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid {
+            field: field.into(),
+            reason: reason.into(),
+        }
     }
-}
-
-/// Implements `as_str` and `Display` with the serde (TOML) spelling of a unit enum.
-macro_rules! toml_names {
-    ($ty:ty { $($variant:ident => $name:literal),* $(,)? }) => {
-        impl $ty {
-            /// The spelling used in scenario files.
-            pub fn as_str(&self) -> &'static str {
-                match self {
-                    $(<$ty>::$variant => $name),*
-                }
-            }
-        }
-        impl fmt::Display for $ty {
-            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str(self.as_str())
-            }
-        }
-    };
 }
 
 /// A complete scenario. See `scenarios/lab.toml` for a commented example.
@@ -314,7 +298,7 @@ pub enum LatencyModel {
     /// The measured wall time of each solve (`"measured"`).
     Measured,
 }
-toml_names!(LatencyModel { Fixed => "fixed", Measured => "measured" });
+planner::toml_names!(LatencyModel { Fixed => "fixed", Measured => "measured" });
 
 /// Which control of the latest solution is commanded (docs/design.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -329,7 +313,7 @@ pub enum UOptMode {
     /// taken at the present time of the newest plan instead of held at its start.
     Adopted,
 }
-toml_names!(UOptMode { Elapsed => "elapsed", Initial => "initial", Adopted => "adopted" });
+planner::toml_names!(UOptMode { Elapsed => "elapsed", Initial => "initial", Adopted => "adopted" });
 
 /// Pseudospectral transcription settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -12,7 +12,10 @@ impl Check {
         if v.is_finite() {
             Ok(())
         } else {
-            Err(invalid(field, format!("must be finite, got {v}")))
+            Err(ScenarioError::invalid(
+                field,
+                format!("must be finite, got {v}"),
+            ))
         }
     }
     fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ScenarioError> {
@@ -26,7 +29,7 @@ impl Check {
         if seconds * rate_hz <= MAX_HISTORY_STEPS {
             Ok(())
         } else {
-            Err(invalid(
+            Err(ScenarioError::invalid(
                 field,
                 format!(
                     "{seconds} s spans {:e} control steps at experiment.control_rate_hz = \
@@ -40,7 +43,7 @@ impl Check {
         if v <= MAX_SPEED {
             Ok(())
         } else {
-            Err(invalid(
+            Err(ScenarioError::invalid(
                 field,
                 format!("a speed of {v:e} m/s is above the supported {MAX_SPEED} m/s"),
             ))
@@ -51,7 +54,10 @@ impl Check {
         if v > 0.0 {
             Ok(())
         } else {
-            Err(invalid(field, format!("must be > 0, got {v}")))
+            Err(ScenarioError::invalid(
+                field,
+                format!("must be > 0, got {v}"),
+            ))
         }
     }
     fn nonnegative(field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -59,7 +65,10 @@ impl Check {
         if v >= 0.0 {
             Ok(())
         } else {
-            Err(invalid(field, format!("must be ≥ 0, got {v}")))
+            Err(ScenarioError::invalid(
+                field,
+                format!("must be ≥ 0, got {v}"),
+            ))
         }
     }
     fn ordered(
@@ -71,7 +80,7 @@ impl Check {
     ) -> Result<(), ScenarioError> {
         for a in 0..3 {
             if l[a] > u[a] {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("{section}.{lo}[{a}]"),
                     format!(
                         "lower bound {} exceeds the upper bound {section}.{hi}[{a}] = {}",
@@ -91,7 +100,7 @@ impl Check {
     ) -> Result<(), ScenarioError> {
         for a in 0..3 {
             if p[a] < l[a] || p[a] > u[a] {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("{field}[{a}]"),
                     format!("{} lies outside the {what} [{}, {}]", p[a], l[a], u[a]),
                 ));
@@ -111,7 +120,7 @@ pub(super) fn check_vectors(doc: &toml::Value) -> Result<(), ScenarioError> {
         }
         if let Some(toml::Value::Array(ws)) = uav.get("waypoints") {
             if ws.len() > MAX_WAYPOINTS {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     "uav.waypoints",
                     format!("at most {MAX_WAYPOINTS} waypoints, got {}", ws.len()),
                 ));
@@ -142,7 +151,7 @@ pub(super) fn check_vectors(doc: &toml::Value) -> Result<(), ScenarioError> {
             }
             if let Some(toml::Value::Array(points)) = o.get("points") {
                 if points.len() > MAX_OBSTACLE_POINTS {
-                    return Err(invalid(
+                    return Err(ScenarioError::invalid(
                         format!("obstacles[{k}].points"),
                         format!("at most {MAX_OBSTACLE_POINTS} points, got {}", points.len()),
                     ));
@@ -229,7 +238,7 @@ fn vec3(value: Option<&toml::Value>, field: &str) -> Result<(), ScenarioError> {
         return Ok(());
     };
     if a.len() != 3 {
-        return Err(invalid(
+        return Err(ScenarioError::invalid(
             field,
             format!(
                 "must be exactly 3 numbers [x, y, z], got {} element(s)",
@@ -242,13 +251,13 @@ fn vec3(value: Option<&toml::Value>, field: &str) -> Result<(), ScenarioError> {
             toml::Value::Integer(_) => {}
             toml::Value::Float(f) if f.is_finite() => {}
             toml::Value::Float(f) => {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("{field}[{i}]"),
                     format!("must be finite, got {f}"),
                 ))
             }
             other => {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("{field}[{i}]"),
                     format!("must be a number, got the {} {other}", other.type_str()),
                 ))
@@ -300,7 +309,7 @@ impl Scenario {
             Check::finite3(&format!("uav.waypoints[{i}]"), w)?;
         }
         if u.waypoints.len() > MAX_WAYPOINTS {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "uav.waypoints",
                 format!(
                     "at most {MAX_WAYPOINTS} waypoints, got {}",
@@ -347,7 +356,7 @@ impl Scenario {
         )?;
         for a in 0..3 {
             if b.velocity_lower[a] > 0.0 {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("bounds.velocity_lower[{a}]"),
                     format!(
                         "the velocity box must contain 0 (hovering), got {}",
@@ -356,7 +365,7 @@ impl Scenario {
                 ));
             }
             if b.velocity_upper[a] < 0.0 {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     format!("bounds.velocity_upper[{a}]"),
                     format!(
                         "the velocity box must contain 0 (hovering), got {}",
@@ -409,13 +418,13 @@ impl Scenario {
                     cyclic,
                 } => {
                     if points.len() > MAX_OBSTACLE_POINTS {
-                        return Err(invalid(
+                        return Err(ScenarioError::invalid(
                             f("points"),
                             format!("at most {MAX_OBSTACLE_POINTS} points, got {}", points.len()),
                         ));
                     }
                     if points.len() < 2 {
-                        return Err(invalid(
+                        return Err(ScenarioError::invalid(
                             f("points"),
                             format!(
                                 "waypoint motion needs at least 2 points, got {}",
@@ -431,7 +440,7 @@ impl Scenario {
                     for i in 0..legs {
                         let j = (i + 1) % n;
                         if dist(points[i], points[j]) < MIN_LEG_LENGTH {
-                            return Err(invalid(
+                            return Err(ScenarioError::invalid(
                                 f(&format!("points[{j}]")),
                                 format!(
                                     "coincides with points[{i}] (consecutive points must differ)"
@@ -450,7 +459,7 @@ impl Scenario {
     fn validate_settings(&self) -> Result<(), ScenarioError> {
         let t = &self.transcription;
         if t.nodes < 2 || t.nodes > MAX_NODES {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "transcription.nodes",
                 format!("must be in 2..={MAX_NODES}, got {}", t.nodes),
             ));
@@ -462,30 +471,36 @@ impl Scenario {
         let s = &self.solver;
         Check::positive("solver.tolerance", s.tolerance)?;
         if s.max_iterations == 0 {
-            return Err(invalid("solver.max_iterations", "must be ≥ 1"));
+            return Err(ScenarioError::invalid(
+                "solver.max_iterations",
+                "must be ≥ 1",
+            ));
         }
         Check::positive("solver.max_time_s", s.max_time_s)?;
         if s.max_time_s > MAX_SOLVE_TIME_S {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "solver.max_time_s",
                 format!("at most {MAX_SOLVE_TIME_S:e} s, got {:e}", s.max_time_s),
             ));
         }
         if s.max_refinements > 10 {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "solver.max_refinements",
                 format!("must be in 0..=10, got {}", s.max_refinements),
             ));
         }
         if s.warm_max_iterations == 0 {
-            return Err(invalid("solver.warm_max_iterations", "must be ≥ 1"));
+            return Err(ScenarioError::invalid(
+                "solver.warm_max_iterations",
+                "must be ≥ 1",
+            ));
         }
 
         let e = &self.experiment;
         Check::positive("experiment.duration_s", e.duration_s)?;
         Check::positive("experiment.control_rate_hz", e.control_rate_hz)?;
         if e.control_rate_hz > MAX_CONTROL_RATE_HZ {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "experiment.control_rate_hz",
                 format!(
                     "at most {MAX_CONTROL_RATE_HZ} Hz, got {}",
@@ -495,7 +510,7 @@ impl Scenario {
         }
         let steps = (e.duration_s * e.control_rate_hz).round();
         if steps < 1.0 {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "experiment.duration_s",
                 format!(
                     "{} s at {} Hz gives no control step (the run needs at least one: \
@@ -507,7 +522,7 @@ impl Scenario {
             ));
         }
         if steps > MAX_CONTROL_STEPS {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "experiment.duration_s",
                 format!(
                     "{} s at {} Hz is {steps:e} control steps, above the supported \
@@ -528,7 +543,7 @@ impl Scenario {
         Check::nonnegative("experiment.apf_eta", e.apf_eta)?;
         Check::nonnegative("experiment.position_noise_m", e.position_noise_m)?;
         if e.position_noise_m > MAX_POSITION_NOISE_M {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "experiment.position_noise_m",
                 format!(
                     "at most {MAX_POSITION_NOISE_M} m, got {:e}",
@@ -539,7 +554,7 @@ impl Scenario {
         Check::nonnegative("experiment.command_delay_s", e.command_delay_s)?;
         Check::nonnegative("experiment.planning_margin_m", e.planning_margin_m)?;
         if e.planning_margin_m > 1.0 {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "experiment.planning_margin_m",
                 format!("at most 1 m, got {}", e.planning_margin_m),
             ));
@@ -558,7 +573,7 @@ impl Scenario {
             for a in 0..3 {
                 let (v0, s) = (self.uav.start_velocity[a], s[a]);
                 if v0 - s > b.velocity_upper[a] || v0 + s < b.velocity_lower[a] {
-                    return Err(invalid(
+                    return Err(ScenarioError::invalid(
                         format!("uav.start_velocity[{a}]"),
                         format!(
                             "{v0} m/s: with bounds.initial_speed[{a}] = {s} the first velocity \
@@ -580,7 +595,7 @@ impl Scenario {
 
         let outside = distance_to_box(&self.uav.start, &b.position_lower, &b.position_upper);
         if outside > MAX_START_OUTSIDE_BOX {
-            return Err(invalid(
+            return Err(ScenarioError::invalid(
                 "uav.start",
                 format!(
                     "lies {outside:.3} m outside the position box (bounds.position_lower/upper; at most {MAX_START_OUTSIDE_BOX} m allowed)"
@@ -608,7 +623,7 @@ impl Scenario {
             let (this, p) = &w[1];
             let length = dist(*a, *p);
             if length < MIN_LEG_LENGTH {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     this.clone(),
                     format!(
                         "coincides with the previous route point {prev} (a leg needs a length)"
@@ -616,7 +631,7 @@ impl Scenario {
                 ));
             }
             if !length.is_finite() {
-                return Err(invalid(
+                return Err(ScenarioError::invalid(
                     this.clone(),
                     format!(
                         "{p:?} is too far from the previous route point {prev} {a:?}: the \
@@ -627,13 +642,13 @@ impl Scenario {
             let d = sub(*p, *a);
             for (ax, &da) in d.iter().enumerate() {
                 if da > MIN_LEG_LENGTH && b.velocity_upper[ax] <= 0.0 {
-                    return Err(invalid(
+                    return Err(ScenarioError::invalid(
                         format!("bounds.velocity_upper[{ax}]"),
                         format!("is 0, but the leg {prev} → {this} must move in +axis {ax}"),
                     ));
                 }
                 if da < -MIN_LEG_LENGTH && b.velocity_lower[ax] >= 0.0 {
-                    return Err(invalid(
+                    return Err(ScenarioError::invalid(
                         format!("bounds.velocity_lower[{ax}]"),
                         format!("is 0, but the leg {prev} → {this} must move in −axis {ax}"),
                     ));
@@ -645,7 +660,7 @@ impl Scenario {
             for (name, p) in &named {
                 let d = dist(c, *p);
                 if d < o.radius {
-                    return Err(invalid(
+                    return Err(ScenarioError::invalid(
                         format!("obstacles[{k}]"),
                         format!(
                             "its safety sphere at t = 0 (centre {c:?}, R = {}) contains {name} {p:?} (distance {d:.3} m)",
