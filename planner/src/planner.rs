@@ -186,6 +186,9 @@ pub struct Planner {
     /// The last escape plan's trajectory (a start for the next escape).
     last_escape: Option<Trajectory>,
     last_good: Option<Plan>,
+    /// Extra radius per obstacle that the plain NLP keeps and the fallbacks give up (empty: none;
+    /// see [`Planner::set_soft_margins`]).
+    soft_margins: Vec<f64>,
 }
 
 impl Planner {
@@ -241,6 +244,7 @@ impl Planner {
             escape: None,
             last_escape: None,
             last_good: None,
+            soft_margins: Vec::new(),
         })
     }
 
@@ -309,6 +313,40 @@ impl Planner {
         Ok(())
     }
 
+    /// Sets a soft margin per obstacle (m, finite, ≥ 0; one per obstacle, or none): room the plain
+    /// NLP keeps around each obstacle on top of its radius, and that the fallbacks give up first.
+    /// The plan of a plain solve keeps `radius + margin`; when that NLP fails, the elastic
+    /// re-solve, the escape, the certificate and the infeasibility proof use the radius alone.
+    /// It suits a margin for what may happen rather than what is predicted (an obstacle that has
+    /// manoeuvred may manoeuvre again): worth keeping while it costs nothing, not worth a
+    /// collision with the predicted obstacle.
+    pub fn set_soft_margins(&mut self, margins: Vec<f64>) -> Result<(), PlanError> {
+        soft_margins_fit(&margins, self.data.obstacles.len())?;
+        for (k, m) in margins.iter().enumerate() {
+            if !(m.is_finite() && *m >= 0.0) {
+                return Err(PlanError::invalid(
+                    &format!("soft_margins[{k}]"),
+                    format!("must be finite and ≥ 0, got {m}"),
+                ));
+            }
+        }
+        self.soft_margins = margins;
+        Ok(())
+    }
+
+    /// The plain NLP's data when it differs from `self.data`: the obstacles' radii with their
+    /// soft margins (`None` without any).
+    fn softened_data(&self) -> Option<ProblemData> {
+        if self.soft_margins.iter().all(|m| *m == 0.0) {
+            return None;
+        }
+        let mut data = self.data.clone();
+        for (o, m) in data.obstacles.iter_mut().zip(&self.soft_margins) {
+            o.radius += m;
+        }
+        Some(data)
+    }
+
     /// Sets a new goal; the next warm solve starts from a fresh guess.
     pub fn set_goal(&mut self, goal: [f64; 3]) -> Result<(), PlanError> {
         finite3("goal", goal)?;
@@ -323,7 +361,11 @@ impl Planner {
             until: budget.total.map(|t| Instant::now() + t),
         };
         validate_data(&self.data)?;
-        self.transcription.update(&self.data)?;
+        soft_margins_fit(&self.soft_margins, self.data.obstacles.len())?;
+        // The plain NLP's data; the fallbacks below use `self.data`.
+        let softened = self.softened_data();
+        self.transcription
+            .update(softened.as_ref().unwrap_or(&self.data))?;
         let mut attempts = Vec::new();
         let warm_start = match mode {
             SolveMode::Warm => self.warm_start_point(),
@@ -335,7 +377,7 @@ impl Planner {
             attempts.push(attempt(&sol, true));
             if sol.status.is_success() {
                 let plan = self.make_plan(sol, attempts);
-                let plan = self.certify(plan, budget)?;
+                let plan = self.certify(plan, softened.as_ref(), budget)?;
                 self.last_good = Some(plan.clone());
                 return Ok(plan);
             }
@@ -347,7 +389,8 @@ impl Planner {
             // failed warm solve.
             Some(sol) if stopped => sol,
             _ => {
-                self.transcription.fresh_guess(&self.data);
+                self.transcription
+                    .fresh_guess(softened.as_ref().unwrap_or(&self.data));
                 let sol = self.run(Start::Cold, false, budget)?;
                 attempts.push(attempt(&sol, false));
                 sol
@@ -362,7 +405,7 @@ impl Planner {
                 }
             }
         }
-        let mut plan = self.certify(plan, budget)?;
+        let mut plan = self.certify(plan, softened.as_ref(), budget)?;
         if plan.regular_failed() && !budget.stopped() {
             if let Some(escape) = self.solve_escape(&mut plan, budget)? {
                 plan = escape;
@@ -581,14 +624,20 @@ impl Planner {
     /// does not converge leaves the best plan so far, marked not certified. A cancelled solve is
     /// not refined (nobody wants its result), as it gets no cold retry either; nor is one out of
     /// its [`Budget::total`].
-    fn certify(&mut self, mut plan: Plan, budget: &Limits<'_>) -> Result<Plan, PlanError> {
+    /// `softened` is the plain NLP's data when it has soft margins: a refinement keeps them.
+    fn certify(
+        &mut self,
+        mut plan: Plan,
+        softened: Option<&ProblemData>,
+        budget: &Limits<'_>,
+    ) -> Result<Plan, PlanError> {
         plan.certified = plan.converged() && Self::holds(&plan);
         // An elastic plan is not refined: the plain NLP it would refine has just failed.
         if !plan.converged() || plan.certified || budget.stopped() || plan.elastic.is_some() {
             return Ok(plan);
         }
         let radii = self.data.effective_radii();
-        let mut inflated = self.data.clone();
+        let mut inflated = softened.unwrap_or(&self.data).clone();
         for _ in 0..self.max_refinements {
             if budget.stopped() {
                 break;
@@ -623,7 +672,7 @@ impl Planner {
                 break;
             }
         }
-        self.transcription.update(&self.data)?;
+        self.transcription.update(softened.unwrap_or(&self.data))?;
         Ok(plan)
     }
 
@@ -670,6 +719,21 @@ impl Planner {
             sol,
             attempts,
         )
+    }
+}
+
+/// Soft margins are one per obstacle, or none.
+fn soft_margins_fit(margins: &[f64], obstacles: usize) -> Result<(), PlanError> {
+    if margins.is_empty() || margins.len() == obstacles {
+        Ok(())
+    } else {
+        Err(PlanError::invalid(
+            "soft_margins",
+            format!(
+                "one per obstacle or none: {} for {obstacles} obstacles",
+                margins.len()
+            ),
+        ))
     }
 }
 

@@ -356,3 +356,165 @@ fn escape_plans_fly_the_uav_out_of_a_squeeze_between_two_drones() {
     assert!(without.min_clearance_m < 0.0, "{without:?}");
     assert_eq!(without.escape_solves, 0);
 }
+
+/// Two static spheres of R = 0.5 at y = ±0.9 across a box of |y| ≤ 1.3 and z ∈ [0.5, 1]: every
+/// path crosses the plane x = 0, where with their true radii the band |y| < 0.4 is free (the
+/// straight line keeps 0.4 m from both). With one more metre around the first sphere (1.5 m) no
+/// point of that cross-section is free: the big sphere leaves only y ≤ 0.9 − √(1.5² − 0.25²) =
+/// −0.579, and the other sphere covers y ∈ (−0.9 − 0.433, −0.9 + 0.433) there, down past the box.
+fn gate() -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "static"
+position = [0.0, 0.9, 0.75]
+
+[[obstacles]]
+radius = 0.5
+motion = "static"
+position = [0.0, -0.9, 0.75]
+"#,
+        |doc| {
+            doc["uav"]["start"] = toml::Value::try_from([-1.5, 0.0, 0.75]).unwrap();
+            doc["uav"]["goal"] = toml::Value::try_from([1.5, 0.0, 0.75]).unwrap();
+            doc["bounds"]["position_lower"] = toml::Value::try_from([-2.0, -1.3, 0.5]).unwrap();
+            doc["bounds"]["position_upper"] = toml::Value::try_from([2.0, 1.3, 1.0]).unwrap();
+            doc["solver"]["max_iterations"] = toml::Value::Integer(300);
+        },
+    )
+}
+
+#[test]
+fn a_soft_margin_is_kept_while_it_can_be_and_given_up_before_the_true_radius() {
+    // Kept: with 0.5 m around the second sphere only, the gate is still open but narrower (the
+    // free band at x = 0 is y ∈ (0.1, 0.4) at z = 0.75, where the straight line y = 0 keeps only
+    // 0.4 m), so the plain NLP converges and keeps the margin.
+    let s = gate();
+    let mut p = s.planner().unwrap();
+    p.set_soft_margins(vec![0.0, 0.5]).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(!plan.regular_failed(), "{:?}", plan.attempts);
+    let second = plan.clearance.iter().find(|c| c.obstacle == 1).unwrap();
+    assert!(
+        second.min_margin_m >= 0.5 - 5e-3,
+        "the soft margin is kept: clearance {} to the second sphere",
+        second.min_margin_m
+    );
+
+    // Given up: with 1 m around the first sphere the gate is shut. The fallbacks plan with the
+    // true radii, which leave the 0.8 m band open: a plan to the goal, no sphere cut, and no
+    // radius to shrink.
+    let mut p = s.planner().unwrap();
+    p.set_soft_margins(vec![1.0, 0.0]).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.regular_failed(), "the softened NLP is infeasible");
+    assert!(
+        plan.converged() && plan.escape.is_none(),
+        "{:?}",
+        plan.attempts
+    );
+    assert!(
+        plan.min_clearance() >= -1e-3,
+        "no sphere is cut: {}",
+        plan.min_clearance()
+    );
+    assert!(plan.elastic.is_some_and(|s| s < 1e-4), "{:?}", plan.elastic);
+    let end = plan.trajectory.position(plan.trajectory.end_time());
+    assert!(
+        planner::vec3::dist(end, [1.5, 0.0, 0.75]) < 1e-3,
+        "it reaches the goal: {end:?}"
+    );
+
+    // The same metre as a hard radius: the elastic plan would shrink both radii alike and cut
+    // the second sphere by the common σ (about 5 cm at the best point of the shut
+    // cross-section), so the planner gives the goal up for an escape.
+    let mut hard = s.clone();
+    hard.obstacles[0].radius = 1.5;
+    let mut p = hard.planner().unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.regular_failed());
+    let second = plan.clearance.iter().find(|c| c.obstacle == 1).unwrap();
+    assert!(
+        plan.escape.is_some() || second.min_margin_m < -0.02,
+        "the hard margin costs the goal or the true radius: {} ({:?})",
+        second.min_margin_m,
+        plan.outcome(),
+    );
+}
+
+#[test]
+fn soft_margins_are_checked() {
+    let mut p = gate().planner().unwrap();
+    assert!(p.set_soft_margins(vec![0.1]).is_err(), "one per obstacle");
+    assert!(p.set_soft_margins(vec![0.1, f64::NAN]).is_err());
+    assert!(p.set_soft_margins(vec![-0.1, 0.0]).is_err());
+    assert!(p.set_soft_margins(Vec::new()).is_ok(), "none");
+}
+
+/// Run 502 of the stress batch: the lab's circling drone and a patrol at 0.66 m/s, which turns its
+/// corner (1, −1)… at t = 5.44 s, 0.13 s before it reaches the UAV. The loop answers a manoeuvre
+/// only after the wait for a slot, the 0.1 s latency and the 0.09 s command delay: too late for
+/// that corner, so the room has to be kept beforehand.
+fn patrol_corner(reaction_s: Option<f64>) -> Scenario {
+    lab_with(
+        r#"
+[[obstacles]]
+radius = 0.5
+motion = "circle"
+center = [0.0, 0.0, 0.75]
+circle_radius = 0.5
+angular_speed = 0.7975379493159408
+phase = 0.8093983857246388
+
+[[obstacles]]
+radius = 0.5
+motion = "waypoints"
+points = [[-0.6106626638632626, 1.0, 0.75], [1.0, 1.0, 0.75], [1.0, -1.0, 0.75], [-1.0, -1.0, 0.75]]
+speed = 0.6638850686793
+cyclic = true
+"#,
+        |doc| {
+            doc["experiment"]["duration_s"] = toml::Value::Float(6.5);
+            doc["experiment"]["position_noise_m"] = toml::Value::Float(0.019287488912248737);
+            doc["experiment"]["command_delay_s"] = toml::Value::Float(0.09276668104881346);
+            if let Some(r) = reaction_s {
+                set(
+                    doc,
+                    "experiment",
+                    "manoeuvre_reaction_s",
+                    toml::Value::Float(r),
+                );
+            }
+        },
+    )
+}
+
+#[test]
+fn a_patrol_that_has_turned_corners_gets_room_for_the_next_one() {
+    // Without the manoeuvre margin the corner hits the UAV (47 colliding steps over 20 s in the
+    // stress batch).
+    let s = patrol_corner(Some(0.0));
+    let without = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None).unwrap();
+    assert!(
+        without.summary.collisions > 0,
+        "min clearance {}",
+        without.summary.min_clearance_m
+    );
+    assert_eq!(without.summary.manoeuvre_margin_m, 0.0);
+    // With it (by default 2 × 0.1 s + 0.093 s, times the patrol's |Δv| = 0.66 √2 at its right
+    // angles: 0.275 m), no collision.
+    let s = patrol_corner(None);
+    let with = closed_loop::run(&s, &LoopConfig::from_scenario(&s), None).unwrap();
+    assert_eq!(
+        with.summary.collisions, 0,
+        "min clearance {}",
+        with.summary.min_clearance_m
+    );
+    let expected = 0.6638850686793 * 2f64.sqrt() * (0.2 + 0.09276668104881346);
+    assert!(
+        (with.summary.manoeuvre_margin_m - expected).abs() < 1e-6,
+        "{} vs {expected}",
+        with.summary.manoeuvre_margin_m
+    );
+}

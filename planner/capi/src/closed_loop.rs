@@ -273,6 +273,9 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
                 t0: t,
                 start: x,
                 obstacles,
+                // The C API's tracker takes the caller's observations, which may be noisy: it
+                // sets no manoeuvre margin (its manoeuvre test assumes exact positions).
+                soft_margins: Vec::new(),
                 goal: h.goal,
             });
         }

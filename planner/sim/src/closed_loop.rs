@@ -72,6 +72,9 @@ pub struct LoopConfig {
     /// Added to every obstacle's radius in the plans (not in the collision count, the clearance or
     /// the APF), metres.
     pub planning_margin_m: f64,
+    /// Reaction time behind the margin around obstacles seen to manoeuvre (s; their plan radius
+    /// grows by this times the largest change of velocity they have shown), 0 for none.
+    pub manoeuvre_reaction_s: f64,
     /// Faults to inject.
     pub faults: FaultInjection,
     /// Keep every adopted plan for plotting (memory grows with the run).
@@ -124,6 +127,7 @@ impl LoopConfig {
             back_and_forth: e.back_and_forth,
             estimator_window_s: e.estimator_window_s,
             planning_margin_m: s.effective_planning_margin(),
+            manoeuvre_reaction_s: s.effective_manoeuvre_reaction(),
             faults: FaultInjection::default(),
             record_plans: false,
             record: true,
@@ -148,6 +152,12 @@ impl LoopConfig {
             return Err(PlanError::invalid(
                 "experiment.planning_margin_m",
                 format!("must be in [0, 1] m, got {}", self.planning_margin_m),
+            ));
+        }
+        if !(0.0..=10.0).contains(&self.manoeuvre_reaction_s) {
+            return Err(PlanError::invalid(
+                "experiment.manoeuvre_reaction_s",
+                format!("must be in [0, 10] s, got {}", self.manoeuvre_reaction_s),
             ));
         }
         if !(self.latency_s.is_finite() && self.latency_s >= 0.0) {
@@ -300,6 +310,10 @@ pub struct Summary {
     pub u_opt: String,
     /// The planning margin on the obstacle radii, metres.
     pub planning_margin_m: f64,
+    /// The reaction time behind the margin around obstacles seen to manoeuvre, seconds.
+    pub manoeuvre_reaction_s: f64,
+    /// The largest manoeuvre margin any plan used, metres (0 when no obstacle manoeuvred).
+    pub manoeuvre_margin_m: f64,
     /// Random seed.
     pub seed: u64,
     /// The run was stopped early ([`LoopConfig::stop`], Ctrl-C): `sim_time_s` is what was flown.
@@ -369,6 +383,7 @@ struct Recorder {
     cold_retries: usize,
     refined: usize,
     uncertified: usize,
+    manoeuvre_margin_m: f64,
     statuses: BTreeMap<String, usize>,
     times_ms: Vec<f32>,
     iterations: Vec<f32>,
@@ -381,6 +396,14 @@ impl Recorder {
             min_clearance: f64::INFINITY,
             ..Self::default()
         }
+    }
+
+    /// Keeps the largest manoeuvre margin of the plans.
+    fn saw(&mut self, margins: Vec<f64>) -> Vec<f64> {
+        for m in &margins {
+            self.manoeuvre_margin_m = self.manoeuvre_margin_m.max(*m);
+        }
+        margins
     }
 
     fn step(&mut self, step: Step, correction: [f64; 3]) {
@@ -560,18 +583,26 @@ fn estimators(
 /// The planner's obstacle models: the estimates, with the planning margin on their radii.
 fn obstacle_models(
     est: &[ObstacleEstimator],
-    kind: PredictorKind,
-    margin: f64,
+    config: &LoopConfig,
 ) -> Result<Vec<planner::obstacle::ObstacleModel>, PlanError> {
     est.iter()
         .enumerate()
         .map(|(k, e)| {
             let mut m = e
-                .estimate(kind)
+                .estimate(config.predictor)
                 .ok_or_else(|| PlanError::Internal(format!("no observation of obstacle {k}")))?;
-            m.radius += margin;
+            m.radius += config.planning_margin_m;
             Ok(m)
         })
+        .collect()
+}
+
+/// The manoeuvre margins ([`LoopConfig::manoeuvre_reaction_s`]): soft margins of the plans
+/// ([`Planner::set_soft_margins`]), which the plain NLP keeps and the fallbacks give up, so that
+/// a margin for a corner that may come never costs a collision with the obstacle as predicted.
+fn manoeuvre_margins(est: &[ObstacleEstimator], config: &LoopConfig) -> Vec<f64> {
+    est.iter()
+        .map(|e| e.largest_manoeuvre() * config.manoeuvre_reaction_s)
         .collect()
 }
 
@@ -639,11 +670,8 @@ fn run_simulated(
             let goal = targets.current();
             planner.set_goal(goal)?;
             planner.set_start(x_meas, t)?;
-            planner.set_obstacles(obstacle_models(
-                &est,
-                config.predictor,
-                config.planning_margin_m,
-            )?)?;
+            planner.set_obstacles(obstacle_models(&est, config)?)?;
+            planner.set_soft_margins(rec.saw(manoeuvre_margins(&est, config)))?;
             let injected_failure = config
                 .faults
                 .fail_every
@@ -754,11 +782,8 @@ fn run_realtime(
         done: false,
     };
     // The initial plan, before the loop starts (paper, Table I, step 3).
-    planner.set_obstacles(obstacle_models(
-        &est,
-        config.predictor,
-        config.planning_margin_m,
-    )?)?;
+    planner.set_obstacles(obstacle_models(&est, config)?)?;
+    planner.set_soft_margins(manoeuvre_margins(&est, config))?;
     let first = planner.solve(SolveMode::Cold, &Budget::default())?;
     // A slot's attempts together, not each of them, get the cap: the loop flies a stale plan
     // while they run.
@@ -808,7 +833,8 @@ fn run_realtime(
         optimizer.request(PlanRequest {
             t0: t,
             start: x_meas,
-            obstacles: obstacle_models(&est, config.predictor, config.planning_margin_m)?,
+            obstacles: obstacle_models(&est, config)?,
+            soft_margins: rec.saw(manoeuvre_margins(&est, config)),
             goal: targets.current(),
         });
         if let Some(p) = optimizer.newest_plan() {
@@ -973,6 +999,8 @@ fn summarize(
         apf: config.apf.is_some(),
         u_opt: config.u_opt.as_str().into(),
         planning_margin_m: config.planning_margin_m,
+        manoeuvre_reaction_s: config.manoeuvre_reaction_s,
+        manoeuvre_margin_m: rec.manoeuvre_margin_m,
         seed: scenario.experiment.seed,
         interrupted: config.stop.is_raised(),
     }

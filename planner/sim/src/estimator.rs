@@ -17,11 +17,16 @@ const COLLINEAR: f64 = 1e-6;
 /// change of speed), the turn-rate estimate is the constant velocity of the newest straight run
 /// of observations instead: right from the second observation after a corner on, where the
 /// circle through a corner would predict a tight loop for a whole window.
+///
+/// It also remembers the largest change of velocity seen across a manoeuvre
+/// ([`ObstacleEstimator::largest_manoeuvre`]): an obstacle that has turned a corner may turn the
+/// next one, and no predictor sees that before it happens.
 #[derive(Debug, Clone)]
 pub struct ObstacleEstimator {
     window: f64,
     radius: f64,
     history: VecDeque<(f64, [f64; 3])>,
+    largest_manoeuvre: f64,
 }
 
 impl ObstacleEstimator {
@@ -31,6 +36,7 @@ impl ObstacleEstimator {
             window,
             radius,
             history: VecDeque::new(),
+            largest_manoeuvre: 0.0,
         }
     }
 
@@ -44,6 +50,55 @@ impl ObstacleEstimator {
         while self.history.len() > 2 && self.history[1].0 <= t - self.window {
             self.history.pop_front();
         }
+        if let Some(turn) = self.turn_model() {
+            if self.worst_residual(&turn) > MANOEUVRE_TOLERANCE_M {
+                let h = &self.history;
+                let n = h.len();
+                let step = |(ta, pa): (f64, [f64; 3]), (tb, pb): (f64, [f64; 3])| {
+                    [0, 1, 2].map(|a| (pb[a] - pa[a]) / (tb - ta))
+                };
+                // The window spans the manoeuvre: its oldest step is (or is nearer to) the motion
+                // before it, its newest step the motion after.
+                let change = dist(step(h[0], h[1]), step(h[n - 2], h[n - 1]));
+                if change.is_finite() {
+                    self.largest_manoeuvre = self.largest_manoeuvre.max(change);
+                }
+            }
+        }
+    }
+
+    /// The largest change of velocity (m/s) across one manoeuvre seen so far: 0 for an obstacle
+    /// that has kept to one constant turn (a circle, a line, standing still), the speed times
+    /// 2 sin(θ/2) for a patrol that has turned a corner of θ. Times a reaction time, it bounds how
+    /// far the obstacle gets from any prediction when it manoeuvres like that again before a
+    /// re-plan that has seen it takes effect.
+    pub fn largest_manoeuvre(&self) -> f64 {
+        self.largest_manoeuvre
+    }
+
+    /// The constant-turn model through the window's oldest, middle and newest observations
+    /// (`None` with fewer than three).
+    fn turn_model(&self) -> Option<ObstacleModel> {
+        let &(t2, p2) = self.history.back()?;
+        let &(t0, p0) = self.history.front()?;
+        if self.history.len() < 3 || t2 - t0 <= 0.0 {
+            return None;
+        }
+        let mid = (t0 + t2) / 2.0;
+        let &(t1, p1) = self
+            .history
+            .iter()
+            .min_by(|a, b| (a.0 - mid).abs().total_cmp(&(b.0 - mid).abs()))?;
+        let (velocity, turn_rate) = fit(t0, p0, t1, p1, t2, p2);
+        Some(ObstacleModel {
+            position: p2,
+            radius: self.radius,
+            prediction: Prediction::ConstantTurnRate {
+                velocity,
+                turn_rate,
+            },
+            t_ref: t2,
+        })
     }
 
     /// The newest observation.
@@ -64,36 +119,21 @@ impl ObstacleEstimator {
             return Some(model(Prediction::Static));
         }
         let &(t0, p0) = self.history.front()?;
-        if self.history.len() < 3 || t2 - t0 <= 0.0 {
+        let Some(turn) = self.turn_model() else {
             let v = [0, 1, 2].map(|a| (p2[a] - p0[a]) / (t2 - t0));
             return Some(model(Prediction::ConstantVelocity { velocity: v }));
-        }
-        let mid = (t0 + t2) / 2.0;
-        let &(t1, p1) = self
-            .history
-            .iter()
-            .min_by(|a, b| (a.0 - mid).abs().total_cmp(&(b.0 - mid).abs()))
-            .unwrap_or(&(t0, p0));
-        let (velocity, turn_rate) = fit(t0, p0, t1, p1, t2, p2);
-        Some(match kind {
-            PredictorKind::ConstantVelocity => model(Prediction::ConstantVelocity { velocity }),
-            _ => {
-                let turn = model(Prediction::ConstantTurnRate {
-                    velocity,
-                    turn_rate,
-                });
-                if self.worst_residual(&turn) <= MANOEUVRE_TOLERANCE_M {
-                    turn
-                } else {
-                    // The window holds a manoeuvre (a corner, a change of speed): no constant
-                    // turn explains it, and the three-point circle through it would predict a
-                    // loop that never comes. What follows the manoeuvre is the best guess of
-                    // what comes next.
-                    model(Prediction::ConstantVelocity {
-                        velocity: self.straight_suffix_velocity(),
-                    })
-                }
+        };
+        Some(match (kind, turn.prediction) {
+            (PredictorKind::ConstantVelocity, Prediction::ConstantTurnRate { velocity, .. }) => {
+                model(Prediction::ConstantVelocity { velocity })
             }
+            _ if self.worst_residual(&turn) <= MANOEUVRE_TOLERANCE_M => turn,
+            // The window holds a manoeuvre (a corner, a change of speed): no constant turn
+            // explains it, and the three-point circle through it would predict a loop that never
+            // comes. What follows the manoeuvre is the best guess of what comes next.
+            _ => model(Prediction::ConstantVelocity {
+                velocity: self.straight_suffix_velocity(),
+            }),
         })
     }
 
@@ -302,6 +342,41 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_corner_is_remembered_as_the_change_of_velocity_across_it() {
+        // Before the corner: no manoeuvre. After it, and long after it has left the window: the
+        // change from (0.5, 0) to (0, −0.5) m/s, |Δv| = 0.5 √2.
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        for k in 0..=230 {
+            let t = k as f64 / 60.0;
+            e.observe(t, patrol(t));
+        }
+        assert_eq!(e.largest_manoeuvre(), 0.0);
+        for k in 231..=480 {
+            let t = k as f64 / 60.0;
+            e.observe(t, patrol(t));
+        }
+        let expected = 0.5 * 2f64.sqrt();
+        assert!(
+            (e.largest_manoeuvre() - expected).abs() < 1e-9,
+            "{} vs {expected}",
+            e.largest_manoeuvre()
+        );
+        // A steady turn, however fast, and a straight line are no manoeuvre.
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        for k in 0..=600 {
+            let t = k as f64 / 60.0;
+            e.observe(t, [0.5 * (1.4 * t).cos(), 0.5 * (1.4 * t).sin(), 0.75]);
+        }
+        assert_eq!(e.largest_manoeuvre(), 0.0);
+        let mut e = ObstacleEstimator::new(0.5, 0.5);
+        for k in 0..=600 {
+            let t = k as f64 / 60.0;
+            e.observe(t, [-1.0 + 0.3 * t, 0.2 * t, 0.75]);
+        }
+        assert_eq!(e.largest_manoeuvre(), 0.0);
     }
 
     #[test]

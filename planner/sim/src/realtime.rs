@@ -19,6 +19,8 @@ pub struct PlanRequest {
     pub start: [f64; 3],
     /// Obstacle predictions.
     pub obstacles: Vec<ObstacleModel>,
+    /// Soft margins of the obstacles ([`planner::Planner::set_soft_margins`]; empty for none).
+    pub soft_margins: Vec<f64>,
     /// The goal.
     pub goal: [f64; 3],
 }
@@ -105,6 +107,7 @@ impl BackgroundOptimizer {
                         planner.set_goal(request.goal)?;
                         planner.set_start(request.start, request.t0)?;
                         planner.set_obstacles(request.obstacles.clone())?;
+                        planner.set_soft_margins(request.soft_margins.clone())?;
                         planner.solve(SolveMode::Warm, &budget)
                     }));
                     let available = s.epoch.elapsed().as_secs_f64();

@@ -73,6 +73,7 @@ fn schema_template() -> toml::Value {
     let mut s = Scenario::lab();
     s.uav.waypoints = vec![[0.0; 3]];
     s.bounds.initial_speed = Some([0.0; 3]);
+    s.experiment.manoeuvre_reaction_s = Some(0.0);
     let motions = [
         ObstacleMotion::Static { position: [0.0; 3] },
         ObstacleMotion::Line {

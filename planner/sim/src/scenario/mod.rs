@@ -447,6 +447,14 @@ pub struct Experiment {
     /// noise). Collisions, the clearance and the APF use the true radius. Default 0.03;
     /// `transcription.paper` uses 0.
     pub planning_margin_m: f64,
+    /// Reaction time (s, 0..=10) behind a second margin, around obstacles seen to manoeuvre: in
+    /// the plans such an obstacle's radius grows by this times the largest change of velocity it
+    /// has shown ([`crate::estimator::ObstacleEstimator::largest_manoeuvre`]; √2 v for a patrol at
+    /// speed v that turned a right angle). No predictor sees a corner before it comes, and the
+    /// loop answers one only after the wait for the next solve, the solve's latency and the
+    /// command's delay. Default (absent): `2 latency_s + command_delay_s`; 0 switches the margin
+    /// off; `transcription.paper` uses 0.
+    pub manoeuvre_reaction_s: Option<f64>,
     /// Seed of the noise generator. Default 0.
     pub seed: u64,
     /// Fly start → goal → start … for the whole duration (the route reversed, waypoints
@@ -478,6 +486,7 @@ impl Default for Experiment {
             // the UAV squeezed between them): 73 colliding control steps (−17 cm) with no margin, none with
             // 0.03, 0.06 or 0.1 m; the 150 s lab keeps its 16 legs of 9.19 s with it.
             planning_margin_m: 0.03,
+            manoeuvre_reaction_s: None,
             seed: 0,
             back_and_forth: true,
         }
@@ -699,6 +708,18 @@ impl Scenario {
             0.0
         } else {
             self.experiment.planning_margin_m
+        }
+    }
+
+    /// The reaction time behind the manoeuvre margin in force (s): 0 if `transcription.paper`,
+    /// else `experiment.manoeuvre_reaction_s`, by default `2 latency_s + command_delay_s`.
+    pub fn effective_manoeuvre_reaction(&self) -> f64 {
+        let e = &self.experiment;
+        if self.transcription.paper {
+            0.0
+        } else {
+            e.manoeuvre_reaction_s
+                .unwrap_or(2.0 * e.latency_s + e.command_delay_s)
         }
     }
 

@@ -559,6 +559,15 @@ impl Scenario {
                 format!("at most 1 m, got {}", e.planning_margin_m),
             ));
         }
+        if let Some(r) = e.manoeuvre_reaction_s {
+            Check::nonnegative("experiment.manoeuvre_reaction_s", r)?;
+            if r > 10.0 {
+                return Err(ScenarioError::invalid(
+                    "experiment.manoeuvre_reaction_s",
+                    format!("at most 10 s, got {r}"),
+                ));
+            }
+        }
         Check::history(
             "experiment.command_delay_s",
             e.command_delay_s,
