@@ -14,6 +14,9 @@ use std::time::Duration;
 pub struct Attempt {
     /// Started warm.
     pub warm: bool,
+    /// A plain solve with the soft margins on the radii
+    /// (see [`Planner::set_soft_margins`](crate::Planner::set_soft_margins)).
+    pub softened: bool,
     /// The elastic re-solve after the plain NLP failed (see [`SolverConfig::elastic`](crate::planner::SolverConfig::elastic)).
     pub elastic: bool,
     /// The escape solve after the elastic plan cut an obstacle (see [`Plan::escape`]).
@@ -133,6 +136,12 @@ impl Plan {
             .iter()
             .rfind(|a| !a.refinement && !a.elastic && !a.escape)
             .map_or(self.status, |a| a.status)
+    }
+    /// The plain NLP with the soft margins failed and the plan (if any) comes from the problem
+    /// without them (see [`Planner::set_soft_margins`](crate::Planner::set_soft_margins)).
+    pub fn soft_margins_given_up(&self) -> bool {
+        let mut softened = self.attempts.iter().filter(|a| a.softened).peekable();
+        softened.peek().is_some() && !softened.any(|a| a.status.is_success())
     }
     /// The plain NLP failed (its plan, if any, comes from the elastic re-solve).
     pub fn regular_failed(&self) -> bool {

@@ -314,9 +314,11 @@ impl Planner {
     }
 
     /// Sets a soft margin per obstacle (m, finite, ≥ 0; one per obstacle, or none): room the plain
-    /// NLP keeps around each obstacle on top of its radius, and that the fallbacks give up first.
-    /// The plan of a plain solve keeps `radius + margin`; when that NLP fails, the elastic
-    /// re-solve, the escape, the certificate and the infeasibility proof use the radius alone.
+    /// NLP keeps around each obstacle on top of its radius, and that is given up before anything
+    /// else. The plain solve (warm, then cold) plans with `radius + margin`; when it fails
+    /// ([`Plan::soft_margins_given_up`]), the elastic re-solve, the escape, the certificate and
+    /// the infeasibility proof use the radius alone (an elastic plan with σ = 0 then solves the
+    /// problem without the margins).
     /// It suits a margin for what may happen rather than what is predicted (an obstacle that has
     /// manoeuvred may manoeuvre again): worth keeping while it costs nothing, not worth a
     /// collision with the predicted obstacle.
@@ -371,10 +373,14 @@ impl Planner {
             SolveMode::Warm => self.warm_start_point(),
             SolveMode::Cold => None,
         };
+        let soft = softened.is_some();
         let mut failed_warm = None;
         if let Some(iterate) = &warm_start {
             let sol = self.run(Start::Warm(iterate), true, budget)?;
-            attempts.push(attempt(&sol, true));
+            attempts.push(Attempt {
+                softened: soft,
+                ..attempt(&sol, true)
+            });
             if sol.status.is_success() {
                 let plan = self.make_plan(sol, attempts);
                 let plan = self.certify(plan, softened.as_ref(), budget)?;
@@ -392,7 +398,10 @@ impl Planner {
                 self.transcription
                     .fresh_guess(softened.as_ref().unwrap_or(&self.data));
                 let sol = self.run(Start::Cold, false, budget)?;
-                attempts.push(attempt(&sol, false));
+                attempts.push(Attempt {
+                    softened: soft,
+                    ..attempt(&sol, false)
+                });
                 sol
             }
         };
@@ -864,6 +873,7 @@ fn run_ipopt(
 fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     Attempt {
         warm,
+        softened: false,
         elastic: false,
         escape: false,
         refinement: false,

@@ -402,13 +402,19 @@ fn a_soft_margin_is_kept_while_it_can_be_and_given_up_before_the_true_radius() {
         second.min_margin_m
     );
 
+    assert!(!plan.soft_margins_given_up());
+
     // Given up: with 1 m around the first sphere the gate is shut. The fallbacks plan with the
     // true radii, which leave the 0.8 m band open: a plan to the goal, no sphere cut, and no
     // radius to shrink.
     let mut p = s.planner().unwrap();
     p.set_soft_margins(vec![1.0, 0.0]).unwrap();
     let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
-    assert!(plan.regular_failed(), "the softened NLP is infeasible");
+    assert!(
+        plan.soft_margins_given_up(),
+        "the softened NLP is infeasible"
+    );
+    assert!(plan.regular_failed());
     assert!(
         plan.converged() && plan.escape.is_none(),
         "{:?}",

@@ -20,7 +20,7 @@ fn solves_csv_has_one_row_per_slot_with_the_fixed_latency() {
     let text = std::fs::read_to_string(out.join("solves.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 15, "{header:?}");
+    assert_eq!(header.len(), 16, "{header:?}");
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len() as u64, summary["solves"].as_u64().unwrap());
@@ -43,6 +43,11 @@ fn solves_csv_has_one_row_per_slot_with_the_fixed_latency() {
             "row {k}: {r:?}"
         );
     }
+    // The lab's circling drone never manoeuvres: no manoeuvre margin, none given up.
+    assert!(rows
+        .iter()
+        .all(|r| r[col("soft_margins_given_up")] == "false"));
+    assert_eq!(summary["manoeuvre_margin_m"].as_f64(), Some(0.0));
     let converged = rows
         .iter()
         .filter(|r| r[col("converged")] == "true")

@@ -157,7 +157,7 @@ pub fn write_steps_csv(path: &Path, steps: &[Step]) -> Result<(), ReportError> {
 /// out, whether the plain NLP failed and was proved infeasible, the elastic plan's radius
 /// reduction and the escape plan's planned clearance (m, 6 decimals; empty when the plan is not
 /// one), the certificate, refinements, warm start, cold retry, iterations, solve time (ms, 3
-/// decimals) and whether the result was dropped.
+/// decimals), whether the result was dropped and whether the plain NLP gave its soft margins up.
 pub fn write_solves_csv(path: &Path, solves: &[SolveRecord]) -> Result<(), ReportError> {
     let mut w = csv_file(path)?;
     let optional = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
@@ -178,6 +178,7 @@ pub fn write_solves_csv(path: &Path, solves: &[SolveRecord]) -> Result<(), Repor
             "iterations",
             "solve_time_ms",
             "dropped",
+            "soft_margins_given_up",
         ])?;
         for s in solves {
             w.write_record([
@@ -196,6 +197,7 @@ pub fn write_solves_csv(path: &Path, solves: &[SolveRecord]) -> Result<(), Repor
                 s.iterations.to_string(),
                 format!("{:.3}", s.solve_time_ms),
                 s.dropped.to_string(),
+                s.soft_margins_given_up.to_string(),
             ])?;
         }
         w.flush()?;

@@ -254,6 +254,11 @@ pub struct Summary {
     /// clear of the obstacles over the next seconds, so the UAV flew where the clearance over
     /// them is largest ([`Plan::escape`]).
     pub escape_solves: usize,
+    /// Slots whose plain NLP failed with the manoeuvre margins, so that the fallbacks planned
+    /// without them ([`SolveRecord::soft_margins_given_up`]). When the elastic plan then keeps
+    /// every true radius (σ ≤ [`planner::plan::CERTIFICATE_TOLERANCE_M`]) the problem without the
+    /// margins was solved, and the slot is not counted as a failure of the plain NLP above.
+    pub manoeuvre_margin_given_up: usize,
     /// Slots whose result was dropped at a goal switch.
     pub solves_dropped: usize,
     /// Slots that started warm.
@@ -378,6 +383,7 @@ struct Recorder {
     elastic_cut: usize,
     elastic_max: f64,
     escapes: usize,
+    soft_given_up: usize,
     dropped: usize,
     warm: usize,
     cold_retries: usize,
@@ -436,7 +442,10 @@ impl Recorder {
         }
         let elastic = r.elastic.filter(|_| r.converged);
         let cut = elastic.is_some_and(|sigma| sigma > planner::plan::CERTIFICATE_TOLERANCE_M);
-        if r.status != INJECTED && r.regular_failed {
+        // The plain NLP failed only with the manoeuvre margins: the elastic plan keeps every true
+        // radius, so the problem without them was solved. A margin given up, not a failure.
+        let margin_only = r.soft_margins_given_up && elastic.is_some() && !cut;
+        if r.status != INJECTED && r.regular_failed && !margin_only {
             if r.infeasible {
                 self.infeasible += 1;
             } else if elastic.is_some() && !cut {
@@ -453,6 +462,7 @@ impl Recorder {
             self.elastic_max = self.elastic_max.max(sigma);
         }
         self.escapes += usize::from(r.converged && r.escape.is_some());
+        self.soft_given_up += usize::from(r.soft_margins_given_up);
         self.warm += usize::from(r.warm);
         self.cold_retries += usize::from(r.retried_cold);
         self.refined += usize::from(r.converged && r.refinements > 0);
@@ -686,6 +696,7 @@ fn run_simulated(
                         converged: false,
                         regular_failed: true,
                         infeasible: false,
+                        soft_margins_given_up: false,
                         elastic: None,
                         escape: None,
                         certified: false,
@@ -969,6 +980,7 @@ fn summarize(
         elastic_cut_solves: rec.elastic_cut,
         elastic_max_reduction_m: rec.elastic_max,
         escape_solves: rec.escapes,
+        manoeuvre_margin_given_up: rec.soft_given_up,
         solves_dropped: rec.dropped,
         warm_solves: rec.warm,
         cold_retries: rec.cold_retries,

@@ -207,6 +207,7 @@ fn failed(started: f64, available: f64, status: &str) -> SolveRecord {
         converged: false,
         regular_failed: true,
         infeasible: false,
+        soft_margins_given_up: false,
         elastic: None,
         escape: None,
         certified: false,

@@ -21,6 +21,9 @@ pub struct SolveRecord {
     pub regular_failed: bool,
     /// The plain NLP was proved infeasible ([`Plan::infeasible`]).
     pub infeasible: bool,
+    /// The plain NLP with the soft margins failed, and the plan (if any) comes from the problem
+    /// without them ([`Plan::soft_margins_given_up`]).
+    pub soft_margins_given_up: bool,
     /// The plan comes from the elastic re-solve: its radius reduction σ, metres.
     pub elastic: Option<f64>,
     /// The plan is an escape ([`Plan::escape`]): its planned clearance over the horizon, metres.
@@ -53,6 +56,7 @@ impl SolveRecord {
             converged: plan.converged(),
             regular_failed: plan.regular_failed(),
             infeasible: plan.infeasible,
+            soft_margins_given_up: plan.soft_margins_given_up(),
             elastic: plan.elastic,
             escape: plan.escape,
             certified: plan.certified,
