@@ -323,7 +323,17 @@ impl Planner {
     /// manoeuvred may manoeuvre again): worth keeping while it costs nothing, not worth a
     /// collision with the predicted obstacle.
     pub fn set_soft_margins(&mut self, margins: Vec<f64>) -> Result<(), PlanError> {
-        soft_margins_fit(&margins, self.data.obstacles.len())?;
+        // Checked once here: `set_obstacles` keeps the number of obstacles.
+        if !margins.is_empty() && margins.len() != self.data.obstacles.len() {
+            return Err(PlanError::invalid(
+                "soft_margins",
+                format!(
+                    "one per obstacle or none: {} for {} obstacles",
+                    margins.len(),
+                    self.data.obstacles.len()
+                ),
+            ));
+        }
         for (k, m) in margins.iter().enumerate() {
             if !(m.is_finite() && *m >= 0.0) {
                 return Err(PlanError::invalid(
@@ -363,7 +373,6 @@ impl Planner {
             until: budget.total.map(|t| Instant::now() + t),
         };
         validate_data(&self.data)?;
-        soft_margins_fit(&self.soft_margins, self.data.obstacles.len())?;
         // The plain NLP's data; the fallbacks below use `self.data`.
         let softened = self.softened_data();
         self.transcription
@@ -728,21 +737,6 @@ impl Planner {
             sol,
             attempts,
         )
-    }
-}
-
-/// Soft margins are one per obstacle, or none.
-fn soft_margins_fit(margins: &[f64], obstacles: usize) -> Result<(), PlanError> {
-    if margins.is_empty() || margins.len() == obstacles {
-        Ok(())
-    } else {
-        Err(PlanError::invalid(
-            "soft_margins",
-            format!(
-                "one per obstacle or none: {} for {obstacles} obstacles",
-                margins.len()
-            ),
-        ))
     }
 }
 

@@ -54,12 +54,12 @@ impl ObstacleEstimator {
             if self.worst_residual(&turn) > MANOEUVRE_TOLERANCE_M {
                 let h = &self.history;
                 let n = h.len();
-                let step = |(ta, pa): (f64, [f64; 3]), (tb, pb): (f64, [f64; 3])| {
-                    [0, 1, 2].map(|a| (pb[a] - pa[a]) / (tb - ta))
-                };
                 // The window spans the manoeuvre: its oldest step is (or is nearer to) the motion
                 // before it, its newest step the motion after.
-                let change = dist(step(h[0], h[1]), step(h[n - 2], h[n - 1]));
+                let change = dist(
+                    chord_velocity(h[0], h[1]),
+                    chord_velocity(h[n - 2], h[n - 1]),
+                );
                 if change.is_finite() {
                     self.largest_manoeuvre = self.largest_manoeuvre.max(change);
                 }
@@ -153,7 +153,7 @@ impl ObstacleEstimator {
         let h = &self.history;
         let n = h.len();
         let (tn, pn) = h[n - 1];
-        let velocity = |(ts, ps): (f64, [f64; 3])| [0, 1, 2].map(|a| (pn[a] - ps[a]) / (tn - ts));
+        let velocity = |start: (f64, [f64; 3])| chord_velocity(start, (tn, pn));
         let mut best = velocity(h[n - 2]);
         for s in (0..n.saturating_sub(2)).rev() {
             let (ts, ps) = h[s];
@@ -175,6 +175,11 @@ impl ObstacleEstimator {
 /// has to absorb rounding and the circle fit's conditioning; a tracker with measurement noise
 /// needs it above the noise.
 pub const MANOEUVRE_TOLERANCE_M: f64 = 2e-3;
+
+/// The constant velocity that goes from one timed point to the other.
+fn chord_velocity((ta, pa): (f64, [f64; 3]), (tb, pb): (f64, [f64; 3])) -> [f64; 3] {
+    [0, 1, 2].map(|a| (pb[a] - pa[a]) / (tb - ta))
+}
 
 /// Velocity at `p2` and turn rate from three timed points.
 fn fit(t0: f64, p0: [f64; 3], t1: f64, p1: [f64; 3], t2: f64, p2: [f64; 3]) -> ([f64; 3], f64) {
