@@ -3,16 +3,19 @@
 //! `cargo bench -p uavtraj-suite --bench planner` (add `-- <filter>` to pick a group, e.g.
 //! `-- warm_resolve/N16`). Iteration counts and T are printed once per configuration on stderr.
 
+use autodiff::Element;
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use ipopt::Problem;
 use lab::bench::lab_with_obstacles;
 use planner::apf::{correction, ApfSettings};
-use planner::constraints::ConstraintVariant;
+use planner::constraints::{ConstraintVariant, SegmentConstraint};
+use planner::obstacle::{ObstacleModel, Prediction};
 use planner::planner::HessianKind;
 use planner::transcription::CostKind;
 use planner::{Budget, Planner, SolveMode};
 use sim::closed_loop::{run, LoopConfig};
 use sim::scenario::Scenario;
+use std::hint::black_box;
 use std::time::Duration;
 
 fn scenario(n: usize, obstacles: usize) -> Scenario {
@@ -219,6 +222,39 @@ fn derivatives(c: &mut Criterion) {
     g.finish();
 }
 
+/// One obstacle-segment element's second order (value, gradient, packed Hessian) at the lab's
+/// cold optimum: the full `Dual2SVec64<8>` evaluation against the chain rule through the obstacle
+/// frame that the NLP uses ([`Element::second_order`]), for a circling obstacle's turn-rate
+/// prediction.
+fn segment_element(c: &mut Criterion) {
+    let mut g = c.benchmark_group("segment_second_order");
+    let e = SegmentConstraint {
+        obstacle: ObstacleModel {
+            position: [0.5, 0.0, 0.75],
+            radius: 0.5,
+            prediction: Prediction::ConstantTurnRate {
+                velocity: [0.0, 0.5, 0.0],
+                turn_rate: 1.0,
+            },
+            t_ref: 0.0,
+        },
+        radius: 0.53,
+        tau: [0.4, 0.45],
+        delta: 0.05,
+        eps: 1e-6,
+        variant: ConstraintVariant::Segment,
+    };
+    let x = [-0.2, -0.4, 0.75, -0.1, -0.45, 0.76, 6.0, 0.0];
+    let (mut grad, mut hess) = ([0.0; 8], [0.0; 36]);
+    g.bench_function("dual", |b| {
+        b.iter(|| autodiff::dual_second_order(&e, black_box(&x), &mut grad, &mut hess))
+    });
+    g.bench_function("chain", |b| {
+        b.iter(|| e.second_order(black_box(&x), &mut grad, &mut hess))
+    });
+    g.finish();
+}
+
 fn apf_step(c: &mut Criterion) {
     let s = ApfSettings::default();
     let obstacles = [
@@ -310,6 +346,7 @@ criterion_group!(
     constraint_variants,
     receding_sequence,
     derivatives,
+    segment_element,
     apf_step,
     hessian_and_cost,
     lab_loop

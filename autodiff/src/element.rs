@@ -34,6 +34,17 @@ use num_dual::{Dual2SVec64, DualNum, DualSVec64};
 pub trait Element<const K: usize>: Clone + Send + 'static {
     /// The element's value at `x` (the `K` variables the instance was given, in its order).
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; K]) -> D;
+
+    /// The value at `x`, its gradient (into `grad`) and its Hessian's packed lower triangle (into
+    /// `hess`, length [`packed_len`]`(K)`, row-major: `(0,0) (1,0) (1,1) (2,0) …`).
+    ///
+    /// The default, [`dual_second_order`], evaluates [`Element::eval`] with
+    /// [`Dual2SVec64<K>`], whose every operation carries a full `K × K` matrix. An element that is
+    /// a function of fewer intermediate quantities may override this with the chain rule through
+    /// them; the override must be exact, and its tests compare it with [`dual_second_order`].
+    fn second_order(&self, x: &[f64; K], grad: &mut [f64; K], hess: &mut [f64]) -> f64 {
+        dual_second_order(self, x, grad, hess)
+    }
 }
 
 /// Where an element's value (or a linear term, or a constant) goes.
@@ -53,7 +64,7 @@ pub const fn packed_len(k: usize) -> usize {
 
 /// Position of the lower-triangle entry `(a, b)`, `a ≥ b`, in the row-major packed lower triangle
 /// `(0,0) (1,0) (1,1) (2,0) …`.
-pub(crate) const fn packed_index(a: usize, b: usize) -> usize {
+pub const fn packed_index(a: usize, b: usize) -> usize {
     a * (a + 1) / 2 + b
 }
 
@@ -125,9 +136,9 @@ fn second_order_dual<E: Element<K>, const K: usize>(element: &E, x: &[f64; K]) -
 }
 
 /// Value, gradient (into `grad`) and the packed lower-triangular Hessian (into `hess`, length
-/// [`packed_len`]`(K)`) with [`Dual2SVec64<K>`].
+/// [`packed_len`]`(K)`) with [`Dual2SVec64<K>`]: the default of [`Element::second_order`].
 #[inline]
-pub(crate) fn second_order<E: Element<K>, const K: usize>(
+pub fn dual_second_order<E: Element<K>, const K: usize>(
     element: &E,
     x: &[f64; K],
     grad: &mut [f64; K],
@@ -191,7 +202,7 @@ mod tests {
         assert_eq!(h, [[-4.0, 3.0], [3.0, -24.0]]);
         let mut gp = [0.0; 2];
         let mut hp = [0.0; 3];
-        second_order(&Cubic, &x, &mut gp, &mut hp);
+        Cubic.second_order(&x, &mut gp, &mut hp);
         assert_eq!(hp, [-4.0, 3.0, -24.0]);
     }
 }

@@ -2,7 +2,7 @@
 //! scatter positions and cached per-instance Hessians, behind one object-safe trait so that an
 //! [`crate::Nlp`] can hold groups of different element types and arities.
 
-use crate::element::{first_order, packed_index, packed_len, second_order, Element, Target};
+use crate::element::{first_order, packed_index, packed_len, Element, Target};
 use std::any::Any;
 use std::fmt;
 use std::marker::PhantomData;
@@ -259,7 +259,7 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
             .enumerate()
         {
             let hess = &mut self.hess_vals[i * p..(i + 1) * p];
-            let value = second_order(e, &Self::gather(x, v), &mut grad, hess);
+            let value = e.second_order(&Self::gather(x, v), &mut grad, hess);
             if sink.values {
                 sink.add_value(t, value);
             }

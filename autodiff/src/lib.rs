@@ -113,7 +113,10 @@ mod structure;
 
 pub use builder::NlpBuilder;
 pub use check::{check_derivatives, BlockReport, CheckReport, CheckSettings};
-pub use element::{element_gradient, element_hessian, element_value, packed_len, Element, Target};
+pub use element::{
+    dual_second_order, element_gradient, element_hessian, element_value, packed_index, packed_len,
+    Element, Target,
+};
 pub use error::{BuildError, CheckError};
 pub use group::GroupId;
 pub use mode::{hessian_options, HessianMode};

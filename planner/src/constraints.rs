@@ -8,8 +8,8 @@
 
 use crate::obstacle::ObstacleModel;
 use crate::vec3::{dot, sub};
-use autodiff::Element;
-use num_dual::DualNum;
+use autodiff::{packed_index, Element};
+use num_dual::{Dual2SVec64, Dual2_64, DualNum};
 use serde::{Deserialize, Serialize};
 
 /// Which collision constraint the transcription uses (docs/design.md §3).
@@ -49,6 +49,9 @@ pub fn gate<D: DualNum<Primitive = f64> + Copy>(s: D, delta: f64) -> D {
 /// All three are written as `value ≤ 0`, so one bound serves every variant. `shrink` is the
 /// elastic NLP's radius reduction σ (the radius is then `R − σ`); `None` keeps `R` a constant,
 /// which keeps the dual-number arithmetic of the plain NLP scalar where it can be.
+///
+/// The value depends on `a` and `b` only through `|a|²`, `a·b` and `|b|²` (it does not change
+/// when the frame turns), and is computed from them by [`segment_value_of_products`].
 pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
     variant: ConstraintVariant,
     a: [D; 3],
@@ -58,13 +61,28 @@ pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
     delta: f64,
     eps: f64,
 ) -> D {
-    let e = sub(b, a);
-    let s = projection(a, b, eps);
-    let closest = |s: D| [a[0] + s * e[0], a[1] + s * e[1], a[2] + s * e[2]];
+    let products = [dot(a, a), dot(a, b), dot(b, b)];
+    segment_value_of_products(variant, products, radius, shrink, delta, eps)
+}
+
+/// [`segment_value`] from the products `[|a|², a·b, |b|²]`. With `e = b − a`: `a·e = a·b − |a|²`,
+/// `|e|² = |a|² − 2 a·b + |b|²`, the projection `s = −a·e / (|e|² + ε²)` (see [`projection`])
+/// and `|a + s e|² = |a|² + 2 s a·e + s² |e|²`.
+pub fn segment_value_of_products<D: DualNum<Primitive = f64> + Copy>(
+    variant: ConstraintVariant,
+    [aa, ab, bb]: [D; 3],
+    radius: f64,
+    shrink: Option<D>,
+    delta: f64,
+    eps: f64,
+) -> D {
+    let ae = ab - aa;
+    let ee = aa - ab * 2.0 + bb;
+    let s = -ae / (ee + eps * eps);
+    let closest = |s: D| aa + s * ae * 2.0 + s * s * ee;
     match variant {
         ConstraintVariant::Paper => {
-            let c = closest(s);
-            let d = (dot(c, c) + eps * eps).sqrt();
+            let d = (closest(s) + eps * eps).sqrt();
             let gap = match shrink {
                 None => d * -1.0 + radius,
                 Some(sigma) => (sigma + d) * -1.0 + radius,
@@ -72,19 +90,16 @@ pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
             gate(s, delta) * gap * 0.5
         }
         ConstraintVariant::PaperSquared => {
-            let c = closest(s);
-            gate(s, delta) * squared_gap(radius, shrink, dot(c, c)) * 0.5
+            gate(s, delta) * squared_gap(radius, shrink, closest(s)) * 0.5
         }
         ConstraintVariant::Segment => {
-            let s = if s < 0.0 {
-                D::from(0.0)
+            if s < 0.0 {
+                squared_gap(radius, shrink, aa)
             } else if s > 1.0 {
-                D::from(1.0)
+                squared_gap(radius, shrink, bb)
             } else {
-                s
-            };
-            let c = closest(s);
-            squared_gap(radius, shrink, dot(c, c))
+                squared_gap(radius, shrink, closest(s))
+            }
         }
     }
 }
@@ -148,9 +163,146 @@ impl SegmentConstraint {
     }
 }
 
+impl SegmentConstraint {
+    /// [`Element::second_order`] by the chain rule, in two steps.
+    ///
+    /// 1. The value is a function `f(P[, σ])` of the `KP` = 3 products `P = (|a|², a·b, |b|²)`
+    ///    (see [`segment_value_of_products`]), and σ when elastic (`KP` = 4): `f` is
+    ///    differentiated with `KP` dual directions, not 8 or 9.
+    /// 2. `P` is quadratic in `y = (a, b)`, and `y` depends on the node positions linearly and on
+    ///    `T` and `S` only through the two predicted centres `p(S + τ T)` (one second-order dual
+    ///    in `t` each). With `J = ∂y/∂x = [I | D]`, `D` the two columns `−p′ τ` and `−p′`:
+    ///    `∇F = Jᵀ∇_y f` and `∇²F = Jᵀ ∇²_y f J + Σ_m ∂f/∂y_m ∇²y_m`, where `∇²y_m` is
+    ///    `−p″_m [τ² τ; τ 1]` in the `(T, S)` block.
+    ///
+    /// Outer variables: `[C_i, C_{i+1}, T, S]`, then `σ` when elastic.
+    // Index loops: the sums read as the formulas above.
+    #[allow(clippy::needless_range_loop)]
+    fn chained<const KP: usize>(&self, x: &[f64], grad: &mut [f64], hess: &mut [f64]) -> f64 {
+        let elastic = KP == 4;
+        let (duration, start) = (x[6], x[7]);
+        // y = (a, b), and p′, p″ at the two node times.
+        let mut y = [0.0; 6];
+        let mut dp = [0.0; 6];
+        let mut ddp = [0.0; 6];
+        for (node, &tau) in self.tau.iter().enumerate() {
+            let t = Dual2_64::from_re(start + duration * tau).derivative();
+            let p = self.obstacle.position_at(t);
+            for k in 0..3 {
+                let m = 3 * node + k;
+                y[m] = x[m] - p[k].re;
+                dp[m] = p[k].v1;
+                ddp[m] = p[k].v2;
+            }
+        }
+        // Step 1: f over the products (and σ).
+        let (a, b) = ([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
+        let mut q = [dot(a, a), dot(a, b), dot(b, b), 0.0];
+        if elastic {
+            q[3] = x[8];
+        }
+        let qd: [Dual2SVec64<KP>; KP] =
+            std::array::from_fn(|j| Dual2SVec64::from_re(q[j]).derivative(j));
+        let f = segment_value_of_products(
+            self.variant,
+            [qd[0], qd[1], qd[2]],
+            self.radius,
+            elastic.then(|| qd[KP - 1]),
+            self.delta,
+            self.eps,
+        );
+        let fq: [f64; KP] = f.v1.0.map_or([0.0; KP], |v| std::array::from_fn(|j| v[j]));
+        let fqq = |i: usize, j: usize| f.v2.0.map_or(0.0, |v| v[(i.max(j), i.min(j))]);
+        // Step 2a: to y (and σ, as index 6). ∂P/∂y: |a|² → (2a, 0), a·b → (b, a), |b|² → (0, 2b).
+        let dq = |j: usize, m: usize| -> f64 {
+            match (j, m < 3) {
+                (0, true) => 2.0 * y[m],
+                (1, true) => y[m + 3],
+                (1, false) => y[m - 3],
+                (2, false) => 2.0 * y[m],
+                _ => 0.0,
+            }
+        };
+        let ky = if elastic { 7 } else { 6 };
+        let mut gy = [0.0; 7];
+        let mut hy = [[0.0; 7]; 7];
+        for m in 0..6 {
+            gy[m] = (0..3).map(|j| fq[j] * dq(j, m)).sum();
+            for n in 0..=m {
+                let mut v = 0.0;
+                for i in 0..3 {
+                    for j in 0..3 {
+                        v += fqq(i, j) * dq(i, m) * dq(j, n);
+                    }
+                }
+                // The products' own curvature: 2 on |a|² and |b|², 1 between a_k and b_k.
+                if m == n {
+                    v += 2.0 * if m < 3 { fq[0] } else { fq[2] };
+                } else if m == n + 3 {
+                    v += fq[1];
+                }
+                hy[m][n] = v;
+                hy[n][m] = v;
+            }
+            if elastic {
+                let v = (0..3).map(|j| fqq(3, j) * dq(j, m)).sum();
+                hy[6][m] = v;
+                hy[m][6] = v;
+            }
+        }
+        if elastic {
+            gy[6] = fq[3];
+            hy[6][6] = fqq(3, 3);
+        }
+        // Step 2b: to x. The outer index of y_m: a and b sit on C_i and C_{i+1}, σ after T, S.
+        let out = |m: usize| if m < 6 { m } else { 8 };
+        let tau = |m: usize| self.tau[m / 3];
+        let d_t = |m: usize| if m < 6 { -dp[m] * tau(m) } else { 0.0 };
+        let d_s = |m: usize| if m < 6 { -dp[m] } else { 0.0 };
+        let mut full = [[0.0; 9]; 9];
+        let (mut tt, mut st, mut ss) = (0.0, 0.0, 0.0);
+        for m in 0..ky {
+            for n in 0..=m {
+                full[out(m)][out(n)] = hy[m][n];
+            }
+            let (mut ht, mut hs) = (0.0, 0.0);
+            for n in 0..6 {
+                ht += hy[m][n] * d_t(n);
+                hs += hy[m][n] * d_s(n);
+            }
+            full[out(m).max(6)][out(m).min(6)] = ht;
+            full[out(m).max(7)][out(m).min(7)] = hs;
+            if m < 6 {
+                let curvature = -gy[m] * ddp[m];
+                tt += d_t(m) * ht + curvature * tau(m) * tau(m);
+                st += d_s(m) * ht + curvature * tau(m);
+                ss += d_s(m) * hs + curvature;
+            }
+        }
+        full[6][6] = tt;
+        full[7][6] = st;
+        full[7][7] = ss;
+        for m in 0..ky {
+            grad[out(m)] = gy[m];
+        }
+        grad[6] = (0..6).map(|m| gy[m] * d_t(m)).sum();
+        grad[7] = (0..6).map(|m| gy[m] * d_s(m)).sum();
+        for r in 0..ky + 2 {
+            for c in 0..=r {
+                hess[packed_index(r, c)] = full[r][c];
+            }
+        }
+        f.re
+    }
+}
+
 impl Element<8> for SegmentConstraint {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 8]) -> D {
         self.value(v, None)
+    }
+
+    fn second_order(&self, x: &[f64; 8], grad: &mut [f64; 8], hess: &mut [f64]) -> f64 {
+        self.chained::<3>(x, grad, hess)
     }
 }
 
@@ -166,6 +318,10 @@ pub struct ElasticSegment(pub SegmentConstraint);
 impl Element<9> for ElasticSegment {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 9]) -> D {
         self.0.value(&v[..8], Some(v[8]))
+    }
+
+    fn second_order(&self, x: &[f64; 9], grad: &mut [f64; 9], hess: &mut [f64]) -> f64 {
+        self.0.chained::<4>(x, grad, hess)
     }
 }
 
@@ -230,5 +386,127 @@ impl Element<7> for VelocityRegularization {
             sum += vel * vel;
         }
         v[0] * sum * self.weight
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::obstacle::Prediction;
+    use autodiff::{dual_second_order, packed_len};
+
+    /// A small deterministic generator of uniform numbers in `[lo, hi)`.
+    struct Lcg(u64);
+    impl Lcg {
+        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+        }
+    }
+
+    fn segment(variant: ConstraintVariant, prediction: Prediction) -> SegmentConstraint {
+        SegmentConstraint {
+            obstacle: ObstacleModel {
+                position: [0.1, -0.2, 0.75],
+                radius: 0.5,
+                prediction,
+                t_ref: 0.3,
+            },
+            radius: 0.53,
+            tau: [0.25, 0.4],
+            delta: 0.05,
+            eps: 1e-6,
+            variant,
+        }
+    }
+
+    /// The largest difference between two derivative arrays, relative to the reference's size.
+    fn worst(got: &[f64], want: &[f64]) -> f64 {
+        got.iter()
+            .zip(want)
+            .map(|(g, w)| (g - w).abs() / w.abs().max(1.0))
+            .fold(0.0, f64::max)
+    }
+
+    /// The chain-rule second order of the segment element (plain and elastic) agrees with the
+    /// full `Dual2SVec64` evaluation of the same `eval`, for every variant and prediction, at
+    /// points whose projection falls before, on and after the segment.
+    #[test]
+    fn the_chain_rule_hessian_of_a_segment_is_the_dual_numbers_one() {
+        let predictions = [
+            Prediction::Static,
+            Prediction::ConstantVelocity {
+                velocity: [0.3, -0.2, 0.05],
+            },
+            Prediction::ConstantTurnRate {
+                velocity: [0.4, 0.3, 0.02],
+                turn_rate: 1.3,
+            },
+        ];
+        let variants = [
+            ConstraintVariant::Paper,
+            ConstraintVariant::PaperSquared,
+            ConstraintVariant::Segment,
+        ];
+        let mut rng = Lcg(7);
+        let mut largest_time_curvature: f64 = 0.0;
+        for prediction in predictions {
+            for variant in variants {
+                let e = segment(variant, prediction);
+                for _ in 0..200 {
+                    let mut x = [0.0; 9];
+                    for v in x.iter_mut().take(6) {
+                        *v = rng.uniform(-1.0, 1.0);
+                    }
+                    x[2] += 0.75;
+                    x[5] += 0.75;
+                    x[6] = rng.uniform(0.5, 8.0);
+                    x[7] = rng.uniform(-1.0, 3.0);
+                    x[8] = rng.uniform(0.0, 0.3);
+                    let plain: [f64; 8] = std::array::from_fn(|k| x[k]);
+                    let (mut g, mut h) = ([0.0; 8], vec![0.0; packed_len(8)]);
+                    let (mut gd, mut hd) = ([0.0; 8], vec![0.0; packed_len(8)]);
+                    let v = e.second_order(&plain, &mut g, &mut h);
+                    let vd = dual_second_order(&e, &plain, &mut gd, &mut hd);
+                    assert_eq!(v, vd);
+                    if variant == ConstraintVariant::Segment {
+                        // Against the closest point of the segment, found directly.
+                        let t = [0, 1].map(|j| x[7] + x[6] * e.tau[j]);
+                        let p = t.map(|t| e.obstacle.position_at_f64(t));
+                        let a = [0, 1, 2].map(|k| x[k] - p[0][k]);
+                        let b = [0, 1, 2].map(|k| x[3 + k] - p[1][k]);
+                        let d = [0, 1, 2].map(|k| b[k] - a[k]);
+                        let s = (-dot(a, d) / dot(d, d)).clamp(0.0, 1.0);
+                        let c = [0, 1, 2].map(|k| a[k] + s * d[k]);
+                        let want = e.radius * e.radius - dot(c, c);
+                        assert!((v - want).abs() < 1e-12, "{v} {want}");
+                    }
+                    assert!(
+                        worst(&g, &gd) < 1e-12,
+                        "{variant:?} {prediction:?} {g:?} {gd:?}"
+                    );
+                    assert!(
+                        worst(&h, &hd) < 1e-10,
+                        "{variant:?} {prediction:?} {h:?} {hd:?}"
+                    );
+                    // ∂²/∂T² (packed (6, 6)): nonzero only through p′ and p″.
+                    largest_time_curvature = largest_time_curvature.max(hd[27].abs());
+
+                    let el = ElasticSegment(e.clone());
+                    let (mut g, mut h) = ([0.0; 9], vec![0.0; packed_len(9)]);
+                    let (mut gd, mut hd) = ([0.0; 9], vec![0.0; packed_len(9)]);
+                    let v = el.second_order(&x, &mut g, &mut h);
+                    let vd = dual_second_order(&el, &x, &mut gd, &mut hd);
+                    assert_eq!(v, vd);
+                    assert!(worst(&g, &gd) < 1e-12, "elastic {variant:?} {prediction:?}");
+                    assert!(worst(&h, &hd) < 1e-10, "elastic {variant:?} {prediction:?}");
+                }
+            }
+        }
+        // The comparison covers the time block: it is not zero everywhere.
+        assert!(largest_time_curvature > 1e-2, "{largest_time_curvature}");
     }
 }
