@@ -26,6 +26,17 @@ impl Element<3> for CollocationDynamics {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 3]) -> D {
         v[0] * (v[1] - v[2]) * -self.gain
     }
+
+    /// Closed form: `f = −K T (u − x)`, `∇f = −K (u − x, T, −T)`, and the Hessian's only entries
+    /// `∂²f/∂T∂u = −K`, `∂²f/∂T∂x = K`.
+    fn second_order(&self, v: &[f64; 3], grad: &mut [f64; 3], hess: &mut [f64]) -> f64 {
+        let k = self.gain;
+        let d = v[1] - v[2];
+        *grad = [-k * d, -k * v[0], k * v[0]];
+        // Packed (0,0) (1,0) (1,1) (2,0) (2,1) (2,2).
+        hess.copy_from_slice(&[0.0, -k, 0.0, k, 0.0, 0.0]);
+        v[0] * d * -k
+    }
 }
 
 /// The collocation rows of one phase, added to `b`: for every node `i` and axis `a`, the row
@@ -71,6 +82,19 @@ pub fn consistent_control(x: f64, dx_dtau: f64, t: f64, k: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The closed-form second order is the full dual-number one.
+    #[test]
+    fn the_closed_form_hessian_is_the_dual_numbers_one() {
+        let e = CollocationDynamics { gain: 1.7 };
+        for x in [[6.0, 0.3, -0.2], [0.5, -1.0, 2.0], [2.0, 0.0, 0.0]] {
+            let (mut g, mut h) = ([0.0; 3], [f64::NAN; 6]);
+            let (mut gd, mut hd) = ([0.0; 3], [0.0; 6]);
+            let v = e.second_order(&x, &mut g, &mut h);
+            let vd = autodiff::dual_second_order(&e, &x, &mut gd, &mut hd);
+            assert_eq!((v, g, h), (vd, gd, hd));
+        }
+    }
 
     /// Variables of one phase of degree `n`: `x` (3 per node), `u` (3 per node), `T`.
     fn phase(n: usize) -> (Cgl, autodiff::Nlp) {

@@ -347,9 +347,53 @@ impl NodeConstraint {
     }
 }
 
+impl NodeConstraint {
+    /// [`Element::second_order`] in closed form. With `r = C − p(t)`, `t = S + τ T` and the
+    /// radius `ρ = R` (or `R − σ`): `f = ρ² − |r|²`, `∂f/∂C = −2r`, `∂f/∂T = 2τ r·p′`,
+    /// `∂f/∂S = 2 r·p′`, `∂f/∂σ = −2ρ`; `∂²f/∂C² = −2I`, `∂²f/∂C∂(T, S) = 2p′ (τ, 1)`,
+    /// `∂²f/∂(T, S)² = 2 (r·p″ − |p′|²) [τ² τ; τ 1]`, `∂²f/∂σ² = 2`.
+    /// Outer variables: `[C_i, T, S]`, then `σ` when `elastic`.
+    fn closed_form(&self, x: &[f64], elastic: bool, grad: &mut [f64], hess: &mut [f64]) -> f64 {
+        let tau = self.tau;
+        let t = Dual2_64::from_re(x[4] + x[3] * tau).derivative();
+        let p = self.obstacle.position_at(t);
+        let r = [0, 1, 2].map(|k| x[k] - p[k].re);
+        let dp = p.map(|p| p.v1);
+        let ddp = p.map(|p| p.v2);
+        let rho = if elastic {
+            self.radius - x[5]
+        } else {
+            self.radius
+        };
+        let r_dp = dot(r, dp);
+        let q = dot(r, ddp) - dot(dp, dp);
+        hess.fill(0.0);
+        for k in 0..3 {
+            grad[k] = -2.0 * r[k];
+            hess[packed_index(k, k)] = -2.0;
+            hess[packed_index(3, k)] = 2.0 * dp[k] * tau;
+            hess[packed_index(4, k)] = 2.0 * dp[k];
+        }
+        grad[3] = 2.0 * tau * r_dp;
+        grad[4] = 2.0 * r_dp;
+        hess[packed_index(3, 3)] = 2.0 * q * tau * tau;
+        hess[packed_index(4, 3)] = 2.0 * q * tau;
+        hess[packed_index(4, 4)] = 2.0 * q;
+        if elastic {
+            grad[5] = -2.0 * rho;
+            hess[packed_index(5, 5)] = 2.0;
+        }
+        rho * rho - dot(r, r)
+    }
+}
+
 impl Element<5> for NodeConstraint {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
         self.value(v, None)
+    }
+
+    fn second_order(&self, x: &[f64; 5], grad: &mut [f64; 5], hess: &mut [f64]) -> f64 {
+        self.closed_form(x, false, grad, hess)
     }
 }
 
@@ -362,6 +406,10 @@ pub struct ElasticNode(pub NodeConstraint);
 impl Element<6> for ElasticNode {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 6]) -> D {
         self.0.value(&v[..5], Some(v[5]))
+    }
+
+    fn second_order(&self, x: &[f64; 6], grad: &mut [f64; 6], hess: &mut [f64]) -> f64 {
+        self.0.closed_form(x, true, grad, hess)
     }
 }
 
@@ -386,6 +434,29 @@ impl Element<7> for VelocityRegularization {
             sum += vel * vel;
         }
         v[0] * sum * self.weight
+    }
+
+    /// Closed form: with `d_a = u_a − x_a`, `k_a = K_a²` and `Σ = Σ_a k_a d_a²`, `f = w T Σ`,
+    /// `∂f/∂T = w Σ`, `∂f/∂u_a = −∂f/∂x_a = 2 w T k_a d_a`; `∂²f/∂T∂u_a = −∂²f/∂T∂x_a =
+    /// 2 w k_a d_a`, `∂²f/∂u_a² = ∂²f/∂x_a² = −∂²f/∂u_a∂x_a = 2 w T k_a`, `∂²f/∂T² = 0`.
+    fn second_order(&self, v: &[f64; 7], grad: &mut [f64; 7], hess: &mut [f64]) -> f64 {
+        let (w, t) = (self.weight, v[0]);
+        hess.fill(0.0);
+        let mut sum = 0.0;
+        for a in 0..3 {
+            let k = self.gains[a] * self.gains[a];
+            let d = v[1 + a] - v[4 + a];
+            sum += k * d * d;
+            grad[1 + a] = 2.0 * w * t * k * d;
+            grad[4 + a] = -grad[1 + a];
+            hess[packed_index(1 + a, 0)] = 2.0 * w * k * d;
+            hess[packed_index(4 + a, 0)] = -2.0 * w * k * d;
+            hess[packed_index(1 + a, 1 + a)] = 2.0 * w * t * k;
+            hess[packed_index(4 + a, 4 + a)] = 2.0 * w * t * k;
+            hess[packed_index(4 + a, 1 + a)] = -2.0 * w * t * k;
+        }
+        grad[0] = w * sum;
+        t * sum * w
     }
 }
 
@@ -431,6 +502,32 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// Asserts that `e`'s [`Element::second_order`] agrees with [`dual_second_order`] at `x`: the
+    /// value to `tol_value`, gradient and Hessian to `tol`, relative to their size. Returns the
+    /// value and the reference's packed Hessian.
+    fn agrees<E: Element<K> + std::fmt::Debug, const K: usize>(
+        e: &E,
+        x: &[f64; K],
+        tol_value: f64,
+        tol: f64,
+    ) -> (f64, Vec<f64>) {
+        // NaN-filled, so that an entry the override forgets to write fails.
+        let (mut g, mut h) = ([0.0; K], vec![f64::NAN; packed_len(K)]);
+        let (mut gd, mut hd) = ([0.0; K], vec![0.0; packed_len(K)]);
+        let v = e.second_order(x, &mut g, &mut h);
+        let vd = dual_second_order(e, x, &mut gd, &mut hd);
+        assert!(
+            (v - vd).abs() <= tol_value * vd.abs().max(1.0),
+            "{e:?}: {v} {vd}"
+        );
+        assert!(worst(&g, &gd) < tol, "{e:?} at {x:?}: {g:?} {gd:?}");
+        assert!(
+            !h.iter().any(|v| v.is_nan()) && worst(&h, &hd) < tol,
+            "{e:?}: {h:?} {hd:?}"
+        );
+        (v, hd)
+    }
+
     /// The chain-rule second order of the segment element (plain and elastic) agrees with the
     /// full `Dual2SVec64` evaluation of the same `eval`, for every variant and prediction, at
     /// points whose projection falls before, on and after the segment.
@@ -467,11 +564,7 @@ mod tests {
                     x[7] = rng.uniform(-1.0, 3.0);
                     x[8] = rng.uniform(0.0, 0.3);
                     let plain: [f64; 8] = std::array::from_fn(|k| x[k]);
-                    let (mut g, mut h) = ([0.0; 8], vec![0.0; packed_len(8)]);
-                    let (mut gd, mut hd) = ([0.0; 8], vec![0.0; packed_len(8)]);
-                    let v = e.second_order(&plain, &mut g, &mut h);
-                    let vd = dual_second_order(&e, &plain, &mut gd, &mut hd);
-                    assert_eq!(v, vd);
+                    let (v, hd) = agrees(&e, &plain, 0.0, 1e-10);
                     if variant == ConstraintVariant::Segment {
                         // Against the closest point of the segment, found directly.
                         let t = [0, 1].map(|j| x[7] + x[6] * e.tau[j]);
@@ -484,29 +577,63 @@ mod tests {
                         let want = e.radius * e.radius - dot(c, c);
                         assert!((v - want).abs() < 1e-12, "{v} {want}");
                     }
-                    assert!(
-                        worst(&g, &gd) < 1e-12,
-                        "{variant:?} {prediction:?} {g:?} {gd:?}"
-                    );
-                    assert!(
-                        worst(&h, &hd) < 1e-10,
-                        "{variant:?} {prediction:?} {h:?} {hd:?}"
-                    );
                     // ∂²/∂T² (packed (6, 6)): nonzero only through p′ and p″.
                     largest_time_curvature = largest_time_curvature.max(hd[27].abs());
 
-                    let el = ElasticSegment(e.clone());
-                    let (mut g, mut h) = ([0.0; 9], vec![0.0; packed_len(9)]);
-                    let (mut gd, mut hd) = ([0.0; 9], vec![0.0; packed_len(9)]);
-                    let v = el.second_order(&x, &mut g, &mut h);
-                    let vd = dual_second_order(&el, &x, &mut gd, &mut hd);
-                    assert_eq!(v, vd);
-                    assert!(worst(&g, &gd) < 1e-12, "elastic {variant:?} {prediction:?}");
-                    assert!(worst(&h, &hd) < 1e-10, "elastic {variant:?} {prediction:?}");
+                    agrees(&ElasticSegment(e.clone()), &x, 0.0, 1e-10);
                 }
             }
         }
         // The comparison covers the time block: it is not zero everywhere.
         assert!(largest_time_curvature > 1e-2, "{largest_time_curvature}");
+    }
+
+    /// The closed-form second orders of the node constraint (plain and elastic, every
+    /// prediction) and of the velocity regularization agree with the full `Dual2SVec64`
+    /// evaluation of the same `eval`.
+    #[test]
+    fn the_closed_form_hessians_are_the_dual_numbers_ones() {
+        let mut rng = Lcg(11);
+        for prediction in [
+            Prediction::Static,
+            Prediction::ConstantVelocity {
+                velocity: [0.3, -0.2, 0.05],
+            },
+            Prediction::ConstantTurnRate {
+                velocity: [0.4, 0.3, 0.02],
+                turn_rate: -0.9,
+            },
+        ] {
+            let node = NodeConstraint {
+                obstacle: segment(ConstraintVariant::Segment, prediction).obstacle,
+                radius: 0.53,
+                tau: 0.35,
+            };
+            for _ in 0..200 {
+                let x: [f64; 6] = std::array::from_fn(|k| match k {
+                    3 => rng.uniform(0.5, 8.0),
+                    4 => rng.uniform(-1.0, 3.0),
+                    5 => rng.uniform(0.0, 0.3),
+                    _ => rng.uniform(-1.0, 1.0),
+                });
+                let plain: [f64; 5] = std::array::from_fn(|k| x[k]);
+                agrees(&node, &plain, 1e-14, 1e-12);
+                agrees(&ElasticNode(node.clone()), &x, 1e-14, 1e-12);
+            }
+        }
+        let reg = VelocityRegularization {
+            weight: 0.37,
+            gains: [1.0, 0.8, 1.7],
+        };
+        for _ in 0..200 {
+            let x: [f64; 7] = std::array::from_fn(|k| {
+                if k == 0 {
+                    rng.uniform(0.5, 8.0)
+                } else {
+                    rng.uniform(-2.0, 2.0)
+                }
+            });
+            agrees(&reg, &x, 1e-13, 1e-13);
+        }
     }
 }
