@@ -25,13 +25,6 @@ pub enum ConstraintVariant {
 }
 toml_names!(ConstraintVariant { Paper => "paper", PaperSquared => "paper-squared", Segment => "segment" });
 
-/// Projection parameter `s` of the obstacle (the origin of the obstacle frame) on the segment
-/// `a → b`, guarded by `ε²` against a zero-length segment.
-pub fn projection<D: DualNum<Primitive = f64> + Copy>(a: [D; 3], b: [D; 3], eps: f64) -> D {
-    let e = sub(b, a);
-    -dot(a, e) / (dot(e, e) + eps * eps)
-}
-
 /// The paper's gate `Γ(s) = tanh(s/δ) − tanh((s − 1)/δ)`: ≈ 2 for `0 < s < 1`, ≈ 0 outside,
 /// never exactly 0.
 pub fn gate<D: DualNum<Primitive = f64> + Copy>(s: D, delta: f64) -> D {
@@ -65,9 +58,10 @@ pub fn segment_value<D: DualNum<Primitive = f64> + Copy>(
     segment_value_of_products(variant, products, radius, shrink, delta, eps)
 }
 
-/// [`segment_value`] from the products `[|a|², a·b, |b|²]`. With `e = b − a`: `a·e = a·b − |a|²`,
-/// `|e|² = |a|² − 2 a·b + |b|²`, the projection `s = −a·e / (|e|² + ε²)` (see [`projection`])
-/// and `|a + s e|² = |a|² + 2 s a·e + s² |e|²`.
+/// [`segment_value`] from the products `[|a|², a·b, |b|²]`. With `e = b − a`: `a·e = a·b − |a|²`
+/// and `|e|² = |a|² − 2 a·b + |b|²`; the projection of the obstacle (the frame's origin) on the
+/// segment is `s = −a·e / (|e|² + ε²)`, guarded by `ε²` against a zero-length segment; and
+/// `|a + s e|² = |a|² + 2 s a·e + s² |e|²`.
 pub fn segment_value_of_products<D: DualNum<Primitive = f64> + Copy>(
     variant: ConstraintVariant,
     [aa, ab, bb]: [D; 3],
