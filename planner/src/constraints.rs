@@ -114,6 +114,13 @@ fn node_time<D: DualNum<Primitive = f64> + Copy>(start: D, duration: D, tau: f64
     start + duration * tau
 }
 
+/// The predicted centre `p(t)` and its first and second time derivatives, from one second-order
+/// dual number in `t` (the closed-form and chain-rule Hessians need `p′` and `p″`).
+fn centre_jet(obstacle: &ObstacleModel, t: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+    let p = obstacle.position_at(Dual2_64::from_re(t).derivative());
+    (p.map(|p| p.re), p.map(|p| p.v1), p.map(|p| p.v2))
+}
+
 /// The obstacle constraint on the segment between nodes `i` and `i + 1` of a phase.
 ///
 /// Variables: `[C_i (3), C_{i+1} (3), T, S]` (phase duration and start time).
@@ -180,13 +187,12 @@ impl SegmentConstraint {
         let mut dp = [0.0; 6];
         let mut ddp = [0.0; 6];
         for (node, &tau) in self.tau.iter().enumerate() {
-            let t = Dual2_64::from_re(start + duration * tau).derivative();
-            let p = self.obstacle.position_at(t);
+            let (p, v, acc) = centre_jet(&self.obstacle, start + duration * tau);
             for k in 0..3 {
                 let m = 3 * node + k;
-                y[m] = x[m] - p[k].re;
-                dp[m] = p[k].v1;
-                ddp[m] = p[k].v2;
+                y[m] = x[m] - p[k];
+                dp[m] = v[k];
+                ddp[m] = acc[k];
             }
         }
         // Step 1: f over the products (and σ).
@@ -349,11 +355,8 @@ impl NodeConstraint {
     /// Outer variables: `[C_i, T, S]`, then `σ` when `elastic`.
     fn closed_form(&self, x: &[f64], elastic: bool, grad: &mut [f64], hess: &mut [f64]) -> f64 {
         let tau = self.tau;
-        let t = Dual2_64::from_re(x[4] + x[3] * tau).derivative();
-        let p = self.obstacle.position_at(t);
-        let r = [0, 1, 2].map(|k| x[k] - p[k].re);
-        let dp = p.map(|p| p.v1);
-        let ddp = p.map(|p| p.v2);
+        let (p, dp, ddp) = centre_jet(&self.obstacle, x[4] + x[3] * tau);
+        let r = [0, 1, 2].map(|k| x[k] - p[k]);
         let rho = if elastic {
             self.radius - x[5]
         } else {
