@@ -33,6 +33,7 @@ pub mod guess;
 pub mod obstacle;
 pub mod plan;
 pub mod planner;
+pub mod safety;
 pub mod transcription;
 pub mod vec3;
 pub mod warm;

@@ -27,6 +27,10 @@ pub struct RunArgs {
     /// Switch the APF off, to see what the optimizer achieves alone.
     #[arg(long)]
     pub no_apf: bool,
+    /// Switch the safety filter off (experiment.safety_filter = false): the command is the plan
+    /// plus the APF, never a dash.
+    #[arg(long)]
+    pub no_safety_filter: bool,
     /// Run length, seconds (overrides experiment.duration_s).
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -99,6 +103,9 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     }
     if args.no_apf {
         scenario.experiment.apf = false;
+    }
+    if args.no_safety_filter {
+        scenario.experiment.safety_filter = false;
     }
     scenario.validate()?;
     let mut config = LoopConfig::from_scenario(&scenario);
@@ -267,9 +274,16 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "max APF correction [m]",
             s.apf_max_correction_m
         );
+        if s.safety_filter {
+            outln!(
+                "  {:<22} {:>12}",
+                "safety filter dashes",
+                s.safety_filter_steps
+            );
+        }
         outln!("  {:<22} {:>12.2}", "wall time [s]", s.wall_time_s);
         outln!(
-            "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, linear solver {}, APF {}",
+            "  latency {} {} s, predictor {}, constraint {}, cost {}, N = {}, linear solver {}, APF {}, safety filter {}",
             s.latency_model,
             s.latency_s,
             s.predictor,
@@ -277,7 +291,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             s.cost,
             s.degree,
             s.linear_solver,
-            if s.apf { "on" } else { "off" }
+            if s.apf { "on" } else { "off" },
+            if s.safety_filter { "on" } else { "off" }
         );
         if no_plan {
             outln!("  verdict: NO PLAN, {}", no_plan_reason(s));

@@ -34,6 +34,9 @@ fn summary(args: &[&str]) -> serde_json::Value {
 fn flags_beside_paper_win() {
     let paper = summary(&["--paper"]);
     assert_eq!(paper["apf"], true);
+    assert_eq!(paper["safety_filter"], false);
+    assert_eq!(summary(&[])["safety_filter"], true);
+    assert_eq!(summary(&["--no-safety-filter"])["safety_filter"], false);
     assert_eq!(paper["predictor"], "static");
     assert_eq!(paper["u_opt"], "initial");
     let s = summary(&[

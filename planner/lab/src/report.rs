@@ -119,8 +119,8 @@ pub fn write_plan_csv(
 }
 
 /// Writes the `trajectory.csv` of a closed-loop run, one line per control step: time (4
-/// decimals), true position, the plan's and the sent command, the true obstacle positions and
-/// the clearance (5 decimals).
+/// decimals), true position, the plan's and the sent command, the true obstacle positions, the
+/// clearance (5 decimals) and whether the safety filter sent a dash (`safety`, 0 or 1).
 pub fn write_steps_csv(path: &Path, steps: &[Step]) -> Result<(), ReportError> {
     let mut w = csv_file(path)?;
     let n = steps.first().map_or(0, |s| s.obstacles.len());
@@ -137,6 +137,7 @@ pub fn write_steps_csv(path: &Path, steps: &[Step]) -> Result<(), ReportError> {
         ]);
     }
     header.push("clearance".into());
+    header.push("safety".into());
     let rows = |w: &mut csv::Writer<std::fs::File>| -> csv::Result<()> {
         w.write_record(&header)?;
         for s in steps {
@@ -144,6 +145,7 @@ pub fn write_steps_csv(path: &Path, steps: &[Step]) -> Result<(), ReportError> {
             let numbers = s.position.iter().chain(&s.u_opt).chain(&s.u_cmd);
             let obstacles = s.obstacles.iter().flatten();
             write_numbers(w, numbers.chain(obstacles).copied().chain([s.clearance]), 5)?;
+            w.write_field(if s.dashed { "1" } else { "0" })?;
             w.write_record(None::<&[u8]>)?;
         }
         w.flush()?;

@@ -15,8 +15,10 @@ use crate::scenario::{LatencyModel, Scenario, UOptMode};
 use crate::slot::SolveRecord;
 use crate::world::World;
 use planner::apf::{correction, ApfSettings};
+use planner::obstacle::ObstacleModel;
 use planner::obstacle::PredictorKind;
 use planner::plan::Trajectory;
+use planner::safety::{SafetyFilter, SafetySettings, Vehicle};
 use planner::vec3::dist;
 use planner::{Budget, Plan, Planner, SolveMode};
 use planner::{Degree, PlanError};
@@ -65,6 +67,8 @@ pub struct LoopConfig {
     pub u_opt: UOptMode,
     /// APF settings, `None` to switch the APF off.
     pub apf: Option<ApfSettings>,
+    /// Safety filter settings ([`planner::safety`]), `None` to switch the filter off.
+    pub safety: Option<SafetySettings>,
     /// Fly start → goal → start … for the whole run.
     pub back_and_forth: bool,
     /// Obstacle history used by the estimator, seconds.
@@ -124,6 +128,7 @@ impl LoopConfig {
             predictor: s.effective_predictor(),
             u_opt: s.effective_u_opt(),
             apf: s.effective_apf(),
+            safety: s.effective_safety(),
             back_and_forth: e.back_and_forth,
             estimator_window_s: e.estimator_window_s,
             planning_margin_m: s.effective_planning_margin(),
@@ -185,6 +190,8 @@ pub struct Step {
     pub obstacles: Vec<[f64; 3]>,
     /// Smallest `‖x − p_k‖ − R_k` over the obstacles.
     pub clearance: f64,
+    /// The safety filter replaced the command with a dash ([`planner::safety`]).
+    pub dashed: bool,
 }
 
 /// Median, 95th percentile and maximum.
@@ -287,6 +294,9 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Largest APF correction, metres.
     pub apf_max_correction_m: f64,
+    /// Control steps at which the safety filter replaced the command with a dash
+    /// ([`planner::safety`]).
+    pub safety_filter_steps: usize,
     /// `simulated` or `real-time`.
     pub clock: Clock,
     /// `fixed` or `measured`.
@@ -311,6 +321,8 @@ pub struct Summary {
     pub linear_solver: String,
     /// APF on.
     pub apf: bool,
+    /// Safety filter on.
+    pub safety_filter: bool,
     /// Where `u_opt` is taken.
     pub u_opt: String,
     /// The planning margin on the obstacle radii, metres.
@@ -369,6 +381,7 @@ struct Recorder {
     solves: Vec<SolveRecord>,
     goal_times: Vec<f64>,
     apf_max: f64,
+    safety_steps: usize,
     step_count: usize,
     collisions: usize,
     episodes: usize,
@@ -643,6 +656,7 @@ fn run_simulated(
     };
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
+    let mut safety = safety_filter(scenario, config)?;
     let mut current: Option<Adopted> = None;
     // A solve in flight: its record, when it becomes available, its plan, and the goal it was made for.
     let mut in_flight: Option<(SolveRecord, f64, Option<Plan>, [f64; 3])> = None;
@@ -748,7 +762,18 @@ fn run_simulated(
 
         // The control step: newest plan + APF, clipped.
         let plan = current.as_ref().filter(|_| !targets.done);
-        let u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
+        let models = safety_models(&est, config);
+        let u_cmd = control_step(
+            &mut rec,
+            &world,
+            plan,
+            &targets,
+            x_meas,
+            t,
+            config,
+            &radii,
+            safety.as_mut().map(|f| (f, models.as_slice())),
+        );
         world.step(u_cmd, dt);
 
         if !targets.done && dist(world.position, targets.current()) < config.goal_tolerance_m {
@@ -808,6 +833,7 @@ fn run_realtime(
     let optimizer = BackgroundOptimizer::start(planner, budget);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
+    let mut safety = safety_filter(scenario, config)?;
     let mut current: Option<Adopted> = first.converged().then(|| Adopted {
         plan: Arc::new(first),
         at: 0.0,
@@ -857,7 +883,18 @@ fn run_realtime(
         let plan = current
             .as_ref()
             .filter(|a| !targets.done && a.plan.goal == targets.current());
-        last_u_cmd = control_step(&mut rec, &world, plan, &targets, x_meas, t, config, &radii);
+        let models = safety_models(&est, config);
+        last_u_cmd = control_step(
+            &mut rec,
+            &world,
+            plan,
+            &targets,
+            x_meas,
+            t,
+            config,
+            &radii,
+            safety.as_mut().map(|f| (f, models.as_slice())),
+        );
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
                 p.update(t, config.duration_s, rec.goal_times.len(), rec.collisions);
@@ -879,9 +916,40 @@ fn run_realtime(
     })
 }
 
+/// The loop's safety filter, if [`LoopConfig::safety`] is on: the scenario's UAV response,
+/// command delay, velocity and control boxes.
+fn safety_filter(
+    scenario: &Scenario,
+    config: &LoopConfig,
+) -> Result<Option<SafetyFilter>, PlanError> {
+    let Some(settings) = config.safety else {
+        return Ok(None);
+    };
+    let b = &scenario.bounds;
+    let vehicle = Vehicle {
+        gains: scenario.uav.gains,
+        command_delay_s: scenario.experiment.command_delay_s,
+        velocity: (b.velocity_lower, b.velocity_upper),
+        control: (b.control_lower, b.control_upper),
+    };
+    SafetyFilter::new(settings, vehicle).map(Some)
+}
+
+/// The obstacles as the safety filter sees them: the estimates with their true radii (no
+/// planning margin), none when the filter is off.
+fn safety_models(est: &[ObstacleEstimator], config: &LoopConfig) -> Vec<ObstacleModel> {
+    if config.safety.is_none() {
+        return Vec::new();
+    }
+    est.iter()
+        .filter_map(|e| e.estimate(config.predictor))
+        .collect()
+}
+
 /// One control step, the same for both clocks: `u_opt` from the plan (without a plan for the
 /// current goal the UAV hovers at its measured position, or holds the goal once the run is
-/// done), plus the APF of the observed obstacles, clipped to the control box, recorded.
+/// done), plus the APF of the observed obstacles, clipped to the control box, then the safety
+/// filter (with the predicted obstacles), recorded.
 #[allow(clippy::too_many_arguments)]
 fn control_step(
     rec: &mut Recorder,
@@ -892,13 +960,15 @@ fn control_step(
     t: f64,
     config: &LoopConfig,
     radii: &[f64],
+    safety: Option<(&mut SafetyFilter, &[ObstacleModel])>,
 ) -> [f64; 3] {
     let b = &world.scenario().bounds;
-    let u_opt = match plan {
-        Some(a) => planned_command(&a.plan.trajectory, t, config.u_opt, a.at),
+    let u_opt_at = |tau: f64| match plan {
+        Some(a) => planned_command(&a.plan.trajectory, tau, config.u_opt, a.at),
         None if targets.done => targets.current(),
         None => x_meas,
     };
+    let u_opt = u_opt_at(t);
     let observed: Vec<([f64; 3], f64)> = (0..world.num_obstacles())
         .map(|i| (world.obstacle_position(i), radii[i]))
         .collect();
@@ -909,6 +979,19 @@ fn control_step(
         config.apf.as_ref(),
         (b.control_lower, b.control_upper),
     );
+    let (u_cmd, dashed) = match safety {
+        Some((filter, models)) => {
+            // What the loop would send next: the plan ahead, with the APF's push of now.
+            let nominal = |tau: f64| {
+                let u = u_opt_at(tau);
+                [u[0] + c[0], u[1] + c[1], u[2] + c[2]]
+            };
+            let out = filter.filter(t, x_meas, nominal, models);
+            (out.command, out.dash.is_some())
+        }
+        None => (u_cmd, false),
+    };
+    rec.safety_steps += usize::from(dashed);
     let clearance = observed
         .iter()
         .map(|(p, r)| dist(world.position, *p) - r)
@@ -920,6 +1003,7 @@ fn control_step(
         u_cmd,
         obstacles: observed.iter().map(|o| o.0).collect(),
         clearance,
+        dashed,
     };
     rec.step(step, c);
     u_cmd
@@ -994,6 +1078,7 @@ fn summarize(
         sim_time_s: run_time,
         wall_time_s: wall.as_secs_f64(),
         apf_max_correction_m: rec.apf_max,
+        safety_filter_steps: rec.safety_steps,
         clock: config.clock,
         latency_model: match config.latency {
             LatencyModel::Fixed => "fixed".into(),
@@ -1009,6 +1094,7 @@ fn summarize(
         constraints: size.constraints,
         linear_solver: scenario.solver.linear_solver.resolve().as_str().into(),
         apf: config.apf.is_some(),
+        safety_filter: config.safety.is_some(),
         u_opt: config.u_opt.as_str().into(),
         planning_margin_m: config.planning_margin_m,
         manoeuvre_reaction_s: config.manoeuvre_reaction_s,

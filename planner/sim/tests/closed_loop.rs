@@ -3,7 +3,7 @@
 use planner::obstacle::PredictorKind;
 use planner::PlanError;
 use sim::closed_loop::{run, FaultInjection, LoopConfig};
-use sim::scenario::{LatencyModel, ObstacleMotion, Scenario};
+use sim::scenario::{LatencyModel, ObstacleMotion, ObstacleSpec, Scenario};
 
 fn lab_config(s: &Scenario) -> LoopConfig {
     LoopConfig::from_scenario(s)
@@ -77,6 +77,40 @@ fn the_same_run_twice_gives_the_same_summary() {
     let jb = serde_json::to_string(&b.summary.without_wall_clock()).unwrap();
     assert_eq!(ja, jb);
     assert_eq!(a.steps, b.steps);
+}
+
+/// A UAV with no plan at all (every solve fails) hovers where it is, and an obstacle on a line
+/// runs straight through that point: its centre is there at t = 5 s, so without the safety
+/// filter the clearance reaches −R (closed form), and with it the UAV dashes out of the way.
+#[test]
+fn the_safety_filter_takes_a_hovering_uav_out_of_an_obstacles_way() {
+    let mut s = Scenario::lab();
+    s.uav.start = [-1.0, -1.0, 0.75];
+    s.obstacles = vec![ObstacleSpec {
+        radius: 0.5,
+        motion: ObstacleMotion::Line {
+            position: [1.0, -1.0, 0.75],
+            velocity: [-0.4, 0.0, 0.0],
+        },
+    }];
+    s.experiment.duration_s = 8.0;
+    s.experiment.apf = false;
+    let fly = |filter: bool| {
+        let mut s = s.clone();
+        s.experiment.safety_filter = filter;
+        let mut c = lab_config(&s);
+        c.faults.fail_every = Some(1);
+        run(&s, &c, None).unwrap().summary
+    };
+    let off = fly(false);
+    assert!(!off.safety_filter);
+    assert_eq!(off.safety_filter_steps, 0);
+    assert!((off.min_clearance_m + 0.5).abs() < 1e-9, "{off:#?}");
+    let on = fly(true);
+    assert!(on.safety_filter);
+    assert!(on.safety_filter_steps > 0, "{on:#?}");
+    assert_eq!(on.collisions, 0, "{on:#?}");
+    assert!(on.min_clearance_m > 0.0, "{on:#?}");
 }
 
 #[test]

@@ -23,6 +23,7 @@ use planner::cgl::Degree;
 use planner::constraints::ConstraintVariant;
 use planner::obstacle::{ObstacleModel, PredictorKind};
 use planner::planner::{HessianKind, LinearSolverKind, Planner, SolverConfig, MAX_REFINEMENTS};
+use planner::safety::SafetySettings;
 use planner::transcription::{CostKind, ProblemData};
 use planner::PlanError;
 
@@ -438,6 +439,13 @@ pub struct Experiment {
     pub apf_eta: f64,
     /// Clamp the APF field at zero (no pull toward far obstacles). Default `false`.
     pub apf_clamp: bool,
+    /// Run the safety filter on the command ([`planner::safety`]): at every control step the
+    /// command about to be sent is rolled forward over 1 s against the predicted obstacles
+    /// (true radii), and where it would touch one it is replaced by the straight dash that keeps
+    /// the largest clearance over 2 s. Default `true`; `transcription.paper` always uses `false`
+    /// (the paper has no such filter). It never acts in the 150 s lab (its trajectory is the same
+    /// with and without it); README "Stress batch" has what it does there.
+    pub safety_filter: bool,
     /// Standard deviation of Gaussian noise on the measured position (m, ≥ 0). Default 0.
     pub position_noise_m: f64,
     /// Delay between command and its effect on the plant (s, ≥ 0). Default 0.
@@ -479,6 +487,7 @@ impl Default for Experiment {
             apf_alpha: PAPER_ALPHA,
             apf_eta: PAPER_ETA,
             apf_clamp: false,
+            safety_filter: true,
             position_noise_m: 0.0,
             command_delay_s: 0.0,
             // Default planning margin of a closed loop: 0.03 m. Measured on run 310 of the stress batch
@@ -740,6 +749,12 @@ impl Scenario {
         } else {
             self.experiment.predictor
         }
+    }
+
+    /// The safety filter in force ([`Experiment::safety_filter`]), `None` if switched off: with
+    /// `transcription.paper` always off.
+    pub fn effective_safety(&self) -> Option<SafetySettings> {
+        (self.experiment.safety_filter && !self.transcription.paper).then(SafetySettings::default)
     }
 
     /// The APF in force, `None` if switched off: with `transcription.paper` always on with the
