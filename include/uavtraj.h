@@ -24,7 +24,7 @@
  *    freed after any error; freeing NULL is a no-op; using a freed handle is undefined behaviour.
  *
  * Linking: -luavtraj (shared; records its dependency on libipopt), or statically libuavtraj.a
- * with -lipopt -lm -ldl -lpthread -lgcc_s. pkg-config --cflags --libs uavtraj.
+ * with -lipopt -lstdc++ -lm -ldl -lpthread -lgcc_s. pkg-config --cflags --libs uavtraj.
  */
 
 

@@ -4,6 +4,9 @@
 //! `Libs:`, so asking pkg-config to emit the link line fails unless all their `-dev` packages are
 //! installed. The shared `libipopt.so` already records those dependencies itself, so we only use
 //! pkg-config for the version and the include/library directories and link `ipopt` alone.
+//!
+//! It also compiles `src/shim.cpp` (with the `cc` crate, linking libstdc++): a persistent
+//! `IpoptApplication` behind a small C ABI, against Ipopt's C++ headers (see `shim` in lib.rs).
 
 use std::env;
 use std::path::Path;
@@ -14,9 +17,18 @@ const APT_HINT: &str = "install it with `sudo apt-get install -y coinor-libipopt
 fn main() {
     println!("cargo:rerun-if-env-changed=PKG_CONFIG_PATH");
     println!("cargo:rerun-if-env-changed=IPOPT_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=IPOPT_INCLUDE_DIR");
+    println!("cargo:rerun-if-changed=src/shim.cpp");
 
     // An explicit override skips pkg-config entirely (for hand-built Ipopts without a .pc file).
     if let Ok(dir) = env::var("IPOPT_LIB_DIR") {
+        let include = env::var("IPOPT_INCLUDE_DIR").unwrap_or_else(|_| {
+            Path::new(&dir)
+                .join("../include/coin")
+                .display()
+                .to_string()
+        });
+        compile_shim(Path::new(&include));
         println!("cargo:rustc-link-search=native={dir}");
         println!("cargo:rustc-link-lib=dylib=ipopt");
         return;
@@ -58,6 +70,13 @@ fn main() {
         );
     }
 
+    let include = env::var("IPOPT_INCLUDE_DIR")
+        .map(std::path::PathBuf::from)
+        .ok()
+        .or_else(|| lib.include_paths.first().cloned())
+        .unwrap_or_else(|| Path::new("/usr/include/coin").to_path_buf());
+    compile_shim(&include);
+
     for dir in &lib.link_paths {
         println!("cargo:rustc-link-search=native={}", dir.display());
     }
@@ -68,4 +87,25 @@ fn main() {
         println!("cargo:include={}", inc.display());
     }
     println!("cargo:rustc-env=IPOPT_SYS_LINKED_VERSION={version}");
+}
+
+/// Compiles the C++ shim into a static library (cc also links libstdc++) against the Ipopt
+/// headers in `include` (the directory holding `IpIpoptApplication.hpp`).
+fn compile_shim(include: &Path) {
+    if !include.join("IpIpoptApplication.hpp").exists() {
+        panic!(
+            "\n\nipopt-sys: Ipopt's C++ headers are not in {} (IpIpoptApplication.hpp is \
+             missing); {APT_HINT}, or set IPOPT_INCLUDE_DIR.\n\n",
+            include.display()
+        );
+    }
+    cc::Build::new()
+        .cpp(true)
+        .file("src/shim.cpp")
+        .include(include)
+        // IpSmartPtr.hpp includes <cstddef> (for NULL) only when this is defined, as Ipopt's own
+        // build does.
+        .define("HAVE_CSTDDEF", None)
+        .warnings(false)
+        .compile("uavtraj_ipopt_shim");
 }

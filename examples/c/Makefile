@@ -10,8 +10,8 @@
 # LD_LIBRARY_PATH. Compile and link flags come from the generated uavtraj.pc through pkg-config,
 # as any C project would use them: PKG_CONFIG_PATH=$(BUILD) pkg-config --cflags --libs uavtraj.
 # Static linking needs Ipopt and the system libraries: pkg-config --libs uavtraj-static gives
-# libuavtraj.a -lipopt -lm -ldl -lpthread -lgcc_s (`--static --libs uavtraj` would still pick
-# libuavtraj.so, which sits beside the archive).
+# libuavtraj.a -lipopt -lstdc++ -lm -ldl -lpthread -lgcc_s (libstdc++ for the Ipopt shim;
+# `--static --libs uavtraj` would still pick libuavtraj.so, which sits beside the archive).
 
 ROOT := $(abspath $(CURDIR)/../..)
 CARGO ?= cargo

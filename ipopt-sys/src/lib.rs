@@ -217,3 +217,99 @@ extern "C" {
         user_data: UserDataPtr,
     ) -> ApplicationReturnStatus;
 }
+
+/// The persistent application of `src/shim.cpp`: one `IpoptApplication` kept alive across
+/// solves, and a `TNLP` that reads the bounds and the starting point of each solve from the
+/// caller's buffers and forwards to the callbacks of the C interface.
+///
+/// A solve is `uavtraj_ipopt_app_reset` (no option left from the last solve, the journals of a new
+/// application), the options (`uavtraj_ipopt_app_set_*`), then `uavtraj_ipopt_app_solve`
+/// (`Initialize` and `OptimizeTNLP`, as `IpoptSolve` does). No C++ exception crosses these
+/// functions: each catches everything and returns a status.
+pub mod shim {
+    use super::*;
+
+    /// One solve's problem and buffers, all owned by the caller and valid during
+    /// [`uavtraj_ipopt_app_solve`] (`struct UavtrajIpoptNlp` of shim.cpp).
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy)]
+    pub struct UavtrajIpoptNlp {
+        /// Number of variables (≥ 1).
+        pub n: Index,
+        /// Number of constraints.
+        pub m: Index,
+        /// Nonzeros of the constraint Jacobian.
+        pub nele_jac: Index,
+        /// Nonzeros of the lower triangle of the Lagrangian's Hessian.
+        pub nele_hess: Index,
+        /// Variable lower bounds (n numbers).
+        pub x_l: *const Number,
+        /// Variable upper bounds (n numbers).
+        pub x_u: *const Number,
+        /// Constraint lower bounds (m numbers).
+        pub g_l: *const Number,
+        /// Constraint upper bounds (m numbers).
+        pub g_u: *const Number,
+        /// Starting point on entry, final point on return (n numbers).
+        pub x: *mut Number,
+        /// Lower-bound multipliers: read on warm starts, written on return (n numbers).
+        pub z_l: *mut Number,
+        /// Upper-bound multipliers: read on warm starts, written on return (n numbers).
+        pub z_u: *mut Number,
+        /// Constraint multipliers: read on warm starts, written on return (m numbers).
+        pub lambda: *mut Number,
+        /// Constraint values at the final point (m numbers).
+        pub g: *mut Number,
+        /// Objective at the final point.
+        pub obj: *mut Number,
+        /// Objective callback.
+        pub eval_f: Eval_F_CB,
+        /// Constraints callback.
+        pub eval_g: Eval_G_CB,
+        /// Gradient callback.
+        pub eval_grad_f: Eval_Grad_F_CB,
+        /// Jacobian callback.
+        pub eval_jac_g: Eval_Jac_G_CB,
+        /// Hessian callback.
+        pub eval_h: Eval_H_CB,
+        /// Intermediate callback (may be `None`).
+        pub intermediate: Intermediate_CB,
+        /// Handed back to every callback.
+        pub user_data: UserDataPtr,
+    }
+
+    extern "C" {
+        /// A new `IpoptApplication` (this registers all of Ipopt's options), or null if Ipopt
+        /// threw.
+        pub fn uavtraj_ipopt_app_new() -> *mut c_void;
+        /// Destroys an application and the algorithm objects of its last solve (with MUMPS: its
+        /// MUMPS instance). 0 on success.
+        pub fn uavtraj_ipopt_app_free(app: *mut c_void) -> c_int;
+        /// Clears every option and recreates the console journal as a new application has it.
+        /// 0 on success.
+        pub fn uavtraj_ipopt_app_reset(app: *mut c_void) -> c_int;
+        /// Sets a string option: 1 if Ipopt took it, 0 if not.
+        pub fn uavtraj_ipopt_app_set_str(
+            app: *mut c_void,
+            keyword: *const c_char,
+            value: *const c_char,
+        ) -> c_int;
+        /// Sets a numeric option: 1 if Ipopt took it, 0 if not.
+        pub fn uavtraj_ipopt_app_set_num(
+            app: *mut c_void,
+            keyword: *const c_char,
+            value: Number,
+        ) -> c_int;
+        /// Sets an integer option: 1 if Ipopt took it, 0 if not.
+        pub fn uavtraj_ipopt_app_set_int(
+            app: *mut c_void,
+            keyword: *const c_char,
+            value: Int,
+        ) -> c_int;
+        /// `Initialize` and `OptimizeTNLP` with the options set: an [`ApplicationReturnStatus`].
+        pub fn uavtraj_ipopt_app_solve(
+            app: *mut c_void,
+            nlp: *const UavtrajIpoptNlp,
+        ) -> ApplicationReturnStatus;
+    }
+}
