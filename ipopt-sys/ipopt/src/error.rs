@@ -76,6 +76,8 @@ pub enum SolveError {
     #[error("linear solver unavailable: {0}")]
     LinearSolverUnavailable(String),
     /// Ipopt refused to create the problem.
-    #[error("Ipopt could not create the problem (CreateIpoptProblem returned null)")]
+    /// Also returned for the sizes `CreateIpoptProblem` refuses (constraints without Jacobian
+    /// nonzeros, or Jacobian nonzeros without constraints).
+    #[error("Ipopt could not create the problem or its application")]
     CreateFailed,
 }

@@ -10,8 +10,10 @@
 //!
 //! # Safety rules this crate enforces
 //! * MUMPS, Ipopt's only linear solver on Debian, is not thread-safe: two solves at once abort the
-//!   process inside Fortran. Every create → solve → free sequence holds one process-wide lock, so
-//!   any number of threads may call [`Solver::solve`] at once; they are served one at a time.
+//!   process inside Fortran. Every call that can reach MUMPS (a solve, and dropping a [`Solver`],
+//!   whose kept Ipopt application holds its last solve's MUMPS instance) holds one process-wide
+//!   lock, so any number of threads may call [`Solver::solve`] at once; they are served one at a
+//!   time.
 //!   With [`LinearSolver::Builtin`] (the `hsl` crate's solver behind Ipopt's MA27
 //!   interface, chosen by [`Solver::with_linear_solver`] or [`Options::with_linear_solver`])
 //!   solves need no lock and run in parallel.
@@ -28,7 +30,8 @@
 //                    solution, error, status, cpu_time
 //   registry      -> raw, options, error
 //   callbacks     -> raw, problem, observer, solution, cpu_time
-//   raw           -> options, error      (the lock, the problem guard, C values, panic catching)
+//   raw           -> options, error      (the lock, the problem guard, the kept application,
+//                                         C values, panic catching)
 //   options       -> linear_solver
 //   linear_solver -> error
 //   test_problems -> problem, error

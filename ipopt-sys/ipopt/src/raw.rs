@@ -1,18 +1,23 @@
 //! The raw plumbing of Ipopt's C interface that the solver, the callbacks and the option registry
-//! share: the process-wide lock, the guard that frees a problem, option values ready for C, and
-//! the panic catcher of the C boundary. It sits below all three, so none of them imports another
-//! for it.
+//! share: the process-wide lock, the guard that frees a problem, the persistent application of
+//! the C++ shim, option values ready for C, and the panic catcher of the C boundary. It sits below
+//! all three, so none of them imports another for it.
 
 use crate::error::SolveError;
 use crate::options::{OptionValue, Options};
-use std::ffi::CString;
+use ipopt_sys::shim;
+use std::ffi::{c_void, CString};
 use std::panic::{catch_unwind, UnwindSafe};
+use std::ptr::NonNull;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// One process-wide lock: MUMPS keeps global Fortran state, so two Ipopt problems alive at once
-/// (create, solve *and* free) abort the process. Held from `CreateIpoptProblem` to
-/// `FreeIpoptProblem`.
+/// One process-wide lock: MUMPS keeps global Fortran state (the instance table of its C wrapper
+/// and module variables), so two threads in MUMPS at once abort the process. Every call that can
+/// reach MUMPS holds it: `CreateIpoptProblem` to `FreeIpoptProblem` of the C interface, and, for
+/// a persistent [`Application`], each solve (which builds a new algorithm with a new MUMPS
+/// instance and destroys the previous one) and the application's destruction (which destroys
+/// the last one). An idle instance between two solves makes no MUMPS call.
 static IPOPT_LOCK: Mutex<()> = Mutex::new(());
 
 /// Runs `f` while holding the process-wide Ipopt lock (a poisoned lock is still a lock: the state
@@ -58,6 +63,85 @@ impl Drop for ProblemGuard {
     fn drop(&mut self) {
         // SAFETY: created by CreateIpoptProblem, freed exactly once, while the lock is held.
         unsafe { ipopt_sys::FreeIpoptProblem(self.0) }
+    }
+}
+
+/// One `IpoptApplication` of the C++ shim (`ipopt-sys/src/shim.cpp`), kept alive across solves so
+/// that Ipopt registers its options once instead of at every solve.
+///
+/// Its last solve's algorithm objects (with MUMPS, a MUMPS instance) live until the next solve
+/// replaces them or the application is dropped. `locked` says whether dropping it must take the
+/// process-wide lock: true for an application of a locked solver that is dropped outside a solve.
+pub(crate) struct Application {
+    ptr: NonNull<c_void>,
+    locked: bool,
+}
+
+// SAFETY: the application is a heap object of Ipopt's without thread affinity; it is used by one
+// thread at a time (behind the solver's mutex, or owned by one solve), and every call that can
+// reach MUMPS is made under the process-wide lock when `locked` (see `IPOPT_LOCK`).
+unsafe impl Send for Application {}
+
+impl Application {
+    /// A new application (Ipopt registers all its options here). `locked`: drop it under the
+    /// process-wide lock. The caller holds that lock already if its solver needs it.
+    pub(crate) fn new(locked: bool) -> Result<Self, SolveError> {
+        // SAFETY: no arguments; returns an owned application or null (exceptions are caught).
+        let raw = unsafe { shim::uavtraj_ipopt_app_new() };
+        let ptr = NonNull::new(raw).ok_or(SolveError::CreateFailed)?;
+        Ok(Self { ptr, locked })
+    }
+
+    /// Forgets every option of the last solve and restores the journals of a new application.
+    pub(crate) fn reset(&mut self) -> Result<(), SolveError> {
+        // SAFETY: a live application, used by this thread only (`&mut self`).
+        match unsafe { shim::uavtraj_ipopt_app_reset(self.ptr.as_ptr()) } {
+            0 => Ok(()),
+            _ => Err(SolveError::CreateFailed),
+        }
+    }
+
+    /// Sets one option; false if Ipopt refuses it.
+    pub(crate) fn set(&mut self, name: &CString, value: &CValue) -> bool {
+        let app = self.ptr.as_ptr();
+        // SAFETY: a live application; both strings are NUL-terminated and only read (Ipopt copies
+        // them).
+        let took = unsafe {
+            match value {
+                CValue::Str(s) => shim::uavtraj_ipopt_app_set_str(app, name.as_ptr(), s.as_ptr()),
+                CValue::Num(v) => shim::uavtraj_ipopt_app_set_num(app, name.as_ptr(), *v),
+                CValue::Int(v) => shim::uavtraj_ipopt_app_set_int(app, name.as_ptr(), *v),
+            }
+        };
+        took == 1
+    }
+
+    /// Initializes the application with the options set and solves `nlp`.
+    ///
+    /// # Safety
+    /// Every pointer of `nlp` must be valid for the sizes it states during the call (the g arrays
+    /// may be null only when `m` = 0) and `user_data` must be what the callbacks expect. With a
+    /// locked solver, the caller holds the process-wide lock.
+    pub(crate) unsafe fn solve(
+        &mut self,
+        nlp: &shim::UavtrajIpoptNlp,
+    ) -> ipopt_sys::ApplicationReturnStatus {
+        // SAFETY: a live application used by this thread only; `nlp` as the caller guarantees.
+        unsafe { shim::uavtraj_ipopt_app_solve(self.ptr.as_ptr(), nlp) }
+    }
+}
+
+impl Drop for Application {
+    fn drop(&mut self) {
+        let ptr = self.ptr.as_ptr();
+        // SAFETY: created by uavtraj_ipopt_app_new and freed exactly once; under the lock when
+        // this application's solver needs it (its MUMPS instance is torn down here).
+        let free = || unsafe { shim::uavtraj_ipopt_app_free(ptr) };
+        if self.locked {
+            with_ipopt_lock(free);
+        } else {
+            free();
+        }
     }
 }
 

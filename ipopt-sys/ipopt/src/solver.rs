@@ -5,10 +5,11 @@ use crate::linear_solver::LinearSolver;
 use crate::observer::Observer;
 use crate::options::{OptionValue, Options};
 use crate::problem::{Index, Problem};
-use crate::raw::{maybe_locked, to_c_options, ProblemGuard};
+use crate::raw::{maybe_locked, to_c_options, Application};
 use crate::registry;
 use crate::solution::{EvalCounts, Iterate, Solution, Statistics};
 use crate::status::Status;
+use std::sync::{Mutex, TryLockError};
 use std::time::{Duration, Instant};
 
 /// Where a solve starts.
@@ -42,6 +43,14 @@ pub fn default_warm_options() -> Options {
 }
 
 /// An Ipopt solver with validated options; create it once and solve as often as you like.
+///
+/// A solver keeps one Ipopt application (Ipopt's `IpoptApplication`, through the C++ shim of
+/// `ipopt-sys`) alive from its first solve until it is dropped, so that Ipopt registers its
+/// options once rather than at every solve. Each solve sets all its options afresh on it (nothing
+/// set for one solve carries over to the next) and gives Ipopt the problem's current bounds and
+/// starting point. A clone starts with an application of its own; two threads solving with one
+/// solver at the same time are served by the kept application and, for the second, a temporary
+/// one.
 #[derive(Debug, Clone)]
 pub struct Solver {
     options: Options,
@@ -50,6 +59,29 @@ pub struct Solver {
     linear_options: Vec<(&'static str, &'static str)>,
     /// Whether solves take the process-wide lock.
     locked: bool,
+    /// The application kept between solves (created at the first solve).
+    app: AppSlot,
+}
+
+/// The solver's kept [`Application`]; cloning gives an empty slot.
+#[derive(Default)]
+struct AppSlot(Mutex<Option<Application>>);
+
+impl Clone for AppSlot {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl std::fmt::Debug for AppSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let state = match self.0.try_lock() {
+            Ok(app) if app.is_some() => "kept",
+            Ok(_) => "none yet",
+            Err(_) => "in use",
+        };
+        f.write_str(state)
+    }
 }
 
 impl Solver {
@@ -66,6 +98,7 @@ impl Solver {
             warm_options,
             linear_options: Vec::new(),
             locked: true,
+            app: AppSlot::default(),
         };
         if let Some(linear) = solver.options.linear_solver().cloned() {
             solver = solver.with_linear_solver(linear)?;
@@ -95,6 +128,9 @@ impl Solver {
             }
         }
         self.locked = linear.needs_lock();
+        // The kept application was made for the old lock setting (and none exists before the
+        // first solve): start afresh.
+        self.app = AppSlot::default();
         self.options = self.options.clone().with_linear_solver(linear);
         self.linear_options = selected;
         Ok(self)
@@ -235,55 +271,61 @@ impl Solver {
             cpu_exceeded: false,
         };
 
+        // The sizes CreateIpoptProblem refused (it returned null) are still refused.
+        if (m == 0 && nj != 0) || (m > 0 && nj == 0) {
+            return Err(SolveError::CreateFailed);
+        }
+        let ctx_ptr: *mut Context<'_, '_, '_> = &mut ctx;
+        let nlp = ipopt_sys::shim::UavtrajIpoptNlp {
+            n: n_i,
+            m: m_i,
+            nele_jac: nj_i,
+            nele_hess: nh_i,
+            x_l: x_l.as_ptr(),
+            x_u: x_u.as_ptr(),
+            g_l: g_l.as_ptr(),
+            g_u: g_u.as_ptr(),
+            x: iterate.x.as_mut_ptr(),
+            z_l: iterate.mult_x_lower.as_mut_ptr(),
+            z_u: iterate.mult_x_upper.as_mut_ptr(),
+            lambda: iterate.mult_g.as_mut_ptr(),
+            g: g.as_mut_ptr(),
+            obj: &mut obj,
+            eval_f: Some(callbacks::eval_f),
+            eval_g: Some(callbacks::eval_g),
+            eval_grad_f: Some(callbacks::eval_grad_f),
+            eval_jac_g: Some(callbacks::eval_jac_g),
+            eval_h: Some(callbacks::eval_h),
+            intermediate: Some(callbacks::intermediate),
+            user_data: ctx_ptr.cast(),
+        };
+
         let (outcome, lock_wait) = maybe_locked(self.locked, || {
             let started = Instant::now();
-            // SAFETY: all arrays have the lengths passed alongside them; Ipopt copies the bounds.
-            let raw = unsafe {
-                ipopt_sys::CreateIpoptProblem(
-                    n_i,
-                    x_l.as_mut_ptr(),
-                    x_u.as_mut_ptr(),
-                    m_i,
-                    g_l.as_mut_ptr(),
-                    g_u.as_mut_ptr(),
-                    nj_i,
-                    nh_i,
-                    0,
-                    Some(callbacks::eval_f),
-                    Some(callbacks::eval_g),
-                    Some(callbacks::eval_grad_f),
-                    Some(callbacks::eval_jac_g),
-                    Some(callbacks::eval_h),
-                )
+            // The kept application, or a temporary one while another thread solves with it
+            // (created and dropped here, under the lock if the solver takes it).
+            let mut kept = match self.app.0.try_lock() {
+                Ok(guard) => Some(guard),
+                Err(TryLockError::Poisoned(e)) => Some(e.into_inner()),
+                Err(TryLockError::WouldBlock) => None,
             };
-            if raw.is_null() {
-                return Err(SolveError::CreateFailed);
-            }
-            let problem = ProblemGuard(raw);
+            let mut temporary = None;
+            let app = match kept.as_deref_mut() {
+                Some(slot) => kept_or_new(slot, self.locked)?,
+                None => temporary.insert(Application::new(false)?),
+            };
+            app.reset()?;
             for (name, value) in &options {
-                if !problem.set(name, value) {
+                if !app.set(name, value) {
                     let name = name.to_string_lossy().into_owned();
                     return Err(registry::explain_rejection(&name, value));
                 }
             }
-            // SAFETY: problem.0 is a live problem; the callback has the C signature Ipopt expects.
-            unsafe { ipopt_sys::SetIntermediateCallback(problem.0, Some(callbacks::intermediate)) };
-            let ctx_ptr: *mut Context<'_, '_, '_> = &mut ctx;
-            // SAFETY: every array has the problem's size (x, mult_x_* n; g, mult_g m); none is null,
-            // as warm starts require; `ctx` outlives the call and only the callbacks touch it.
-            let code = unsafe {
-                ipopt_sys::IpoptSolve(
-                    problem.0,
-                    iterate.x.as_mut_ptr(),
-                    g.as_mut_ptr(),
-                    &mut obj,
-                    iterate.mult_g.as_mut_ptr(),
-                    iterate.mult_x_lower.as_mut_ptr(),
-                    iterate.mult_x_upper.as_mut_ptr(),
-                    ctx_ptr.cast(),
-                )
-            };
-            drop(problem);
+            // SAFETY: every array of `nlp` has the problem's size (x_l, x_u, x, z_l, z_u: n;
+            // g_l, g_u, g, lambda: m) and outlives the call; `ctx` outlives it and only the
+            // callbacks touch it; with a locked solver the lock is held (`maybe_locked`).
+            let code = unsafe { app.solve(&nlp) };
+            drop(temporary);
             Ok((code, started.elapsed()))
         });
         let (code, wall) = outcome?;
@@ -324,6 +366,17 @@ impl Solver {
             }),
         }
     }
+}
+
+/// The application in `slot`, created first if there is none (dropped under the lock if `locked`).
+fn kept_or_new(
+    slot: &mut Option<Application>,
+    locked: bool,
+) -> Result<&mut Application, SolveError> {
+    if slot.is_none() {
+        *slot = Some(Application::new(locked)?);
+    }
+    slot.as_mut().ok_or(SolveError::CreateFailed)
 }
 
 fn size_check(array: &'static str, got: usize, expected: usize) -> Result<(), SolveError> {
