@@ -15,9 +15,18 @@ fn set(doc: &mut toml::Table, table: &str, key: &str, value: toml::Value) {
         .insert(key.into(), value);
 }
 
+/// The lab with `obstacles` and `edit`, and without the loop's safety filter: these tests are
+/// about the planner's own fallbacks (elastic plans, escapes, margins), which the filter's dashes
+/// would keep from being needed.
 fn lab_with(obstacles: &str, edit: impl FnOnce(&mut toml::Table)) -> Scenario {
     let lab = include_str!("../../scenarios/lab.toml");
     let mut doc: toml::Table = toml::from_str(lab).unwrap();
+    set(
+        &mut doc,
+        "experiment",
+        "safety_filter",
+        toml::Value::Boolean(false),
+    );
     let obs: toml::Table = toml::from_str(obstacles).unwrap();
     doc.insert("obstacles".into(), obs["obstacles"].clone());
     edit(&mut doc);
