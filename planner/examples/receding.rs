@@ -51,7 +51,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let data = s.problem_data(0.0, s.effective_predictor());
     let mut planner = Planner::new(planner::Degree::new(s.transcription.nodes)?, data, &config)?;
+    let c0 = ipopt::builtin_counters();
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
+    if let (Some(a), Some(b)) = (c0, ipopt::builtin_counters()) {
+        println!(
+            "cold factorizations {} (pivoted {}), solves {}",
+            b.factorizations - a.factorizations,
+            b.pivoted - a.pivoted,
+            b.solves - a.solves
+        );
+    }
     println!(
         "cold: {} it, {:.2} ms, T = {:.4}, status {}",
         cold.iterations(),

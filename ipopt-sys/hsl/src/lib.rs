@@ -42,7 +42,9 @@
 //! keyed on an exact copy of `N`, `IRN`, `ICN` (and the pivot order), so a changed pattern is
 //! never mistaken for a known one; its memory stays with the thread until it exits. Every entry
 //! point catches panics: nothing unwinds into the caller (`INFO(1) = -99`, or a NaN solution
-//! from `ma27cd_`), and a caught panic clears the thread's cache.
+//! from `ma27cd_`), and a caught panic clears the thread's cache. The one process-wide thing is
+//! the optional [`record`] of the factorizations' inputs, a file opened (and locked per call)
+//! only when `UAVTRAJ_KKT_RECORD` is set.
 //!
 //! # `INFO(1)` values
 //! | value | meaning |
@@ -74,6 +76,7 @@ pub mod cache;
 pub mod counters;
 pub mod multifrontal;
 pub mod ordering;
+pub mod record;
 pub mod sparse;
 
 use multifrontal::Supernodes;
@@ -814,6 +817,15 @@ pub unsafe extern "C" fn ma27bd_(
             return Err(fail(flag::LA_TOO_SMALL, irn.len()));
         }
         let order = ikeep.get(..n).unwrap_or(&[]);
+        record::append(record::CallRef {
+            n,
+            irn,
+            icn,
+            a: &a[..irn.len()],
+            order,
+            u,
+            zero,
+        });
         let (result, trace) = cache::with_plan(n, irn, icn, order, |plan, scratch| {
             factorize_planned(plan, scratch, a, iw, u, zero)
         })

@@ -20,6 +20,15 @@
 //!
 //! Without delays the fronts and the storage they need are fixed by the analysis
 //! ([`Supernodes::storage`]); delays only ever add to them.
+//!
+//! A front's update matrix is its children's contributions below its pivots minus its own
+//! `L₂₁ D L₂₁ᵀ`. When no pivot of a front was delayed and its children reached at most half of
+//! its rows below, the own part is not formed: the parent subtracts it, for all such children
+//! at once, from their `L₂₁` and `D` in the factors, and only the children's contributions are
+//! passed on explicitly. On the lab's KKT matrices at N = 64 this skips 65 update matrices of
+//! 190 × 190 (each computed, copied to the stack and added into the root front entry by entry);
+//! replaying the 176 factorizations of a cold solve, the pivoted factorization went from
+//! 3.76 to 2.86 ms (fastest of 6 alternating runs, `examples/replay.rs`).
 
 use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
 
@@ -223,17 +232,39 @@ pub struct Factors {
     pub delayed: usize,
     /// Largest front order.
     pub max_front: usize,
+    /// Fronts whose own update was applied by their parent from the factors (see the module
+    /// docs).
+    pub deferred: usize,
 }
 
 /// An update matrix waiting for its parent, on the update stacks: its indices (the delayed
-/// variables first) at `idx..idx + m` of the index stack, its lower triangle column-major as an
-/// `m × m` array at `values` of the value stack.
+/// variables first) at `idx..idx + m` of the index stack, its lower triangle packed by columns
+/// (`m (m + 1) / 2` values, column `b` from its diagonal down) at `values` of the value stack.
 #[derive(Clone, Copy)]
 struct Update {
     idx: usize,
     m: usize,
     delayed: usize,
     values: usize,
+    /// A leaf front without delays whose update was never formed (see [`Deferred`]).
+    deferred: Option<Deferred>,
+}
+
+/// A front without delayed pivots whose own part of the update, `−L₂₁ D L₂₁ᵀ`, was not formed.
+/// Its parent applies those parts of all such children at once, from their factors (`ints` at
+/// `ip`, `reals` at `rp`, `npiv` pivots, order `nf`): one product instead of one update matrix
+/// per child to compute, copy and add. At N = 64 the lab's root front has 65 such children, each
+/// with a 190 × 190 update. What the front's own children added below its pivots is passed on
+/// as a small explicit update: `pass` indices at `pass_idx` of the index stack, values (packed)
+/// at the update's `values`.
+#[derive(Clone, Copy)]
+struct Deferred {
+    ip: usize,
+    rp: usize,
+    npiv: usize,
+    nf: usize,
+    pass_idx: usize,
+    pass: usize,
 }
 
 enum Pivot {
@@ -287,12 +318,18 @@ pub struct Workspace {
     head: Vec<usize>,
     next: Vec<usize>,
     pending: Vec<Option<Update>>,
+    live: Vec<usize>,
     idx_stack: Vec<usize>,
     value_stack: Vec<f64>,
     stamp: Vec<usize>,
     pos: Vec<usize>,
     idx: Vec<usize>,
     map: Vec<usize>,
+    runs: Vec<(usize, usize)>,
+    late: Vec<Update>,
+    touched: Vec<bool>,
+    pass: Vec<usize>,
+    panel: Panel,
     buffer: Vec<f64>,
     ftol: Vec<f64>,
     kinds: Vec<i32>,
@@ -342,12 +379,18 @@ pub fn factor_in(
         head,
         next,
         pending,
+        live,
         idx_stack,
         value_stack,
         stamp,
         pos,
         idx,
         map,
+        runs,
+        late,
+        touched,
+        pass,
+        panel,
         buffer,
         ftol,
         kinds,
@@ -367,6 +410,7 @@ pub fn factor_in(
     out.two_by_two = 0;
     out.delayed = 0;
     out.max_front = 0;
+    out.deferred = 0;
 
     // Children of each supernode, as linked lists.
     reset(head, ns, NONE);
@@ -379,6 +423,9 @@ pub fn factor_in(
         }
     }
     reset(pending, ns, None);
+    // The supernodes whose updates are on the stacks, in the order they were pushed (so at
+    // increasing stack positions).
+    live.clear();
     // In a postorder the children's updates are always the top of the stacks when their parent
     // is assembled, so both stacks shrink back after each front; with any other order the
     // consumed entries just stay until the end of the call.
@@ -434,10 +481,33 @@ pub fn factor_in(
         let nf = idx.len();
         out.max_front = out.max_front.max(nf);
 
-        // Assembly.
-        buffer.clear();
-        buffer.resize(nf * nf, 0.0);
+        // Which positions the children's updates reach: the columns below the fully summed
+        // ones that nothing reaches are not read before the Schur update (and never, when the
+        // front is deferred), so they are cleared only then.
+        reset(touched, nf, false);
+        let mut c = head[s];
+        while c != NONE {
+            if let Some(up) = pending[c] {
+                for &g in &idx_stack[up.idx..up.idx + up.m] {
+                    touched[pos[g]] = true;
+                }
+                if let Some(f) = up.deferred {
+                    for &g in &idx_stack[f.pass_idx..f.pass_idx + f.pass] {
+                        touched[pos[g]] = true;
+                    }
+                }
+            }
+            c = next[c];
+        }
+        // Assembly. Only the lower triangle of the front is ever read or written, so only it is
+        // cleared (the memset of whole fronts was a tenth of a factorization at N = 64).
+        if buffer.len() < nf * nf {
+            buffer.resize(nf * nf, 0.0);
+        }
         let front = &mut buffer[..nf * nf];
+        for j in (0..nf).filter(|&j| j < nfs || touched[j]) {
+            front[j * nf + j..(j + 1) * nf].fill(0.0);
+        }
         for j in first..last {
             let col = pos[j] * nf;
             for p in lower_ptr[j]..lower_ptr[j + 1] {
@@ -445,26 +515,39 @@ pub fn factor_in(
             }
         }
         let mut lowest = (usize::MAX, usize::MAX);
+        late.clear();
         let mut c = head[s];
         while c != NONE {
             if let Some(up) = pending[c].take() {
-                let m = up.m;
-                map.clear();
-                map.extend(idx_stack[up.idx..up.idx + m].iter().map(|&g| pos[g]));
-                let values = &value_stack[up.values..up.values + m * m];
                 lowest = lowest.min((up.idx, up.values));
-                for (b, &pb) in map.iter().enumerate() {
-                    let col = pb * nf;
-                    for (&pa, &v) in map[b..].iter().zip(&values[b + b * m..(b + 1) * m]) {
-                        front[pa + col] += v;
+                let (at, m) = match up.deferred {
+                    Some(f) => {
+                        late.push(up);
+                        (f.pass_idx, f.pass)
                     }
-                }
+                    None => (up.idx, up.m),
+                };
+                map.clear();
+                map.extend(idx_stack[at..at + m].iter().map(|&g| pos[g]));
+                let values = &value_stack[up.values..up.values + packed(m)];
+                add_update(front, nf, map, values, runs);
             }
             c = next[c];
         }
-        if pending.iter().flatten().all(|p| p.idx < lowest.0) {
-            idx_stack.truncate(lowest.0.min(idx_stack.len()));
-            value_stack.truncate(lowest.1.min(value_stack.len()));
+        if !late.is_empty() {
+            apply_deferred(front, nf, late, idx_stack, pos, out, panel);
+        }
+        if lowest.0 != usize::MAX {
+            // The stacks shrink back when no update still waiting lies above the ones consumed.
+            live.retain(|&c| pending[c].is_some());
+            let above = live
+                .last()
+                .and_then(|&c| pending[c])
+                .is_some_and(|p| p.idx >= lowest.0);
+            if !above {
+                idx_stack.truncate(lowest.0.min(idx_stack.len()));
+                value_stack.truncate(lowest.1.min(value_stack.len()));
+            }
         }
 
         // Partial factorization of the fully summed block.
@@ -485,10 +568,23 @@ pub fn factor_in(
             l2,
         )
         .map_err(|done| eliminated + done)?;
-        schur_update(&mut buffer[..nf * nf], nf, nfs, kinds, d, w);
         let npiv = kinds.len();
-        eliminated += npiv;
         let delayed = nfs - npiv;
+        // Defer when no pivot was delayed and the children touched at most half the rows below
+        // (passing those on stays cheaper than the whole update).
+        pass.clear();
+        pass.extend((nfs..nf).filter(|&p| touched[p]));
+        let defer = delayed == 0 && sn.parent[s] != NONE && npiv < nf && 2 * pass.len() <= nf - nfs;
+        if !defer {
+            let front = &mut buffer[..nf * nf];
+            for j in (nfs..nf).filter(|&j| !touched[j]) {
+                front[j * nf + j..(j + 1) * nf].fill(0.0);
+            }
+            schur_update(&mut buffer[..nf * nf], nf, nfs, kinds, d, w);
+        }
+        let (ip, rp) = (out.ints.len(), out.reals.len());
+        out.deferred += usize::from(defer);
+        eliminated += npiv;
         if delayed > 0 && sn.parent[s] == NONE {
             return Err(eliminated);
         }
@@ -517,21 +613,198 @@ pub fn factor_in(
                 m,
                 delayed,
                 values: value_stack.len(),
+                deferred: defer.then_some(Deferred {
+                    ip,
+                    rp,
+                    npiv,
+                    nf,
+                    pass_idx: idx_stack.len() + m,
+                    pass: pass.len(),
+                }),
             };
             idx_stack.extend_from_slice(&idx[npiv..]);
-            value_stack.resize(up.values + m * m, 0.0);
-            let values = &mut value_stack[up.values..];
-            for b in 0..m {
-                let col = (npiv + b) * nf;
-                values[b + b * m..(b + 1) * m].copy_from_slice(&buffer[col + npiv + b..col + nf]);
+            if defer {
+                idx_stack.extend(pass.iter().map(|&p| idx[p]));
+                value_stack.reserve(packed(pass.len()));
+                for (b, &pb) in pass.iter().enumerate() {
+                    let col = pb * nf;
+                    value_stack.extend(pass[b..].iter().map(|&pa| buffer[col + pa]));
+                }
+            } else {
+                value_stack.reserve(packed(m));
+                for b in 0..m {
+                    let col = (npiv + b) * nf;
+                    value_stack.extend_from_slice(&buffer[col + npiv + b..col + nf]);
+                }
             }
             pending[s] = Some(up);
+            live.push(s);
         }
     }
     if eliminated != n {
         return Err(eliminated);
     }
     Ok(())
+}
+
+/// Adds an update matrix (packed lower triangle, indices mapped to the front's positions `map`,
+/// increasing) into the front. The positions mostly come in runs of consecutive ones (a child's
+/// rows below are most of its parent's), so each column is added run by run, as slices.
+fn add_update(
+    front: &mut [f64],
+    nf: usize,
+    map: &[usize],
+    values: &[f64],
+    runs: &mut Vec<(usize, usize)>,
+) {
+    let m = map.len();
+    runs.clear();
+    let mut b = 0;
+    while b < m {
+        let mut e = b + 1;
+        while e < m && map[e] == map[e - 1] + 1 {
+            e += 1;
+        }
+        runs.push((b, e));
+        b = e;
+    }
+    let mut off = 0;
+    let mut first_run = 0;
+    for (b, &pb) in map.iter().enumerate() {
+        let col = pb * nf;
+        if runs[first_run].1 <= b {
+            first_run += 1;
+        }
+        let mut v = off;
+        for &(rs, re) in &runs[first_run..] {
+            let rs = rs.max(b);
+            let len = re - rs;
+            let at = col + map[rs];
+            for (t, &x) in front[at..at + len].iter_mut().zip(&values[v..v + len]) {
+                *t += x;
+            }
+            v += len;
+        }
+        off += m - b;
+    }
+}
+
+/// Work arrays of [`apply_deferred`].
+#[derive(Default)]
+struct Panel {
+    mark: Vec<bool>,
+    upos: Vec<usize>,
+    uidx: Vec<usize>,
+    panel: Vec<f64>,
+    wpanel: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+/// Subtracts the updates `L₂₁ D L₂₁ᵀ` of the deferred children `late` from the front: their
+/// `L₂₁` columns gathered side by side as `P` (rows: the front positions `U` any of them
+/// touches), `W = P D`, then `F(U, U) −= W Pᵀ` column by column through one buffer.
+fn apply_deferred(
+    front: &mut [f64],
+    nf: usize,
+    late: &[Update],
+    idx_stack: &[usize],
+    pos: &[usize],
+    out: &Factors,
+    ws: &mut Panel,
+) {
+    let Panel {
+        mark,
+        upos,
+        uidx,
+        panel,
+        wpanel,
+        tmp,
+    } = ws;
+    reset(mark, nf, false);
+    for up in late {
+        for &g in &idx_stack[up.idx..up.idx + up.m] {
+            mark[pos[g]] = true;
+        }
+    }
+    upos.clear();
+    reset(uidx, nf, 0);
+    for (p, _) in mark.iter().enumerate().filter(|(_, &m)| m) {
+        uidx[p] = upos.len();
+        upos.push(p);
+    }
+    let nu = upos.len();
+    let k: usize = late.iter().flat_map(|up| up.deferred).map(|f| f.npiv).sum();
+    reset(panel, nu * k, 0.0);
+    reset(wpanel, nu * k, 0.0);
+    let mut col = 0;
+    for up in late {
+        let Some(Deferred {
+            ip,
+            rp,
+            npiv,
+            nf: cnf,
+            ..
+        }) = up.deferred
+        else {
+            continue;
+        };
+        let m = cnf - npiv;
+        let rows = &idx_stack[up.idx..up.idx + m];
+        let kinds = &out.ints[ip + 2..ip + 2 + npiv];
+        let dd = &out.reals[rp..rp + 2 * npiv];
+        // Column p of L holds the child's positions p + 1..cnf; its last m are the rows below.
+        let mut lp = rp + 2 * npiv;
+        for p in 0..npiv {
+            let below = &out.reals[lp + (npiv - p - 1)..lp + (cnf - p - 1)];
+            let pc = &mut panel[(col + p) * nu..(col + p + 1) * nu];
+            for (&g, &v) in rows.iter().zip(below) {
+                pc[uidx[pos[g]]] = v;
+            }
+            lp += cnf - p - 1;
+        }
+        let mut p = 0;
+        while p < npiv {
+            let c0 = (col + p) * nu;
+            if kinds[p] == kind::ONE {
+                let dv = dd[2 * p];
+                for (w, &x) in wpanel[c0..c0 + nu].iter_mut().zip(&panel[c0..c0 + nu]) {
+                    *w = dv * x;
+                }
+                p += 1;
+            } else {
+                let (a, b, c) = (dd[2 * p], dd[2 * p + 1], dd[2 * p + 2]);
+                for i in 0..nu {
+                    let (x0, x1) = (panel[c0 + i], panel[c0 + nu + i]);
+                    wpanel[c0 + i] = a * x0 + b * x1;
+                    wpanel[c0 + nu + i] = b * x0 + c * x1;
+                }
+                p += 2;
+            }
+        }
+        col += npiv;
+    }
+    reset(tmp, nu, 0.0);
+    for j in 0..nu {
+        let t = &mut tmp[j..nu];
+        t.fill(0.0);
+        for c in 0..k {
+            let wj = wpanel[c * nu + j];
+            if wj != 0.0 {
+                for (ti, &x) in t.iter_mut().zip(&panel[c * nu + j..(c + 1) * nu]) {
+                    *ti += x * wj;
+                }
+            }
+        }
+        let fc = upos[j] * nf;
+        for (&pi, &v) in upos[j..].iter().zip(t.iter()) {
+            front[pi + fc] -= v;
+        }
+    }
+}
+
+/// Entries of the packed lower triangle of an `m × m` matrix.
+fn packed(m: usize) -> usize {
+    m * (m + 1) / 2
 }
 
 /// What [`partial_factor`] eliminated (the pivots' kinds and `D` go to its `kinds`, `d`).

@@ -633,3 +633,106 @@ fn the_thread_counters_count_each_call_and_the_pivoted_path() {
     .join()
     .unwrap();
 }
+
+/// A KKT matrix shaped like the lab's pseudospectral ones, which the random ones above are too
+/// small and too sparse to be: `q` nodes on 3 axes; each collocation row (multiplier λ) is dense
+/// in its axis's positions (a random differentiation matrix `D`) and touches its control and a
+/// shared duration `T`; each inequality row (multiplier y) ties a control and a position to a
+/// slack whose barrier term is tiny (inactive) or huge (active), as near a solution.
+fn collocation_kkt(rng: &mut Rng, q: usize) -> Triplets {
+    let axes = 3 * q;
+    // Layout: x (axes), u (axes), T, s (axes), λ (axes), y (axes).
+    let (x, u, t_var, s, lam, y) = (0, axes, 2 * axes, 2 * axes + 1, 3 * axes + 1, 4 * axes + 1);
+    let mut t = Triplets::new(5 * axes + 1);
+    for k in 0..axes {
+        t.push(x + k, x + k, 1e-4 + rng.next());
+        t.push(u + k, u + k, 1e-4 * (1.0 + rng.next()));
+        t.push(u + k, x + k, -1e-4);
+        let sigma = if rng.next() < 0.5 { 1e-10 } else { 1e8 };
+        t.push(s + k, s + k, sigma);
+        t.push(lam + k, lam + k, 0.0);
+        t.push(y + k, y + k, 0.0);
+    }
+    t.push(t_var, t_var, 1e-9);
+    for a in 0..3 {
+        for i in 0..q {
+            let row = a * q + i;
+            for j in 0..q {
+                t.push(lam + row, x + a * q + j, 20.0 * rng.sym());
+            }
+            t.push(lam + row, u + row, -3.0);
+            t.push(lam + row, t_var, rng.sym());
+            t.push(y + row, u + row, 1.5);
+            t.push(y + row, x + row, -1.5);
+            t.push(y + row, s + row, -1.0);
+        }
+    }
+    t
+}
+
+#[test]
+fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
+    use hsl::multifrontal::{self, Supernodes};
+    use hsl::sparse::{self, UpperCsc};
+    let mut rng = Rng(0x5eed_0fc0_ffee);
+    let (mut deferred, mut delayed, mut checked) = (0, 0, 0);
+    for case in 0..12 {
+        let q = 4 + case % 6;
+        let t = collocation_kkt(&mut rng, q);
+        let mat = t.dense();
+        let (neg, zero, _) = eigen_inertia(&mat, 1e-13);
+        assert_eq!(
+            zero, 0,
+            "case {case}: the generator makes nonsingular matrices"
+        );
+        // Through the MA27 interface, as Ipopt calls it (u = 1e-8 is Ipopt's ma27_pivtol).
+        let an = analyse(&t);
+        let mut an8 = analyse(&t);
+        an8.cntl[0] = 1e-8;
+        for an in [&an, &an8] {
+            let f = factor(&t, an, 5.0);
+            assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
+            assert_eq!(
+                f.info[14] as usize, neg,
+                "case {case}: negative eigenvalues"
+            );
+            let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
+            let mut x_sol = b.clone();
+            solve(&f, an, &mut x_sol);
+            let r = residual(&mat, &x_sol, &b);
+            assert!(r < 1e-9, "case {case}: residual {r:e}");
+        }
+        // The multifrontal path alone, which defers the updates.
+        let rows: Vec<usize> = t.irn.iter().map(|&r| r as usize - 1).collect();
+        let cols: Vec<usize> = t.icn.iter().map(|&c| c as usize - 1).collect();
+        let mut ikeep = vec![0; 3 * t.n];
+        hsl::analyse(t.n, &t.irn, &t.icn, &mut ikeep, false).expect("analysis");
+        let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
+        let a = UpperCsc::from_triplets(t.n, &iperm, &rows, &cols, Some(&t.val));
+        let sym = sparse::symbolic(&a);
+        for u in [1e-4, 1e-2] {
+            let tol = vec![1e-14; t.n];
+            let f = multifrontal::factor(&a, &Supernodes::relaxed(&sym), &tol, u)
+                .unwrap_or_else(|r| panic!("case {case}: singular after {r} pivots"));
+            assert_eq!(f.negative, neg, "case {case}, u {u}");
+            deferred += f.deferred;
+            delayed += f.delayed;
+            let b: Vec<f64> = (0..t.n).map(|i| (i % 7) as f64 - 3.0).collect();
+            let mut xp = vec![0.0; t.n];
+            for i in 0..t.n {
+                xp[iperm[i]] = b[i];
+            }
+            assert!(multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut xp));
+            let x_sol: Vec<f64> = (0..t.n).map(|i| xp[iperm[i]]).collect();
+            let r = residual(&mat, &x_sol, &b);
+            assert!(r < 1e-9, "case {case}, u {u}: residual {r:e}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 24);
+    assert!(deferred > 0, "no front was deferred");
+    assert!(
+        delayed > 0,
+        "no pivot was delayed: the tiny and huge barriers should need some"
+    );
+}
