@@ -315,6 +315,10 @@ impl Lower {
 /// calls so that a factorization allocates nothing once they have grown to the problem.
 #[derive(Default)]
 pub struct Workspace {
+    /// Fronts with at least this many rows below their pivots (and no delayed pivot) have their
+    /// own update applied by their parent, from the factors (see the module docs); `None`:
+    /// [`DEFER_MIN_ROWS`].
+    pub defer_min_rows: Option<usize>,
     head: Vec<usize>,
     next: Vec<usize>,
     pending: Vec<Option<Update>>,
@@ -375,7 +379,9 @@ pub fn factor_in(
     };
     let (lower_ptr, lower_rows) = (&lower.ptr, &lower.rows);
     let ns = sn.len();
+    let defer_min_rows = ws.defer_min_rows.unwrap_or(DEFER_MIN_ROWS);
     let Workspace {
+        defer_min_rows: _,
         head,
         next,
         pending,
@@ -574,7 +580,10 @@ pub fn factor_in(
         // (passing those on stays cheaper than the whole update).
         pass.clear();
         pass.extend((nfs..nf).filter(|&p| touched[p]));
-        let defer = delayed == 0 && sn.parent[s] != NONE && npiv < nf && 2 * pass.len() <= nf - nfs;
+        let defer = delayed == 0
+            && sn.parent[s] != NONE
+            && nf - npiv >= defer_min_rows.max(1)
+            && 2 * pass.len() <= nf - nfs;
         if !defer {
             let front = &mut buffer[..nf * nf];
             for j in (nfs..nf).filter(|&j| !touched[j]) {
@@ -658,6 +667,17 @@ fn add_update(
     runs: &mut Vec<(usize, usize)>,
 ) {
     let m = map.len();
+    if m < RUNS_MIN_ROWS {
+        let mut off = 0;
+        for (b, &pb) in map.iter().enumerate() {
+            let col = pb * nf;
+            for (&pa, &v) in map[b..].iter().zip(&values[off..off + m - b]) {
+                front[pa + col] += v;
+            }
+            off += m - b;
+        }
+        return;
+    }
     runs.clear();
     let mut b = 0;
     while b < m {
@@ -688,6 +708,17 @@ fn add_update(
         off += m - b;
     }
 }
+
+/// Fronts with fewer rows below their pivots form their update as usual, by default
+/// ([`Workspace::defer_min_rows`]): the deferred product's set-up (marking the rows, gathering
+/// the panel) costs more than it saves on small updates. Replaying recorded lab factorizations
+/// (`examples/replay.rs`, fastest of 3–5 alternating runs), deferring every front made N = 8
+/// 2–17 % slower than before in three sittings; with 48, N = 8 and 16 (whose fronts have fewer
+/// rows) are as before and N = 32 and 64 keep the gain.
+pub const DEFER_MIN_ROWS: usize = 48;
+
+/// Updates with fewer indices are added entry by entry: finding the runs costs more.
+const RUNS_MIN_ROWS: usize = 16;
 
 /// Work arrays of [`apply_deferred`].
 #[derive(Default)]

@@ -638,12 +638,26 @@ fn the_thread_counters_count_each_call_and_the_pivoted_path() {
 /// small and too sparse to be: `q` nodes on 3 axes; each collocation row (multiplier λ) is dense
 /// in its axis's positions (a random differentiation matrix `D`) and touches its control and a
 /// shared duration `T`; each inequality row (multiplier y) ties a control and a position to a
-/// slack whose barrier term is tiny (inactive) or huge (active), as near a solution.
+/// slack whose barrier term is tiny (inactive) or huge (active), as near a solution; an obstacle
+/// row per node ties its three axes together (with a slack, and a Hessian block).
 fn collocation_kkt(rng: &mut Rng, q: usize) -> Triplets {
     let axes = 3 * q;
-    // Layout: x (axes), u (axes), T, s (axes), λ (axes), y (axes).
+    // Layout: x (axes), u (axes), T, s (axes), λ (axes), y (axes), obstacle slacks (q) and
+    // multipliers (q).
     let (x, u, t_var, s, lam, y) = (0, axes, 2 * axes, 2 * axes + 1, 3 * axes + 1, 4 * axes + 1);
-    let mut t = Triplets::new(5 * axes + 1);
+    let (os, ov) = (5 * axes + 1, 5 * axes + 1 + q);
+    let mut t = Triplets::new(5 * axes + 1 + 2 * q);
+    for i in 0..q {
+        t.push(os + i, os + i, if rng.next() < 0.5 { 1e-10 } else { 1e6 });
+        t.push(ov + i, ov + i, 0.0);
+        t.push(ov + i, os + i, -1.0);
+        for a in 0..3 {
+            t.push(ov + i, x + a * q + i, rng.sym());
+            for b in 0..a {
+                t.push(x + a * q + i, x + b * q + i, 0.1 * rng.sym());
+            }
+        }
+    }
     for k in 0..axes {
         t.push(x + k, x + k, 1e-4 + rng.next());
         t.push(u + k, u + k, 1e-4 * (1.0 + rng.next()));
@@ -668,6 +682,17 @@ fn collocation_kkt(rng: &mut Rng, q: usize) -> Triplets {
         }
     }
     t
+}
+
+/// Largest componentwise backward error `|b − A x|_i / (|A| |x| + |b|)_i`: a wrong entry of the
+/// factors shows in its own rows even when the matrix mixes 1e-10 and 1e8.
+fn componentwise_error(m: &DMatrix<f64>, x: &[f64], b: &[f64]) -> f64 {
+    let xv = DVector::from_column_slice(x);
+    let r = m * &xv - DVector::from_column_slice(b);
+    let scale = m.abs() * xv.abs() + DVector::from_column_slice(b).abs();
+    (0..b.len())
+        .map(|i| r[i].abs() / scale[i].max(f64::MIN_POSITIVE))
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -699,8 +724,8 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
             let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
             let mut x_sol = b.clone();
             solve(&f, an, &mut x_sol);
-            let r = residual(&mat, &x_sol, &b);
-            assert!(r < 1e-9, "case {case}: residual {r:e}");
+            let r = componentwise_error(&mat, &x_sol, &b);
+            assert!(r < 1e-10, "case {case}: backward error {r:e}");
         }
         // The multifrontal path alone, which defers the updates.
         let rows: Vec<usize> = t.irn.iter().map(|&r| r as usize - 1).collect();
@@ -710,26 +735,40 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
         let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
         let a = UpperCsc::from_triplets(t.n, &iperm, &rows, &cols, Some(&t.val));
         let sym = sparse::symbolic(&a);
-        for u in [1e-4, 1e-2] {
-            let tol = vec![1e-14; t.n];
-            let f = multifrontal::factor(&a, &Supernodes::relaxed(&sym), &tol, u)
-                .unwrap_or_else(|r| panic!("case {case}: singular after {r} pivots"));
-            assert_eq!(f.negative, neg, "case {case}, u {u}");
-            deferred += f.deferred;
-            delayed += f.delayed;
-            let b: Vec<f64> = (0..t.n).map(|i| (i % 7) as f64 - 3.0).collect();
-            let mut xp = vec![0.0; t.n];
-            for i in 0..t.n {
-                xp[iperm[i]] = b[i];
+        // Every front that may be deferred is (these fronts are small), none is, the default.
+        for defer_min_rows in [Some(0), Some(usize::MAX), None] {
+            for u in [1e-4, 1e-2] {
+                let tol = vec![1e-14; t.n];
+                let mut ws = multifrontal::Workspace::default();
+                ws.defer_min_rows = defer_min_rows;
+                let lower = multifrontal::Lower::of(&a);
+                multifrontal::factor_in(&a, &lower, &Supernodes::relaxed(&sym), &tol, u, &mut ws)
+                    .unwrap_or_else(|r| panic!("case {case}: singular after {r} pivots"));
+                let f = ws.factors();
+                assert_eq!(f.negative, neg, "case {case}, u {u}, {defer_min_rows:?}");
+                if defer_min_rows == Some(0) {
+                    deferred += f.deferred;
+                } else if defer_min_rows == Some(usize::MAX) {
+                    assert_eq!(f.deferred, 0);
+                }
+                delayed += f.delayed;
+                let b: Vec<f64> = (0..t.n).map(|i| (i % 7) as f64 - 3.0).collect();
+                let mut xp = vec![0.0; t.n];
+                for i in 0..t.n {
+                    xp[iperm[i]] = b[i];
+                }
+                assert!(multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut xp));
+                let x_sol: Vec<f64> = (0..t.n).map(|i| xp[iperm[i]]).collect();
+                let r = componentwise_error(&mat, &x_sol, &b);
+                assert!(
+                    r < 1e-10,
+                    "case {case}, u {u}, {defer_min_rows:?}: backward error {r:e}"
+                );
+                checked += 1;
             }
-            assert!(multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut xp));
-            let x_sol: Vec<f64> = (0..t.n).map(|i| xp[iperm[i]]).collect();
-            let r = residual(&mat, &x_sol, &b);
-            assert!(r < 1e-9, "case {case}, u {u}: residual {r:e}");
-            checked += 1;
         }
     }
-    assert_eq!(checked, 24);
+    assert_eq!(checked, 72);
     assert!(deferred > 0, "no front was deferred");
     assert!(
         delayed > 0,
