@@ -487,11 +487,14 @@ pub fn factor_in(
         let nf = idx.len();
         out.max_front = out.max_front.max(nf);
 
+        // Only a front with enough rows below its fully summed ones can be deferred; the others
+        // take the plain path, without the bookkeeping below.
+        let may_defer = sn.parent[s] != NONE && nf - nfs >= defer_min_rows.max(1);
         // Which positions the children's updates reach: the columns below the fully summed
         // ones that nothing reaches are not read before the Schur update (and never, when the
         // front is deferred), so they are cleared only then.
-        reset(touched, nf, false);
-        let mut c = head[s];
+        reset(touched, nf, !may_defer);
+        let mut c = if may_defer { head[s] } else { NONE };
         while c != NONE {
             if let Some(up) = pending[c] {
                 for &g in &idx_stack[up.idx..up.idx + up.m] {
@@ -579,11 +582,10 @@ pub fn factor_in(
         // Defer when no pivot was delayed and the children touched at most half the rows below
         // (passing those on stays cheaper than the whole update).
         pass.clear();
-        pass.extend((nfs..nf).filter(|&p| touched[p]));
-        let defer = delayed == 0
-            && sn.parent[s] != NONE
-            && nf - npiv >= defer_min_rows.max(1)
-            && 2 * pass.len() <= nf - nfs;
+        if may_defer {
+            pass.extend((nfs..nf).filter(|&p| touched[p]));
+        }
+        let defer = may_defer && delayed == 0 && 2 * pass.len() <= nf - nfs;
         if !defer {
             let front = &mut buffer[..nf * nf];
             for j in (nfs..nf).filter(|&j| !touched[j]) {
