@@ -28,7 +28,8 @@
 //! passed on explicitly. On the lab's KKT matrices at N = 64 this skips 65 update matrices of
 //! 190 × 190 (each computed, copied to the stack and added into the root front entry by entry);
 //! replaying the 176 factorizations of a cold solve, the pivoted factorization went from
-//! 3.76 to 2.86 ms (fastest of 6 alternating runs, `examples/replay.rs`).
+//! 6.12 to 2.40 ms (fastest of 3 alternating runs against the build before, `examples/replay.rs`,
+//! 2026-12-15; the README's Performance section has the other degrees).
 
 use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
 
