@@ -22,8 +22,9 @@
 //! ([`Supernodes::storage`]); delays only ever add to them.
 //!
 //! A front's update matrix is its children's contributions below its pivots minus its own
-//! `L₂₁ D L₂₁ᵀ`. When no pivot of a front was delayed and its children reached at most half of
-//! its rows below, the own part is not formed: the parent subtracts it, for all such children
+//! `L₂₁ D L₂₁ᵀ`. When a front has at least [`Workspace::defer_min_rows`] rows below its pivots,
+//! none of its pivots was delayed and its children reached at most half of those rows, the own
+//! part is not formed: the parent subtracts it, for all such children
 //! at once, from their `L₂₁` and `D` in the factors, and only the children's contributions are
 //! passed on explicitly. On the lab's KKT matrices at N = 64 this skips 65 update matrices of
 //! 190 × 190 (each computed, copied to the stack and added into the root front entry by entry);
