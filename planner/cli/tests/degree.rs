@@ -176,6 +176,10 @@ fn bench_and_run_build_the_same_degree() {
         ),
         (8, 9, variables(8), constraints(8, 1))
     );
+    // The lab's cold N = 8 solve converges well inside the 1 s cap, so none is counted as not
+    // converged, and all attempts together took at least one iteration.
+    assert_eq!(row.cold_failures, 0);
+    assert!(row.cold_iterations >= 1.0);
 
     let mut s = Scenario::lab();
     s.transcription.nodes = 8;

@@ -58,8 +58,11 @@ pub struct SolveRow {
     pub constraints: usize,
     /// Median cold solve, ms.
     pub cold_ms: f64,
-    /// Iterations of a cold solve.
+    /// Iterations of a cold solve (median; all its attempts, as `total_iterations`).
     pub cold_iterations: f64,
+    /// Cold solves that did not converge (at N = 64 the 1 s CPU cap binds on a busy machine,
+    /// and the warm sequence then starts from that unconverged plan).
+    pub cold_failures: usize,
     /// Median warm re-solve of the receding-horizon sequence, ms.
     pub warm_ms: f64,
     /// Worst warm re-solve, ms.
@@ -214,10 +217,12 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
     // counters readable for every measured solve.
     planner.solve(SolveMode::Cold, &Budget::default())?;
     let mut cold_split = SplitSum::default();
+    let mut cold_failures = 0;
     for _ in 0..settings.cold_repeats.max(1) {
         let plan = cold_split.measure(|| planner.solve(SolveMode::Cold, &Budget::default()))?;
         cold_ms.push(plan.solve_time().as_secs_f64() * 1e3);
-        cold_it.push(plan.iterations() as f64);
+        cold_it.push(plan.total_iterations() as f64);
+        cold_failures += usize::from(!plan.converged());
         first = Some(plan);
     }
     let mut plan = first.ok_or_else(|| PlanError::Internal("no cold solve".into()))?;
@@ -247,6 +252,7 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
         constraints: planner.num_constraints(),
         cold_ms: median(&mut cold_ms),
         cold_iterations: median(&mut cold_it),
+        cold_failures,
         warm_ms: median(&mut warm_ms),
         warm_worst_ms: worst,
         warm_iterations: warm_it.iter().sum::<f64>() / warm_it.len().max(1) as f64,
@@ -369,10 +375,11 @@ impl std::fmt::Display for BenchReport {
                 r.warm_worst_ms,
                 r.warm_iterations,
                 100.0 * r.callback_share,
-                if r.warm_failures > 0 {
-                    format!("  ({} warm failures)", r.warm_failures)
-                } else {
-                    String::new()
+                match (r.cold_failures, r.warm_failures) {
+                    (0, 0) => String::new(),
+                    (0, w) => format!("  ({w} warm failures)"),
+                    (c, 0) => format!("  ({c} cold not converged)"),
+                    (c, w) => format!("  ({c} cold not converged, {w} warm failures)"),
                 }
             )?;
         }
