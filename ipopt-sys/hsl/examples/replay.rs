@@ -63,18 +63,9 @@ impl Pattern {
         for (&at, &v) in self.slots.iter().zip(&c.a) {
             self.mat.values[at] += v;
         }
-        let n = c.n;
-        let mut tol = vec![0.0f64; n];
-        for k in 0..n {
-            for p in self.mat.colptr[k]..self.mat.colptr[k + 1] {
-                let (r, v) = (self.mat.rows[p], self.mat.values[p].abs());
-                tol[k] = tol[k].max(v);
-                tol[r] = tol[r].max(v);
-            }
-        }
-        tol.iter()
-            .map(|t| c.zero.max(hsl::ZERO_PIVOT_RELATIVE * t))
-            .collect()
+        let mut tol = Vec::new();
+        hsl::zero_pivot_tolerances(&self.mat, c.zero, &mut tol);
+        tol
     }
 }
 

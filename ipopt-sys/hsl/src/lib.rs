@@ -398,27 +398,11 @@ pub fn factorize_planned(
         }
     }
     let mat = &plan.mat;
-    let n = mat.n;
     if mat.values.iter().any(|v| !v.is_finite()) {
         // NaN or Inf in the matrix: nothing can be factorized.
         return (Err(fail(flag::SINGULAR, 0)), trace);
     }
-    // Zero-pivot tolerance of each (permuted) index, relative to the largest entry of its own row
-    // of the original matrix: KKT matrices near a solution mix barrier terms of 1e12 and more
-    // with O(1) rows, and a tolerance relative to the largest entry overall would call perfectly
-    // good pivots of the small rows zero.
-    let tol = &mut scratch.tol;
-    sparse::reset(tol, n, 0.0);
-    for k in 0..n {
-        for p in mat.colptr[k]..mat.colptr[k + 1] {
-            let (r, v) = (mat.rows[p], mat.values[p].abs());
-            tol[k] = tol[k].max(v);
-            tol[r] = tol[r].max(v);
-        }
-    }
-    for t in tol.iter_mut() {
-        *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
-    }
+    zero_pivot_tolerances(mat, zero, &mut scratch.tol);
     let u = if u.is_finite() { u } else { 0.0 };
     let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
     let u = u.clamp(MIN_PIVOT_THRESHOLD, 0.5);
@@ -428,6 +412,24 @@ pub fn factorize_planned(
         None => pivoted(plan, scratch, a, iw, u_pivoted, &mut trace),
     };
     (result, trace)
+}
+
+/// The zero-pivot tolerance of each (permuted) index of `mat` into `tol`: `ZERO_PIVOT_RELATIVE`
+/// times the largest entry of its own row of the matrix, or `zero` (`CNTL(3)`) if larger. KKT
+/// matrices near a solution mix barrier terms of 1e12 and more with O(1) rows, and a tolerance
+/// relative to the largest entry overall would call perfectly good pivots of the small rows zero.
+pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
+    sparse::reset(tol, mat.n, 0.0);
+    for k in 0..mat.n {
+        for p in mat.colptr[k]..mat.colptr[k + 1] {
+            let (r, v) = (mat.rows[p], mat.values[p].abs());
+            tol[k] = tol[k].max(v);
+            tol[r] = tol[r].max(v);
+        }
+    }
+    for t in tol.iter_mut() {
+        *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
+    }
 }
 
 /// Writes the pivot order into the header of `iw` (`N` entries after the first three).

@@ -248,7 +248,7 @@ struct Update {
     m: usize,
     delayed: usize,
     values: usize,
-    /// A leaf front without delays whose update was never formed (see [`Deferred`]).
+    /// A deferred front, whose own update was not formed (see [`Deferred`]).
     deferred: Option<Deferred>,
 }
 
@@ -499,13 +499,9 @@ pub fn factor_in(
         let mut c = if may_defer { head[s] } else { NONE };
         while c != NONE {
             if let Some(up) = pending[c] {
+                // A deferred child's passed-on indices are among its rows below.
                 for &g in &idx_stack[up.idx..up.idx + up.m] {
                     touched[pos[g]] = true;
-                }
-                if let Some(f) = up.deferred {
-                    for &g in &idx_stack[f.pass_idx..f.pass_idx + f.pass] {
-                        touched[pos[g]] = true;
-                    }
                 }
             }
             c = next[c];
@@ -770,7 +766,8 @@ fn apply_deferred(
     let nu = upos.len();
     let k: usize = late.iter().flat_map(|up| up.deferred).map(|f| f.npiv).sum();
     reset(panel, nu * k, 0.0);
-    reset(wpanel, nu * k, 0.0);
+    // Every column of W is written below.
+    wpanel.resize(nu * k, 0.0);
     let mut col = 0;
     for up in late {
         let Some(Deferred {
@@ -818,7 +815,7 @@ fn apply_deferred(
         }
         col += npiv;
     }
-    reset(tmp, nu, 0.0);
+    tmp.resize(nu, 0.0);
     for j in 0..nu {
         let t = &mut tmp[j..nu];
         t.fill(0.0);

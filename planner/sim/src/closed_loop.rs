@@ -762,7 +762,6 @@ fn run_simulated(
 
         // The control step: newest plan + APF, clipped.
         let plan = current.as_ref().filter(|_| !targets.done);
-        let models = safety_models(&est, config);
         let u_cmd = control_step(
             &mut rec,
             &world,
@@ -772,7 +771,7 @@ fn run_simulated(
             t,
             config,
             &radii,
-            safety.as_mut().map(|f| (f, models.as_slice())),
+            safety.as_mut().map(|f| (f, est.as_slice())),
         );
         world.step(u_cmd, dt);
 
@@ -883,7 +882,6 @@ fn run_realtime(
         let plan = current
             .as_ref()
             .filter(|a| !targets.done && a.plan.goal == targets.current());
-        let models = safety_models(&est, config);
         last_u_cmd = control_step(
             &mut rec,
             &world,
@@ -893,7 +891,7 @@ fn run_realtime(
             t,
             config,
             &radii,
-            safety.as_mut().map(|f| (f, models.as_slice())),
+            safety.as_mut().map(|f| (f, est.as_slice())),
         );
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
@@ -935,17 +933,6 @@ fn safety_filter(
     SafetyFilter::new(settings, vehicle).map(Some)
 }
 
-/// The obstacles as the safety filter sees them: the estimates with their true radii (no
-/// planning margin), none when the filter is off.
-fn safety_models(est: &[ObstacleEstimator], config: &LoopConfig) -> Vec<ObstacleModel> {
-    if config.safety.is_none() {
-        return Vec::new();
-    }
-    est.iter()
-        .filter_map(|e| e.estimate(config.predictor))
-        .collect()
-}
-
 /// One control step, the same for both clocks: `u_opt` from the plan (without a plan for the
 /// current goal the UAV hovers at its measured position, or holds the goal once the run is
 /// done), plus the APF of the observed obstacles, clipped to the control box, then the safety
@@ -960,7 +947,7 @@ fn control_step(
     t: f64,
     config: &LoopConfig,
     radii: &[f64],
-    safety: Option<(&mut SafetyFilter, &[ObstacleModel])>,
+    safety: Option<(&mut SafetyFilter, &[ObstacleEstimator])>,
 ) -> [f64; 3] {
     let b = &world.scenario().bounds;
     let u_opt_at = |tau: f64| match plan {
@@ -980,13 +967,19 @@ fn control_step(
         (b.control_lower, b.control_upper),
     );
     let (u_cmd, dashed) = match safety {
-        Some((filter, models)) => {
+        Some((filter, est)) => {
+            // The obstacles as the tracker predicts them, with their true radii (no planning
+            // margin).
+            let models: Vec<ObstacleModel> = est
+                .iter()
+                .filter_map(|e| e.estimate(config.predictor))
+                .collect();
             // What the loop would send next: the plan ahead, with the APF's push of now.
             let nominal = |tau: f64| {
                 let u = u_opt_at(tau);
                 [u[0] + c[0], u[1] + c[1], u[2] + c[2]]
             };
-            let out = filter.filter(t, x_meas, nominal, models);
+            let out = filter.filter(t, x_meas, nominal, &models);
             (out.command, out.dash.is_some())
         }
         None => (u_cmd, false),
