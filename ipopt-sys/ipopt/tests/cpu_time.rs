@@ -64,3 +64,56 @@ fn cpu_burnt_by_the_solving_thread_counts() {
         sol.stats.iterations
     );
 }
+
+/// Where the process's dynamic linker resolves `name` from the global scope, which is where
+/// `libipopt.so`'s calls through its PLT go.
+fn resolved(name: &std::ffi::CStr) -> usize {
+    // SAFETY: `name` is a NUL-terminated string; RTLD_DEFAULT searches the global scope and only
+    // returns an address (null when the symbol is nowhere).
+    unsafe { libc::dlsym(libc::RTLD_DEFAULT, name.as_ptr()) as usize }
+}
+
+#[test]
+fn ipopts_own_timers_read_this_crates_clock() {
+    // Load and use Ipopt first, so that its library is in the global scope.
+    let sol = solver(10.0)
+        .solve(&mut Hs071, Start::Cold, None)
+        .expect("solve");
+    assert_eq!(sol.status, Status::SolveSucceeded);
+    assert_eq!(
+        resolved(c"_ZN5Ipopt7CpuTimeEv"),
+        ipopt::ipopt_cpu_time as *const () as usize,
+        "Ipopt::CpuTime() resolves to Ipopt's own getrusage clock"
+    );
+    assert_eq!(
+        resolved(c"_ZN5Ipopt7SysTimeEv"),
+        ipopt::ipopt_sys_time as *const () as usize,
+        "Ipopt::SysTime() resolves to Ipopt's own getrusage clock"
+    );
+}
+
+#[test]
+fn ipopts_clock_counts_this_thread_only() {
+    let refresh = ipopt::IPOPT_CLOCK_REFRESH.as_secs_f64();
+    // User plus system time: the kernel splits a thread's CPU time between the two by sampling,
+    // and `burn` spends part of its time in `clock_gettime`.
+    let ipopt_clock = || ipopt::ipopt_cpu_time() + ipopt::ipopt_sys_time();
+    let t0 = ipopt_clock();
+    let c0 = thread_cpu_time().expect("thread clock");
+    // Another thread burns 80 ms while this one waits: the process's CPU time grows by that
+    // much, this thread's does not.
+    std::thread::spawn(|| burn(Duration::from_millis(80)))
+        .join()
+        .expect("burner");
+    std::thread::sleep(ipopt::IPOPT_CLOCK_REFRESH * 2);
+    let waited = ipopt_clock() - t0;
+    assert!(waited < 0.02, "waiting counted {waited} s");
+    burn(Duration::from_millis(80));
+    std::thread::sleep(ipopt::IPOPT_CLOCK_REFRESH * 2);
+    let worked = ipopt_clock() - t0;
+    let used = (thread_cpu_time().expect("thread clock") - c0).as_secs_f64();
+    assert!(
+        (worked - used).abs() <= refresh + 1e-3,
+        "Ipopt's clock moved {worked} s while this thread used {used} s"
+    );
+}
