@@ -21,6 +21,17 @@ mod peer;
 mod run;
 mod solve;
 
+/// mimalloc (its v2 line) is the allocator of the whole process: the `override` feature makes
+/// it `malloc` and `free` as well, and Ipopt allocates and frees its vectors at every iteration.
+/// With glibc's allocator `malloc`/`free` were about 9 % of `perf record` samples of `uavtraj run
+/// --duration 30`; `uavtraj bench --quick` measured Ipopt's own part of a cold N = 16 solve at
+/// 19.0 ms with glibc's and 11.4 ms with this one (medians of 4 alternating runs, README
+/// *Performance*). The v2 line because v3 kept 31 MiB resident in that run against v2's 20 MiB
+/// (glibc: 14 MiB) at the same speed. Only the program does this; the libraries leave the
+/// allocator to whoever links them.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Minimum-time UAV trajectories around moving obstacles: the paper's Chebyshev pseudospectral
 /// planner with a smooth obstacle constraint, exact derivatives, Ipopt and an APF correction.
 #[derive(Debug, Parser)]
