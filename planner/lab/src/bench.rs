@@ -191,6 +191,52 @@ pub struct BenchReport {
     pub ipopt: String,
     /// The linear solver of every solve (the scenario default, `mumps` or `builtin`).
     pub linear_solver: String,
+    /// Share of the machine's CPU time that its hypervisor gave to others while the report ran
+    /// ("steal" in `/proc/stat`), 0..=1; `None` where the kernel does not say. The development
+    /// machine read 0.5 on some evenings, and then every time in the report is up to twice what
+    /// the same build takes on a quiet host.
+    pub steal_share: Option<f64>,
+}
+
+/// Cumulative CPU time of the whole machine, in the kernel's ticks: (all of it, stolen).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuTicks {
+    /// user + nice + system + idle + iowait + irq + softirq + steal.
+    pub total: u64,
+    /// steal: time a virtual CPU was ready to run while the hypervisor ran something else.
+    pub steal: u64,
+}
+
+impl CpuTicks {
+    /// The machine's counters now (Linux: the `cpu` line of `/proc/stat`).
+    pub fn now() -> Option<Self> {
+        Self::parse(&std::fs::read_to_string("/proc/stat").ok()?)
+    }
+
+    /// The `cpu` line of a `/proc/stat` text; `None` when it is missing or has fewer than the
+    /// eight fields up to steal (kernels before 2.6.11).
+    pub fn parse(stat: &str) -> Option<Self> {
+        let line = stat
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some("cpu"))?;
+        let fields: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .take(8)
+            .map(|f| f.parse().ok())
+            .collect::<Option<_>>()?;
+        (fields.len() == 8).then(|| Self {
+            total: fields.iter().sum(),
+            steal: fields[7],
+        })
+    }
+
+    /// Share of the ticks between `self` and a later reading `later` that were stolen.
+    pub fn steal_share_until(&self, later: &Self) -> Option<f64> {
+        let total = later.total.checked_sub(self.total)?;
+        let steal = later.steal.checked_sub(self.steal)?;
+        (total > 0).then(|| steal as f64 / total as f64)
+    }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -293,6 +339,7 @@ pub fn run_report(
     settings: &BenchSettings,
     mut progress: impl FnMut(&str),
 ) -> Result<BenchReport, PlanError> {
+    let ticks = CpuTicks::now();
     let mut rows = Vec::new();
     for &n in &settings.degrees {
         progress(&format!("solves at N = {n}"));
@@ -324,6 +371,9 @@ pub fn run_report(
         loop_wall_s: loop_wall,
         ipopt: ipopt::ipopt_version().to_owned(),
         linear_solver: Scenario::lab().solver.linear_solver.as_str().to_owned(),
+        steal_share: ticks
+            .zip(CpuTicks::now())
+            .and_then(|(a, b)| a.steal_share_until(&b)),
     })
 }
 
@@ -448,6 +498,63 @@ impl std::fmt::Display for BenchReport {
             f,
             "  closed loop: {:.0} s simulated in {:.2} s wall",
             self.loop_sim_s, self.loop_wall_s
-        )
+        )?;
+        match self.steal_share {
+            Some(s) if s >= 0.05 => write!(
+                f,
+                "\n  the hypervisor took {:.0} % of this machine's CPU time during the report: \
+                 these times are inflated; compare runs only from quiet periods",
+                100.0 * s
+            ),
+            Some(s) => write!(
+                f,
+                "\n  CPU time stolen by the hypervisor: {:.1} %",
+                100.0 * s
+            ),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CpuTicks;
+
+    #[test]
+    fn steal_is_read_from_the_machines_cpu_line() {
+        // Two readings of a 2-CPU machine; guest and guest_nice (the last two) are already
+        // counted in user and must not be added again.
+        let before = "cpu  100 5 50 800 10 2 3 30 7 1\ncpu0 60 2 25 400 5 1 2 15 4 0\n";
+        let after = "cpu0 1 1 1 1 1 1 1 1\ncpu  200 5 100 1500 10 2 3 180 9 1\nintr 5\n";
+        let (a, b) = (
+            CpuTicks::parse(before).expect("before"),
+            CpuTicks::parse(after).expect("after"),
+        );
+        assert_eq!(
+            a,
+            CpuTicks {
+                total: 1000,
+                steal: 30
+            }
+        );
+        assert_eq!(
+            b,
+            CpuTicks {
+                total: 2000,
+                steal: 180
+            }
+        );
+        // 150 stolen of 1000 ticks.
+        assert_eq!(a.steal_share_until(&b), Some(0.15));
+        // Counters that went backwards (another boot) or did not move give no share.
+        assert_eq!(b.steal_share_until(&a), None);
+        assert_eq!(a.steal_share_until(&a), None);
+    }
+
+    #[test]
+    fn a_cpu_line_without_steal_gives_nothing() {
+        assert_eq!(CpuTicks::parse("cpu  100 5 50 800 10 2 3\n"), None);
+        assert_eq!(CpuTicks::parse("cpu0 1 2 3 4 5 6 7 8\n"), None);
+        assert_eq!(CpuTicks::parse("cpu  1 2 x 4 5 6 7 8\n"), None);
     }
 }
