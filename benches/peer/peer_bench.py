@@ -188,10 +188,20 @@ def check_ok(chk: dict) -> bool:
                                 ("tau", "x_bounds", "g_bounds", "obstacles", "radii"))
 
 
-def cold_case(uavtraj, name, path, over, n, extra, warm_options) -> tuple[dict, Peer]:
+def cold_case(uavtraj, name, path, over, n, extra, warm_options,
+              repeats=1) -> tuple[dict, Peer]:
     cmd = [uavtraj, "solve", os.path.join(ROOT, path), "--nodes", str(n), "--json",
            "--emit-iterates"] + case_flags(over) + extra
     ours = run_ours(cmd)
+    # Repeats (--cold-repeats): the same solve in fresh processes; its time is the median, so
+    # one sample caught by a busy host does not decide the ratio. The answer must not change.
+    ours_ms = [ours["solve_time_ms"]]
+    for _ in range(repeats - 1):
+        again = run_ours(cmd)
+        if (again["iterations"], again["status"]) != (ours["iterations"], ours["status"]):
+            raise RuntimeError(f"repeat gave {again['iterations']} iterations, "
+                               f"{again['status']}; first {ours['iterations']}, {ours['status']}")
+        ours_ms.append(again["solve_time_ms"])
     it = ours["iterates"]
     degree = len(it["tau"]) - 1
     scn = Scenario(os.path.join(ROOT, path), {**over, "nodes": n})
@@ -201,6 +211,11 @@ def cold_case(uavtraj, name, path, over, n, extra, warm_options) -> tuple[dict, 
     chk = check_against_ours(peer, it, start, t0, models, lbx, ubx)
     x_ours = np.array(it["solution_x"])
     theirs = peer.solve(np.array(it["initial_x"]), par, lbx, ubx)
+    theirs_ms = [theirs["ms"]]
+    for _ in range(repeats - 1):
+        theirs_ms.append(peer.solve(np.array(it["initial_x"]), par, lbx, ubx)["ms"])
+    theirs["ms"] = statistics.median(theirs_ms)
+    ours["solve_time_ms"] = statistics.median(ours_ms)
     nlp = peer.nlp
     row = {
         "case": name, "N": n, "degree": degree, "variables": nlp.layout.num_variables(),
@@ -216,6 +231,7 @@ def cold_case(uavtraj, name, path, over, n, extra, warm_options) -> tuple[dict, 
             "objective_reported": ours["objective"],
             "kkt": our_kkt(nlp, x_ours, it["multipliers"], par, lbx, ubx),
             "linear_solver": it.get("linear_solver"), "ipopt": it.get("ipopt_version"),
+            "ms_samples": ours_ms,
         },
         "casadi": {
             "status": theirs["status"], "short": theirs["short"],
@@ -225,6 +241,7 @@ def cold_case(uavtraj, name, path, over, n, extra, warm_options) -> tuple[dict, 
             "objective": nlp.objective(theirs["x"], par),
             "kkt": nlp.kkt_residual(theirs["x"], par, *theirs["lam"][::-1], lbx, ubx),
             "build_s": peer.build_s,
+            "ms_samples": theirs_ms,
         },
     }
     row["dT"] = theirs["T"] - ours["T"]
@@ -472,6 +489,21 @@ def casadi_ipopt_version() -> str:
     return "Ipopt (version unknown)"
 
 
+def cpu_ticks():
+    """(all, stolen) CPU ticks of the machine from /proc/stat's `cpu` line (as `uavtraj bench`
+    reads them), or None where there is none."""
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                fields = line.split()
+                if fields and fields[0] == "cpu" and len(fields) >= 9:
+                    ticks = [int(x) for x in fields[1:9]]
+                    return sum(ticks), ticks[7]
+    except (OSError, ValueError):
+        pass
+    return None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -489,6 +521,9 @@ def main(argv=None) -> int:
     ap.add_argument("--casadi-warm", choices=["default", "ours"], default="default",
                     help="CasADi's warm options: its defaults + warm_start_init_point (default), "
                          "or ours (mu_init 1e-9, tol 1e-7, pushes 1e-9), a diagnostic")
+    ap.add_argument("--cold-repeats", type=int, default=1, metavar="K",
+                    help="solve each cold case K times on each side and compare medians "
+                         "(default 1; 3 on a busy or virtual machine)")
     ap.add_argument("--json", metavar="FILE", help="write every number to FILE")
     ap.add_argument("--list", action="store_true", help="list the cases and exit")
     a = ap.parse_args(argv)
@@ -522,8 +557,12 @@ def main(argv=None) -> int:
               "`cargo build --release -p cli --bin uavtraj`", file=sys.stderr)
         return 2
 
+    if a.cold_repeats < 1:
+        print("--cold-repeats must be at least 1", file=sys.stderr)
+        return 2
     out = print
     started = time.time()
+    ticks_before = cpu_ticks()
     meta = {
         "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs",
@@ -532,6 +571,7 @@ def main(argv=None) -> int:
         "nodes": nodes, "steps": steps, "casadi_warm_options": warm_options or "default",
         "cases": [c[0] for c in cases],
         "argv": sys.argv[1:], "our_max_time_s": a.our_max_time,
+        "cold_repeats": a.cold_repeats,
     }
     cold_rows, warm_rows = [], []
     for name, path, over in cases:
@@ -539,7 +579,8 @@ def main(argv=None) -> int:
             print(f"[{time.time() - started:7.1f} s] {name} N={n} cold", file=sys.stderr,
                   flush=True)
             try:
-                row, peer = cold_case(a.uavtraj, name, path, over, n, extra, warm_options)
+                row, peer = cold_case(a.uavtraj, name, path, over, n, extra, warm_options,
+                                      a.cold_repeats)
             except Exception as e:  # a failed case is reported, the run goes on
                 cold_rows.append({"case": name, "N": n, "error": str(e)})
                 continue
@@ -557,6 +598,10 @@ def main(argv=None) -> int:
     meta["ours_ipopt"] = ours_meta.get("ipopt")
     meta["ours_linear_solver"] = ours_meta.get("linear_solver")
     meta["wall_s"] = time.time() - started
+    ticks_after = cpu_ticks()
+    meta["steal_share"] = (
+        (ticks_after[1] - ticks_before[1]) / (ticks_after[0] - ticks_before[0])
+        if ticks_before and ticks_after and ticks_after[0] > ticks_before[0] else None)
 
     out(f"peer benchmark, {meta['date_utc']}, {meta['machine']}")
     out(f"ours: uavtraj, Ipopt {meta['ours_ipopt']}, linear solver {meta['ours_linear_solver']}"
@@ -589,7 +634,13 @@ def main(argv=None) -> int:
                 f"KKT points of the CasADi NLP to {kkt:.1e} (stationarity, with each side's "
                 f"own multipliers) and feasible to {viol:.1e}; 'casadi stays at ours' counts "
                 "the steps where CasADi (defaults) started at our solution stays there.")
-    out(f"\n({meta['wall_s']:.0f} s)")
+    steal = meta["steal_share"]
+    out(f"\n({meta['wall_s']:.0f} s"
+        + (f"; {100 * steal:.1f} % of the machine's CPU time stolen by its hypervisor"
+           if steal is not None else "")
+        + (f"; each cold time the median of {a.cold_repeats} solves" if a.cold_repeats > 1
+           else "")
+        + ")")
     if a.json:
         def clean(o):
             if isinstance(o, dict):
