@@ -37,6 +37,10 @@ pub enum CostKind {
 }
 toml_names!(CostKind { Time => "time", Regularized => "regularized" });
 
+/// An obstacle whose sphere holds the start is planned with this fraction of the start's
+/// distance from its centre as its radius ([`ProblemData::effective_radii`]).
+pub const START_INSIDE_SHRINK: f64 = 0.99;
+
 /// Shortest phase duration the NLP allows, seconds (T = 0 makes the collocation degenerate).
 pub const MIN_PHASE_DURATION: f64 = 1e-2;
 /// Longest phase duration the NLP allows, seconds.
@@ -106,6 +110,8 @@ impl ProblemData {
     /// The safety radius each obstacle gets in this solve: its own, unless the start already lies
     /// inside it (a real UAV can be pushed in by noise or a late plan); then it is shrunk to 99 %
     /// of the current separation so that the problem stays feasible and the plan leads out.
+    ///
+    /// An obstacle the start lies inside gets [`START_INSIDE_SHRINK`] times the start's distance.
     pub fn effective_radii(&self) -> Vec<f64> {
         self.obstacles
             .iter()
@@ -113,7 +119,7 @@ impl ProblemData {
                 let p = o.position_at_f64(self.t0);
                 let d = dist(self.start, p);
                 if d < o.radius {
-                    0.99 * d
+                    START_INSIDE_SHRINK * d
                 } else {
                     o.radius
                 }

@@ -16,10 +16,15 @@ const CENTRE: [f64; 3] = [0.0, 0.0, 0.75];
 const R: f64 = 1.9;
 
 fn big_sphere(nodes: usize, max_refinements: u32) -> String {
+    sphere(nodes, max_refinements, R)
+}
+
+/// The lab with one static sphere of `radius` at `CENTRE`.
+fn sphere(nodes: usize, max_refinements: u32, radius: f64) -> String {
     let lab = include_str!("../../../scenarios/lab.toml");
     let mut doc: toml::Table = toml::from_str(lab).unwrap();
     let obstacle: toml::Table = toml::from_str(&format!(
-        "radius = {R}\nmotion = \"static\"\nposition = [{}, {}, {}]",
+        "radius = {radius}\nmotion = \"static\"\nposition = [{}, {}, {}]",
         CENTRE[0], CENTRE[1], CENTRE[2]
     ))
     .unwrap();
@@ -85,6 +90,86 @@ fn refinement_makes_the_plan_clear_the_sphere() {
         let cutting = solve(&big_sphere(n, 0));
         assert!(plan.duration() >= cutting.duration() - 1e-6, "N = {n}");
     }
+}
+
+#[test]
+fn a_refined_inflation_is_carried_into_the_next_warm_solve() {
+    let s = Scenario::from_toml_str(&big_sphere(16, 3)).unwrap();
+    let mut p = s.planner().unwrap();
+    let first = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(first.certified && first.refinements() >= 1, "{first:?}");
+    assert_eq!(p.carried_inflation().len(), 1);
+
+    // The same situation again and again. Without the carried inflation every warm solve would
+    // fall back to the plain optimum, which cuts by 12 mm, and be refined. With it the carry
+    // settles within a few solves (the dip is not linear in the radius, so the first carry can
+    // fall short) and a warm solve is certified as it stands.
+    let mut settled = None;
+    for _ in 0..4 {
+        let carried = p.carried_inflation().to_vec();
+        let plan = p.solve(SolveMode::Warm, &Budget::default()).unwrap();
+        assert!(plan.certified, "{plan:?}");
+        assert!(sampled_clearance(&plan) > -1e-4);
+        if plan.refinements() == 0 {
+            settled = Some((carried, plan));
+            break;
+        }
+    }
+    let (carried, plan) = settled.expect("every warm solve needed a refinement");
+    assert_eq!(carried.len(), 1);
+    assert!(carried[0] > 5e-3 && carried[0] < 5e-2, "{carried:?}");
+
+    // That plan is the plan of the sphere grown by exactly the carried inflation, solved by a
+    // fresh planner without refinement (T changes by milliseconds per millimetre of radius).
+    let reference = solve(&sphere(16, 0, R + carried[0]));
+    assert!(reference.converged());
+    assert!(
+        (plan.duration() - reference.duration()).abs() < 1e-6,
+        "carried {} s against {} s for the sphere grown by {} m",
+        plan.duration(),
+        reference.duration(),
+        carried[0]
+    );
+    let unrefined = solve(&big_sphere(16, 0));
+    assert!(plan.duration() - unrefined.duration() > 1e-4);
+}
+
+#[test]
+fn the_carried_inflation_ends_with_the_encounter() {
+    // The warm solve below starts from the detour around the big sphere and ends on the
+    // straight route: more than the default 100 iterations for some carried inflations.
+    let mut doc: toml::Table = toml::from_str(&big_sphere(16, 3)).unwrap();
+    doc["solver"]["warm_max_iterations"] = toml::Value::Integer(500);
+    let s = Scenario::from_toml_str(&toml::to_string(&doc).unwrap()).unwrap();
+    let mut p = s.planner().unwrap();
+    p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert_eq!(p.carried_inflation().len(), 1);
+    // The sphere shrinks to 0.2 m and moves off the route, into a corner.
+    let far = planner::obstacle::ObstacleModel::fixed([1.7, -1.7, 0.75], 0.2);
+    p.set_obstacles(vec![far]).unwrap();
+    let plan = p.solve(SolveMode::Warm, &Budget::default()).unwrap();
+    // One warm attempt that converged: its plan, not a cold retry's, sets the carry.
+    assert_eq!(plan.attempts.len(), 1, "{:?}", plan.attempts);
+    assert!(plan.attempts[0].warm && plan.converged());
+    assert!(plan.certified);
+    assert!(plan.clearance[0].min_margin_m > 0.5, "{:?}", plan.clearance);
+    assert!(
+        p.carried_inflation().is_empty(),
+        "{:?}",
+        p.carried_inflation()
+    );
+
+    // A fresh planner with that obstacle from the start, cold, finds the same plan: the
+    // inflation left no trace.
+    let mut fresh = s.planner().unwrap();
+    fresh.set_obstacles(vec![far]).unwrap();
+    let reference = fresh.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(
+        (plan.duration() - reference.duration()).abs() < 1e-6,
+        "{} against {}",
+        plan.duration(),
+        reference.duration()
+    );
 }
 
 #[test]
