@@ -52,6 +52,7 @@ OUR_WARM_OPTIONS = {
     "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
     "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
     "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-9, "tol": 1e-7,
+    "min_refinement_steps": 0,
 }
 QUICK_CASES = ["lab/paper/time", "lab/segment/reg", "static", "two-obstacles",
                "box (no obstacle)"]
@@ -520,7 +521,8 @@ def main(argv=None) -> int:
                     help="our side's CPU-time cap per solve (default: the scenario's, 1 s)")
     ap.add_argument("--casadi-warm", choices=["default", "ours"], default="default",
                     help="CasADi's warm options: its defaults + warm_start_init_point (default), "
-                         "or ours (mu_init 1e-9, tol 1e-7, pushes 1e-9), a diagnostic")
+                         "or ours (mu_init 1e-9, tol 1e-7, pushes 1e-9, min_refinement_steps 0), "
+                         "a diagnostic")
     ap.add_argument("--cold-repeats", type=int, default=1, metavar="K",
                     help="solve each cold case K times on each side and compare medians "
                          "(default 1; 3 on a busy or virtual machine)")

@@ -13,8 +13,21 @@ use ipopt::{Iterate, Options};
 /// run --release -p planner --example receding`): mean warm iterations 20.8 with Ipopt's
 /// `mu_init = 1e-4` warm default, 12.9 with 1e-6, 8.6 with 1e-8, 5.0 with 1e-9 + `tol 1e-7`;
 /// `mu_strategy adaptive` reached 6.2 but costs more per iteration.
+///
+/// `min_refinement_steps = 0`: Ipopt still measures the residual of every linear solve and
+/// refines while it is above `residual_ratio_max` (1e-10), but no longer does one refinement
+/// step (a residual and a second triangular solve) whatever the residual. Warm solves only: the
+/// same receding sequence takes the same iterations at N = 8…64, while cold solves, whose KKT
+/// systems are much worse conditioned, took 73 / 76 / 75 / 98 iterations instead of
+/// 78 / 74 / 73 / 88 (`cargo run --release -p planner --example receding -- N segment
+/// linear=builtin min_refinement_steps=0`). The 150 s lab (`uavtraj run scenarios/lab.toml`,
+/// three alternating runs each, 2026-12-21 22:15 UTC, 2-core machine): 5.18 → 4.87 s wall
+/// (medians), 13 162 → 13 154 iterations, the same goal times.
 pub fn default_options() -> Options {
-    Options::new().with("mu_init", 1e-9).with("tol", 1e-7)
+    Options::new()
+        .with("mu_init", 1e-9)
+        .with("tol", 1e-7)
+        .with("min_refinement_steps", 0)
 }
 
 /// The starting point of a warm re-solve of `data` from the converged plan `prev`: its
