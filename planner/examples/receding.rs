@@ -71,6 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut plan = cold;
     let mut times = Vec::new();
     let mut iters = Vec::new();
+    let mut refinements = Vec::new();
     for k in 1..=20 {
         let t = 0.1 * k as f64;
         let x = plan.trajectory.position(t);
@@ -79,6 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         plan = planner.solve(SolveMode::Warm, &Budget::default())?;
         times.push(plan.solve_time().as_secs_f64() * 1e3);
         iters.push(plan.total_iterations());
+        refinements.push(plan.refinements());
         if !plan.converged() || plan.retried_cold() {
             println!(
                 "  re-solve {k}: {} (retried cold: {})",
@@ -90,8 +92,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
     println!(
-        "warm: iterations {:?}\n      median {:.2} ms, worst {:.2} ms, mean iterations {:.1}",
+        "warm: iterations {:?}\n      refinements {:?}\n      median {:.2} ms, worst {:.2} ms, mean iterations {:.1}",
         iters,
+        refinements,
         sorted[sorted.len() / 2],
         sorted[sorted.len() - 1],
         iters.iter().sum::<i32>() as f64 / iters.len() as f64

@@ -67,6 +67,9 @@ pub struct SolveRow {
     pub warm_ms: f64,
     /// Worst warm re-solve, ms.
     pub warm_worst_ms: f64,
+    /// 95th percentile (nearest rank) of the warm re-solves, ms: with the quick report's 10
+    /// re-solves the worst, with the full report's 20 the second worst.
+    pub warm_p95_ms: f64,
     /// Mean warm iterations.
     pub warm_iterations: f64,
     /// Share of warm solve time spent in our callbacks (function and derivative evaluation).
@@ -291,6 +294,11 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
         }
     }
     let worst = warm_ms.iter().copied().fold(0.0, f64::max);
+    let p95 = if warm_ms.is_empty() {
+        f64::NAN
+    } else {
+        sim::closed_loop::Percentiles::of(&warm_ms).p95
+    };
     Ok(SolveRow {
         degree: planner.degree().get(),
         nodes_per_phase: planner.degree().node_count(),
@@ -301,6 +309,7 @@ pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanErr
         cold_failures,
         warm_ms: median(&mut warm_ms),
         warm_worst_ms: worst,
+        warm_p95_ms: p95,
         warm_iterations: warm_it.iter().sum::<f64>() / warm_it.len().max(1) as f64,
         callback_share: if total > 0.0 { cb / total } else { 0.0 },
         warm_failures: failures,
@@ -399,7 +408,7 @@ impl std::fmt::Display for BenchReport {
         )?;
         writeln!(
             f,
-            "  {:>3} {:>5} {:>5} {:>5} | {:>9} {:>6} | {:>9} {:>9} {:>7} | {:>9}",
+            "  {:>3} {:>5} {:>5} {:>5} | {:>9} {:>6} | {:>9} {:>9} {:>9} {:>7} | {:>9}",
             "N",
             "nodes",
             "vars",
@@ -407,6 +416,7 @@ impl std::fmt::Display for BenchReport {
             "cold ms",
             "iter",
             "warm ms",
+            "p95 ms",
             "worst ms",
             "iter",
             "callbacks"
@@ -414,7 +424,7 @@ impl std::fmt::Display for BenchReport {
         for r in &self.solves {
             writeln!(
                 f,
-                "  {:>3} {:>5} {:>5} {:>5} | {:>9.2} {:>6.0} | {:>9.2} {:>9.2} {:>7.1} | {:>8.1}%{}",
+                "  {:>3} {:>5} {:>5} {:>5} | {:>9.2} {:>6.0} | {:>9.2} {:>9.2} {:>9.2} {:>7.1} | {:>8.1}%{}",
                 r.degree,
                 r.nodes_per_phase,
                 r.variables,
@@ -422,6 +432,7 @@ impl std::fmt::Display for BenchReport {
                 r.cold_ms,
                 r.cold_iterations,
                 r.warm_ms,
+                r.warm_p95_ms,
                 r.warm_worst_ms,
                 r.warm_iterations,
                 100.0 * r.callback_share,
