@@ -162,26 +162,55 @@ def segment_value(variant, a, b, radius, delta, eps):
 class Nlp:
     """The transcription of a scenario at `degree`, as CasADi functions and a solver pair."""
 
-    def __init__(self, scn, degree: int, warm_options: dict | None = None):
+    def _symbols(self, scn, degree: int):
+        """Sets the scenario, nodes, layout and predictions; returns the variables X and the
+        obstacle parameters P."""
         self.scn = scn
         self.cgl = Cgl(degree)
-        nn = degree + 1
-        self.layout = lay = Layout(nn, len(scn.waypoints) + 1)
+        self.layout = lay = Layout(degree + 1, len(scn.waypoints) + 1)
         self.kinds = [scn.predictor] * len(scn.obstacles)
         self.omegas = [o.turn_rate() if scn.predictor == "turn-rate" else 0.0
                        for o in scn.obstacles]
-        nobs = len(scn.obstacles)
         X = ca.SX.sym("x", lay.num_variables())
-        P = ca.SX.sym("p", max(1, PARAMS_PER_OBSTACLE * nobs))
+        P = ca.SX.sym("p", max(1, PARAMS_PER_OBSTACLE * len(scn.obstacles)))
+        return X, P
+
+    def _obstacle_rows(self, X, P, p: int):
+        """The obstacle rows of phase p, (expression, lower, upper): every segment constraint,
+        then every node constraint (the start node of the first phase excepted)."""
+        scn, lay, tau = self.scn, self.layout, self.cgl.nodes
+        nn = lay.nodes
+        T, S = X[lay.t(p)], X[lay.s(p)]
+
+        def node(i):
+            return [X[lay.x(p, i, a)] for a in range(3)]
+
+        for k in range(len(scn.obstacles)):
+            par = P[PARAMS_PER_OBSTACLE * k: PARAMS_PER_OBSTACLE * (k + 1)]
+            radius = par[7]
+            pos = lambda t, k=k, par=par: _position_at(  # noqa: E731
+                self.kinds[k], self.omegas[k], par, t)
+            for i in range(nn - 1):
+                a_ = _sub(node(i), pos(S + T * tau[i]))
+                b_ = _sub(node(i + 1), pos(S + T * tau[i + 1]))
+                yield (segment_value(scn.constraint, a_, b_, radius, scn.tr["delta"],
+                                     scn.tr["epsilon"]), -math.inf, 0.0)
+            for i in range(1 if p == 0 else 0, nn):
+                r = _sub(node(i), pos(S + T * tau[i]))
+                yield radius * radius - _dot(r, r), -math.inf, 0.0
+
+    def __init__(self, scn, degree: int, warm_options: dict | None = None):
+        X, P = self._symbols(scn, degree)
+        lay = self.layout
+        nn = lay.nodes
         K = scn.gains
         D = self.cgl.d
-        tau = self.cgl.nodes
         q = self.cgl.quad
         g, glo, ghi = [], [], []
         self.first_velocity_rows = None
         f = 0
         for p in range(lay.phases):
-            T, S = X[lay.t(p)], X[lay.s(p)]
+            T = X[lay.t(p)]
             xs = lambda i, a, p=p: X[lay.x(p, i, a)]  # noqa: E731
             us = lambda i, a, p=p: X[lay.u(p, i, a)]  # noqa: E731
             # collocation
@@ -200,27 +229,10 @@ class Nlp:
                     glo.append(scn.velocity_box[0][a])
                     ghi.append(scn.velocity_box[1][a])
             # obstacles
-            for k in range(nobs):
-                par = P[PARAMS_PER_OBSTACLE * k: PARAMS_PER_OBSTACLE * (k + 1)]
-                radius = par[7]
-                pos = lambda t, k=k, par=par: _position_at(  # noqa: E731
-                    self.kinds[k], self.omegas[k], par, t)
-                for i in range(nn - 1):
-                    pi = pos(S + T * tau[i])
-                    pj = pos(S + T * tau[i + 1])
-                    a_ = _sub([xs(i, 0), xs(i, 1), xs(i, 2)], pi)
-                    b_ = _sub([xs(i + 1, 0), xs(i + 1, 1), xs(i + 1, 2)], pj)
-                    g.append(segment_value(scn.constraint, a_, b_, radius,
-                                           scn.tr["delta"], scn.tr["epsilon"]))
-                    glo.append(-math.inf)
-                    ghi.append(0.0)
-                first = 1 if p == 0 else 0
-                for i in range(first, nn):
-                    pi = pos(S + T * tau[i])
-                    r = _sub([xs(i, 0), xs(i, 1), xs(i, 2)], pi)
-                    g.append(radius * radius - _dot(r, r))
-                    glo.append(-math.inf)
-                    ghi.append(0.0)
+            for expr, lo, hi in self._obstacle_rows(X, P, p):
+                g.append(expr)
+                glo.append(lo)
+                ghi.append(hi)
             # phase chaining
             if p + 1 < lay.phases:
                 g.append(X[lay.s(p + 1)] - X[lay.s(p)] - T)
