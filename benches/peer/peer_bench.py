@@ -72,6 +72,8 @@ SHORT_STATUS = {
     "invalid_number_detected": "nan", "Invalid_Number_Detected": "nan",
 }
 OK = {"ok", "acc"}
+# Statuses of a solve stopped by its time limit (whose iteration count varies between runs).
+TIME_CAPPED = {"cpu", "wall"}
 
 
 def short(status: str) -> str:
@@ -195,11 +197,15 @@ def cold_case(uavtraj, name, path, over, n, extra, warm_options,
            "--emit-iterates"] + case_flags(over) + extra
     ours = run_ours(cmd)
     # Repeats (--cold-repeats): the same solve in fresh processes; its time is the median, so
-    # one sample caught by a busy host does not decide the ratio. The answer must not change.
+    # one sample caught by a busy host does not decide the ratio. The answer must not change,
+    # except where the solve stopped at its time cap: there the iteration it stops at depends
+    # on the machine's speed, and only the status must repeat.
     ours_ms = [ours["solve_time_ms"]]
     for _ in range(repeats - 1):
         again = run_ours(cmd)
-        if (again["iterations"], again["status"]) != (ours["iterations"], ours["status"]):
+        capped = short(ours["status"]) in TIME_CAPPED
+        if again["status"] != ours["status"] or (
+                not capped and again["iterations"] != ours["iterations"]):
             raise RuntimeError(f"repeat gave {again['iterations']} iterations, "
                                f"{again['status']}; first {ours['iterations']}, {ours['status']}")
         ours_ms.append(again["solve_time_ms"])
