@@ -297,7 +297,14 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         if no_plan {
             outln!("  verdict: NO PLAN, {}", no_plan_reason(s));
         }
-        outln!("  wrote {}/{{summary.json, trajectory.csv, solves.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
+        if args.summary_only {
+            outln!(
+                "  wrote {}/summary.json (--summary-only: no trajectory, solves or plots)",
+                out.display()
+            );
+        } else {
+            outln!("  wrote {}/{{summary.json, trajectory.csv, solves.csv, topview_*.svg, clearance.svg, solve_times.svg}}", out.display());
+        }
     }
     if no_plan {
         eprintln!("uavtraj run: {}", no_plan_reason(s));

@@ -1,4 +1,5 @@
-//! `uavtraj run` writes one `solves.csv` row per optimizer slot, beside `trajectory.csv`.
+//! `uavtraj run` writes one `solves.csv` row per optimizer slot, beside `trajectory.csv`; with
+//! `--summary-only` it writes the summary alone and says so.
 
 use std::process::Command;
 
@@ -55,4 +56,34 @@ fn solves_csv_has_one_row_per_slot_with_the_fixed_latency() {
     let failed = summary["solve_failures"].as_u64().unwrap() as usize;
     let dropped = summary["solves_dropped"].as_u64().unwrap() as usize;
     assert_eq!(converged + failed, rows.len() - dropped);
+}
+
+#[test]
+fn summary_only_writes_and_names_the_summary_alone() {
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("run-summary-only");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(BIN)
+        .args([
+            "run",
+            "--duration",
+            "0.5",
+            "--nodes",
+            "6",
+            "--summary-only",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let mut written: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    written.sort();
+    assert_eq!(written, ["summary.json"]);
+    let line = stdout.lines().find(|l| l.contains("wrote")).unwrap();
+    assert!(line.contains("summary.json"), "{line}");
+    assert!(!line.contains("trajectory.csv"), "{line}");
 }
