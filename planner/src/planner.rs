@@ -190,7 +190,7 @@ pub struct Planner {
     /// see [`Planner::set_soft_margins`]).
     soft_margins: Vec<f64>,
     /// Extra radius per obstacle that the next warm solve plans with, carried over from the
-    /// last certified warm plan (empty: none; see [`Planner::carried_inflation`]).
+    /// last certified plan (empty: none; see [`Planner::carried_inflation`]).
     carried: Vec<f64>,
 }
 
@@ -407,6 +407,11 @@ impl Planner {
                 let (plan, planned) = self.certify(plan, plain, budget)?;
                 let base = softened.as_ref().unwrap_or(&self.data);
                 self.carried = next_inflation(&plan, base, &planned);
+                // Between solves the transcription holds the plain NLP, without the carry, as it
+                // did before there was one (readers of `Planner::transcription` see that NLP).
+                if carried.is_some() {
+                    self.transcription.update(base)?;
+                }
                 self.last_good = Some(plan.clone());
                 return Ok(plan);
             }
@@ -662,14 +667,16 @@ impl Planner {
     /// does not converge leaves the best plan so far, marked not certified. A cancelled solve is
     /// not refined (nobody wants its result), as it gets no cold retry either; nor is one out of
     /// its [`Budget::total`].
-    /// `softened` is the plain NLP's data when it has soft margins: a refinement keeps them.
+    /// `plain` is the data the plain NLP was solved with when it is not `self.data` (soft
+    /// margins, a carried inflation): a refinement inflates on top of it, and the transcription
+    /// is left with it. Also returns the obstacles' radii the returned plan was solved with.
     fn certify(
         &mut self,
         mut plan: Plan,
-        softened: Option<&ProblemData>,
+        plain: Option<&ProblemData>,
         budget: &Limits<'_>,
     ) -> Result<(Plan, Vec<f64>), PlanError> {
-        let base = softened.unwrap_or(&self.data);
+        let base = plain.unwrap_or(&self.data);
         let mut planned: Vec<f64> = base.obstacles.iter().map(|o| o.radius).collect();
         plan.certified = plan.converged() && Self::holds(&plan);
         // An elastic plan is not refined: the plain NLP it would refine has just failed.
@@ -713,7 +720,7 @@ impl Planner {
                 break;
             }
         }
-        self.transcription.update(softened.unwrap_or(&self.data))?;
+        self.transcription.update(plain.unwrap_or(&self.data))?;
         Ok((plan, planned))
     }
 
@@ -735,7 +742,7 @@ impl Planner {
     /// certificate refinement re-solves with that obstacle inflated by the dip
     /// ([`REFINEMENT_MARGIN_M`] included). The next re-solve, a tenth of a second later, meets
     /// the same dip, so the planner carries the inflation over instead of refining again: after
-    /// every certified warm plan it keeps, per obstacle, the inflation that would leave the dense
+    /// every certified plan it keeps, per obstacle, the inflation that would leave the dense
     /// path [`REFINEMENT_MARGIN_M`] outside the sphere, `max(0, c − m + REFINEMENT_MARGIN_M)`
     /// with `c` the inflation the plan was solved with and `m` its certificate margin, counted
     /// only where the plan was solved inflated (refined, or with a carried inflation). Where the
