@@ -31,11 +31,21 @@ pub fn default_options() -> Options {
 }
 
 /// The starting point of a warm re-solve of `data` from the converged plan `prev`: its
-/// polynomials evaluated on the new nodes of `[t0, T_prev]`, every later phase as it was, the
-/// start node pinned to the measured state, with `prev`'s multipliers (the rows and bounds keep
-/// their order, so they still fit). `None` when `prev` flies to another goal or over another
-/// number of legs, or when its first leg has run out (less than two shortest phases left): the
-/// warm solve then starts cold.
+/// polynomials evaluated on the new nodes of `[t0, T_prev]`, every later phase as it was, with
+/// `prev`'s multipliers (the rows and bounds keep their order, so they still fit). `None` when
+/// `prev` flies to another goal or over another number of legs, or when its first leg has run
+/// out (less than two shortest phases left): the warm solve then starts cold.
+///
+/// The start node is the measured state. When that is off the plan by `δ` (the APF's
+/// correction, tracking lag, noise), the first phase is moved as the autopilot would fly it back
+/// onto the same phase end under the same commands plus a constant offset, `x += δ (e^{−K t} −
+/// e^{−K T}) / (1 − e^{−K T})`, so that the start satisfies the collocation rows instead of
+/// leaving them a residual of `D_i0 δ`. With `δ = 0` (a UAV that flies its plan exactly, as in
+/// `uavtraj bench`'s receding sequence) nothing changes. Measured on the lab loop, `uavtraj run
+/// scenarios/lab.toml [--nodes N --duration 30]`, 2026-12-22, 2-core machine (README
+/// *Performance*, seventh step): 150 s, Ipopt iterations 13 154 → 11 079, wall 5.09–5.51 →
+/// 4.29–4.62 s (three alternating runs each), the same 16 legs and goal times; 30 s at
+/// N = 8 / 16 / 32 / 64, 2332 / 2655 / 4445 / 8206 → 1769 / 2305 / 4040 / 7965 iterations.
 pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> Option<Iterate> {
     if prev.goal != data.goal || prev.trajectory.phases.len() != data.phases() {
         return None;
@@ -68,8 +78,49 @@ pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> O
         x[l.t(p)] = t;
         x[l.s(p)] = s;
     }
+    // The measured start is off the plan (the APF's correction, tracking, noise): relax the
+    // displacement along the dynamics rather than pin node 0 alone, which would leave the
+    // collocation rows a residual of D_i0 δ (the largest entry of D grows as N²).
+    let planned = prev.trajectory.position(data.t0);
     for a in 0..3 {
+        let offset = Relaxation::new(data.start[a] - planned[a], data.gains[a], remaining);
+        for (i, &tau) in cgl.nodes().iter().enumerate() {
+            let (dx, du) = offset.at(tau);
+            x[l.x(0, i, a)] += dx;
+            x[l.u(0, i, a)] += du;
+        }
+        // Exact already, but written so rounding cannot move the pinned start.
         x[l.x(0, 0, a)] = data.start[a];
     }
     Some(iterate)
+}
+
+/// How the first-order autopilot `ẋ = K (u − x)` takes a displacement `δ` of the start back to
+/// the same phase end over a phase of duration `T`: the position's offset is
+/// `δ (e^{−K t} − e^{−K T}) / (1 − e^{−K T})` (zero at `t = T`) and the command's a constant
+/// `−δ e^{−K T} / (1 − e^{−K T})`, so the offsets solve the dynamics exactly.
+#[derive(Debug, Clone, Copy)]
+struct Relaxation {
+    delta: f64,
+    decay: f64,
+    floor: f64,
+}
+
+impl Relaxation {
+    fn new(delta: f64, gain: f64, duration: f64) -> Self {
+        Relaxation {
+            delta,
+            decay: gain * duration,
+            floor: (-gain * duration).exp(),
+        }
+    }
+
+    /// The offsets of position and command at the phase's normalized time `tau ∈ [0, 1]`.
+    fn at(self, tau: f64) -> (f64, f64) {
+        let scale = self.delta / (1.0 - self.floor);
+        (
+            scale * ((-self.decay * tau).exp() - self.floor),
+            -scale * self.floor,
+        )
+    }
 }

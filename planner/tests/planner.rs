@@ -224,6 +224,73 @@ fn a_warm_re_solve_after_a_small_move_takes_at_most_half_the_cold_iterations() {
     );
 }
 
+/// The collocation rows `Σ_j D_ij x_j − T K (u_i − x_i)` of the first phase at `x`, computed
+/// here from the differentiation matrix rather than through the NLP.
+fn first_phase_collocation(planner: &Planner, gains: [f64; 3], x: &[f64]) -> Vec<f64> {
+    let tr = planner.transcription();
+    let (l, cgl) = (tr.layout, &tr.cgl);
+    let nodes = cgl.len();
+    let mut rows = Vec::new();
+    for i in 0..nodes {
+        for (a, &k) in gains.iter().enumerate() {
+            let dx: f64 = (0..nodes).map(|j| cgl.d(i, j) * x[l.x(0, j, a)]).sum();
+            rows.push(dx - x[l.t(0)] * k * (x[l.u(0, i, a)] - x[l.x(0, i, a)]));
+        }
+    }
+    rows
+}
+
+#[test]
+fn a_start_off_the_plan_is_moved_along_the_dynamics_in_the_warm_start() {
+    let mut s = Scenario::lab();
+    // Unequal gains, so that an axis mixed up with another shows.
+    s.uav.gains = [1.0, 2.0, 0.5];
+    let mut planner = s.planner().unwrap();
+    let cold = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(cold.converged(), "{}", cold.status);
+    let t0 = 0.1;
+    let on_plan = cold.trajectory.position(t0);
+    planner.set_start(on_plan, t0).unwrap();
+    let resampled = planner.warm_start_point().unwrap().x;
+    let delta = [0.03, -0.02, 0.01];
+    let off_plan: [f64; 3] = std::array::from_fn(|a| on_plan[a] + delta[a]);
+    planner.set_start(off_plan, t0).unwrap();
+    let moved = planner.warm_start_point().unwrap().x;
+
+    let l = planner.transcription().layout;
+    let last = planner.transcription().cgl.len() - 1;
+    for a in 0..3 {
+        assert_eq!(moved[l.x(0, 0, a)], off_plan[a]);
+        // The phase still ends where the plan's did (the goal here).
+        assert!((moved[l.x(0, last, a)] - resampled[l.x(0, last, a)]).abs() < 1e-12);
+        assert_eq!(moved[l.x(0, last, a)], s.uav.goal[a]);
+    }
+    // The resampled polynomials meet the dynamics only approximately between the old nodes; the
+    // displacement must add next to nothing to that. Pinning node 0 alone would add D_i0 δ_a:
+    // |D_00| = (2N² + 1)/3 = 171 at N = 16, so about 5 on the x row of node 0 (4.95 when this
+    // was written; 1e-8 with the move).
+    let (r0, r1) = (
+        first_phase_collocation(&planner, s.uav.gains, &resampled),
+        first_phase_collocation(&planner, s.uav.gains, &moved),
+    );
+    let added = r0
+        .iter()
+        .zip(&r1)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        added < 1e-3,
+        "the displacement adds {added} to the collocation rows"
+    );
+    // And it is not just the first node that moved: the displacement decays along the phase.
+    let node = |x: &[f64], i: usize| x[l.x(0, i, 0)];
+    let (d1, d2) = (
+        node(&moved, 1) - node(&resampled, 1),
+        node(&moved, 2) - node(&resampled, 2),
+    );
+    assert!(0.0 < d2 && d2 < d1 && d1 < delta[0], "{d1} {d2}");
+}
+
 #[test]
 fn every_variant_and_cost_converges_with_one_and_two_obstacles() {
     for variant in [
