@@ -363,6 +363,34 @@ impl Planner {
         Some(data)
     }
 
+    /// Replaces the waypoints the route visits, in order, before the goal (a closed loop drops
+    /// each one it has passed). Another number of waypoints is another number of phases, so the
+    /// NLP is built anew and the next solve starts from a fresh guess, as after [`reset`]; the
+    /// same waypoints change nothing.
+    ///
+    /// [`reset`]: Planner::reset
+    pub fn set_waypoints(&mut self, waypoints: Vec<[f64; 3]>) -> Result<(), PlanError> {
+        for (i, w) in waypoints.iter().enumerate() {
+            finite3(&format!("waypoints[{i}]"), *w)?;
+        }
+        if waypoints == self.data.waypoints {
+            return Ok(());
+        }
+        let mut data = self.data.clone();
+        data.waypoints = waypoints;
+        let mode = self.transcription.nlp().hessian_mode();
+        let mut transcription = Transcription::new(self.transcription.cgl.clone(), &data)?;
+        transcription.nlp_mut().set_hessian_mode(mode);
+        self.data = data;
+        self.transcription = transcription;
+        if let Some((_, slot)) = self.elastic.as_mut() {
+            *slot = None;
+        }
+        self.escape = None;
+        self.reset();
+        Ok(())
+    }
+
     /// Sets a new goal; the next warm solve starts from a fresh guess.
     pub fn set_goal(&mut self, goal: [f64; 3]) -> Result<(), PlanError> {
         finite3("goal", goal)?;

@@ -43,6 +43,44 @@ fn without_obstacles_the_pure_time_optimum_is_the_analytic_six_seconds() {
 }
 
 #[test]
+fn set_waypoints_changes_the_route_and_the_nlp_with_it() {
+    let n = 16;
+    let mut s = lab_without_obstacles();
+    s.transcription.nodes = n;
+    s.transcription.cost = CostKind::Time;
+    let mut planner = s.planner().unwrap();
+    let corner = [1.5, -1.5, 0.75];
+    planner.set_waypoints(vec![corner]).unwrap();
+    // One phase per leg, 6 (N + 1) + 2 variables each.
+    assert_eq!(planner.num_variables(), 2 * (6 * (n + 1) + 2));
+    let plan = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.converged(), "{}", plan.status);
+    // 3 m along x, then 3 m along y, each at the 0.5 m/s of the velocity box: 6 s + 6 s.
+    assert!(
+        (plan.duration() - 12.0).abs() < 1e-6,
+        "T = {}",
+        plan.duration()
+    );
+    let first = &plan.trajectory.phases[0];
+    let at = plan.trajectory.position(first.start_time + first.duration);
+    assert!((0..3).all(|a| (at[a] - corner[a]).abs() < 1e-9), "{at:?}");
+    // Back to the straight route: one phase, the diagonal's 6 s.
+    planner.set_waypoints(Vec::new()).unwrap();
+    assert_eq!(planner.num_variables(), 6 * (n + 1) + 2);
+    let plan = planner.solve(SolveMode::Warm, &Budget::default()).unwrap();
+    assert!(plan.converged() && !plan.warm(), "{}", plan.status);
+    assert!(
+        (plan.duration() - 6.0).abs() < 1e-6,
+        "T = {}",
+        plan.duration()
+    );
+    assert!(matches!(
+        planner.set_waypoints(vec![[f64::NAN, 0.0, 0.75]]),
+        Err(PlanError::InvalidInput { .. })
+    ));
+}
+
+#[test]
 fn the_regularized_cost_stays_within_one_percent_of_the_minimum_time() {
     for n in [8, 16, 32] {
         let mut s = lab_without_obstacles();

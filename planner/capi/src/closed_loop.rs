@@ -277,6 +277,7 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
                 // sets no manoeuvre margin (its manoeuvre test assumes exact positions).
                 soft_margins: Vec::new(),
                 goal: h.goal,
+                waypoints: None,
             });
         }
         Ok(())

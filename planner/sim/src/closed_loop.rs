@@ -55,7 +55,8 @@ pub struct LoopConfig {
     pub duration_s: f64,
     /// Control (APF) rate, Hz.
     pub control_rate_hz: f64,
-    /// Distance at which the goal counts as reached, metres.
+    /// Distance at which the goal counts as reached, metres; a waypoint passed this close is
+    /// dropped from the route ([`planner::Planner::set_waypoints`]).
     pub goal_tolerance_m: f64,
     /// Latency model of the simulated clock.
     pub latency: LatencyModel,
@@ -495,15 +496,30 @@ impl Recorder {
 /// Status of a slot whose failure was injected.
 const INJECTED: &str = "injected_failure";
 
-/// The current target and the next one.
+/// The current target and the next one, and the waypoints still to pass on the way.
 struct Targets {
     list: [[f64; 3]; 2],
     index: usize,
     back_and_forth: bool,
     done: bool,
+    /// The scenario's waypoints, in the order of the flight to the goal.
+    waypoints: Vec<[f64; 3]>,
+    /// The waypoints of the current leg not passed yet, in flying order (the flight back to the
+    /// start visits them in reverse).
+    route: Vec<[f64; 3]>,
 }
 
 impl Targets {
+    fn new(scenario: &Scenario, back_and_forth: bool) -> Self {
+        Targets {
+            list: [scenario.uav.goal, scenario.uav.start],
+            index: 0,
+            back_and_forth,
+            done: false,
+            waypoints: scenario.uav.waypoints.clone(),
+            route: scenario.uav.waypoints.clone(),
+        }
+    }
     fn current(&self) -> [f64; 3] {
         self.list[self.index]
     }
@@ -511,9 +527,28 @@ impl Targets {
     fn reached(&mut self) {
         if self.back_and_forth {
             self.index = 1 - self.index;
+            self.route = self.waypoints.clone();
+            if self.index == 1 {
+                self.route.reverse();
+            }
         } else {
             self.done = true;
         }
+    }
+    /// Drops the next waypoint when `x` is within `tolerance` of it; whether it did.
+    fn pass(&mut self, x: [f64; 3], tolerance: f64) -> bool {
+        let passed = !self.done && self.route.first().is_some_and(|&w| dist(x, w) < tolerance);
+        if passed {
+            self.route.remove(0);
+        }
+        passed
+    }
+    /// Whether `plan` was made for the current goal and the waypoints still to pass (one phase
+    /// per leg).
+    fn fits(&self, plan: &Plan) -> bool {
+        // An escape plan is one phase of fixed duration, whatever the route.
+        plan.goal == self.current()
+            && (plan.escape.is_some() || plan.trajectory.phases.len() == self.route.len() + 1)
     }
 }
 
@@ -648,12 +683,7 @@ fn run_simulated(
     } else {
         scenario.planner()?
     };
-    let mut targets = Targets {
-        list: [scenario.uav.goal, scenario.uav.start],
-        index: 0,
-        back_and_forth: config.back_and_forth,
-        done: false,
-    };
+    let mut targets = Targets::new(scenario, config.back_and_forth);
     let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
     let mut rec = Recorder::new(config.record);
     let mut safety = safety_filter(scenario, config)?;
@@ -676,7 +706,8 @@ fn run_simulated(
         // Adopt a solve whose latency has elapsed.
         if in_flight.as_ref().is_some_and(|f| f.1 <= t + 1e-9) {
             if let Some((mut r, _, plan, goal)) = in_flight.take() {
-                if goal != targets.current() {
+                // Made for another goal, or through a waypoint passed since.
+                if goal != targets.current() || plan.as_ref().is_some_and(|p| !targets.fits(p)) {
                     r.dropped = true;
                 } else if let Some(plan) = plan.filter(|p| p.converged()) {
                     let plan = Arc::new(plan);
@@ -693,6 +724,9 @@ fn run_simulated(
             let n = rec.solve_count + 1;
             let goal = targets.current();
             planner.set_goal(goal)?;
+            if planner.data().waypoints != targets.route {
+                planner.set_waypoints(targets.route.clone())?;
+            }
             planner.set_start(x_meas, t)?;
             planner.set_obstacles(obstacle_models(&est, config)?)?;
             planner.set_soft_margins(rec.saw(manoeuvre_margins(&est, config)))?;
@@ -781,6 +815,9 @@ fn run_simulated(
             // The solve in flight has the old goal: its result is dropped when it arrives.
             planner.reset();
         }
+        // A waypoint passed: the next solve plans the rest of the route (the one in flight, still
+        // through it, is dropped when it arrives).
+        targets.pass(world.position, config.goal_tolerance_m);
         if let Some(p) = progress.as_deref_mut() {
             if t >= next_progress {
                 p.update(t, config.duration_s, rec.goal_times.len(), rec.collisions);
@@ -810,12 +847,7 @@ fn run_realtime(
     let mut world = World::new(scenario);
     let mut est = estimators(scenario, config, &world, dt);
     let mut planner = scenario.planner()?;
-    let mut targets = Targets {
-        list: [scenario.uav.goal, scenario.uav.start],
-        index: 0,
-        back_and_forth: config.back_and_forth,
-        done: false,
-    };
+    let mut targets = Targets::new(scenario, config.back_and_forth);
     // The initial plan, before the loop starts (paper, Table I, step 3).
     planner.set_obstacles(obstacle_models(&est, config)?)?;
     planner.set_soft_margins(manoeuvre_margins(&est, config))?;
@@ -866,16 +898,18 @@ fn run_realtime(
             rec.goal_times.push(t);
             targets.reached();
         }
+        targets.pass(x_meas, config.goal_tolerance_m);
         optimizer.request(PlanRequest {
             t0: t,
             start: x_meas,
             obstacles: obstacle_models(&est, config)?,
             soft_margins: rec.saw(manoeuvre_margins(&est, config)),
             goal: targets.current(),
+            waypoints: Some(targets.route.clone()),
         });
         if let Some(p) = optimizer.newest_plan() {
             let newer = current.as_ref().is_none_or(|c| !Arc::ptr_eq(&c.plan, &p));
-            if newer && p.goal == targets.current() {
+            if newer && targets.fits(&p) {
                 current = Some(Adopted { plan: p, at: t });
             }
         }

@@ -23,6 +23,9 @@ pub struct PlanRequest {
     pub soft_margins: Vec<f64>,
     /// The goal.
     pub goal: [f64; 3],
+    /// The waypoints still to visit before the goal, in order ([`planner::Planner::set_waypoints`]);
+    /// `None` keeps the planner's.
+    pub waypoints: Option<Vec<[f64; 3]>>,
 }
 
 #[derive(Default)]
@@ -105,6 +108,11 @@ impl BackgroundOptimizer {
                             planner.reset();
                         }
                         planner.set_goal(request.goal)?;
+                        if let Some(w) = &request.waypoints {
+                            if planner.data().waypoints != *w {
+                                planner.set_waypoints(w.clone())?;
+                            }
+                        }
                         planner.set_start(request.start, request.t0)?;
                         planner.set_obstacles(request.obstacles.clone())?;
                         planner.set_soft_margins(request.soft_margins.clone())?;
@@ -113,10 +121,15 @@ impl BackgroundOptimizer {
                     let available = s.epoch.elapsed().as_secs_f64();
                     let mut st = s.lock();
                     st.running_goal = None;
-                    let goal_now = st.request.as_ref().map_or(request.goal, |r| r.goal);
+                    // A newer request for another goal, or past a waypoint this one still
+                    // visits, makes the result stale.
+                    let stale = st.request.as_ref().is_some_and(|r| {
+                        r.goal != request.goal
+                            || (r.waypoints.is_some() && r.waypoints != request.waypoints)
+                    });
                     match outcome {
                         Ok(Ok(plan)) => {
-                            let dropped = goal_now != request.goal;
+                            let dropped = stale;
                             st.records.push(SolveRecord {
                                 dropped,
                                 ..SolveRecord::of_plan(&plan, started, available)

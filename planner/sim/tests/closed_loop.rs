@@ -210,3 +210,56 @@ fn each_u_opt_mode_commands_its_time_of_the_newest_plan() {
         assert!(checked > 150, "{mode:?}: {checked} steps");
     }
 }
+
+/// The first control step at or after `from` within `tolerance` of `w`.
+fn first_pass(
+    steps: &[sim::closed_loop::Step],
+    w: [f64; 3],
+    from: f64,
+    tolerance: f64,
+) -> Option<f64> {
+    steps
+        .iter()
+        .find(|st| {
+            st.t >= from
+                && (0..3)
+                    .map(|a| (st.position[a] - w[a]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    < tolerance
+        })
+        .map(|st| st.t)
+}
+
+#[test]
+fn a_route_with_waypoints_is_flown_through_them_in_order_and_back() {
+    // The shipped scenario: start → (1.5, −1.5) → (−1.5, 1.5) → goal, the lab's obstacle on its
+    // circle. Before the loop dropped passed waypoints, the UAV held at the first one for ever.
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/waypoints.toml"
+    );
+    let mut s = Scenario::from_file(path).unwrap();
+    s.experiment.duration_s = 50.0;
+    let config = lab_config(&s);
+    let tol = config.goal_tolerance_m;
+    let (w1, w2) = (s.uav.waypoints[0], s.uav.waypoints[1]);
+    let r = run(&s, &config, None).unwrap();
+    assert_eq!(r.summary.collisions, 0, "{:#?}", r.summary);
+    let arrival = *r.goal_times.first().expect("the goal is reached");
+    let t1 = first_pass(&r.steps, w1, 0.0, tol).expect("the first waypoint is passed");
+    let t2 = first_pass(&r.steps, w2, t1, tol).expect("then the second");
+    assert!(
+        t2 < arrival,
+        "waypoints at {t1} and {t2} s, goal at {arrival} s"
+    );
+    // Not through the second before the first: the route is flown in its order.
+    assert!(first_pass(&r.steps, w2, 0.0, tol) == Some(t2), "{t1} {t2}");
+    // The flight back visits them in reverse.
+    let back2 = first_pass(&r.steps, w2, arrival, tol).expect("back through the second");
+    let back1 = first_pass(&r.steps, w1, back2, tol).expect("then the first");
+    assert!(
+        first_pass(&r.steps, w1, arrival, tol) == Some(back1),
+        "back at {back2} and {back1} s"
+    );
+}

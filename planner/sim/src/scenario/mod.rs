@@ -419,7 +419,8 @@ pub struct Experiment {
     pub duration_s: f64,
     /// Rate of the control (APF) loop (Hz, > 0). Default 60.
     pub control_rate_hz: f64,
-    /// Distance to the goal at which it counts as reached (m, > 0). Default 0.05.
+    /// Distance to the goal at which it counts as reached (m, > 0), and to a waypoint at which
+    /// the closed loop drops it from the route. Default 0.05.
     pub goal_tolerance_m: f64,
     /// How a solve's latency is charged in simulated time. Default `"fixed"`.
     pub latency: LatencyModel,
