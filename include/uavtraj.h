@@ -267,6 +267,10 @@ typedef struct UavtrajLoopStats {
    * The newest finished solve's plan is an escape (see `UavtrajResult::escape`).
    */
   bool last_escape;
+  /**
+   * Waypoints of the route still to pass before the goal (`uavtraj_loop_set_route`).
+   */
+  size_t waypoints_left;
 } UavtrajLoopStats;
 
 /**
@@ -425,7 +429,8 @@ UavtrajStatus uavtraj_apf_command(const double *x,
  * `NOT_READY`). The loop's first plan is the planner's last converged solve, if any: solve once
  * before starting so that commands follow a plan from the first step. The loop takes the goal,
  * obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
- * control box from the planner's scenario; every re-solve is warm and capped at
+ * control box from the planner's scenario, and its waypoints as the route to the goal (see
+ * `uavtraj_loop_set_route`); every re-solve is warm and capped at
  * `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
  *
  * # Safety
@@ -436,8 +441,10 @@ UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner,
 
 /**
  * Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
- * followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
- * (NaN or infinite, or outside the position or the control box).
+ * followed; a solve in flight for it is cancelled. A new goal clears the route: the loop flies
+ * straight to it (`uavtraj_loop_set_route` sets a goal with waypoints); the same goal again
+ * changes nothing. Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN or infinite, or outside
+ * the position or the control box).
  *
  * # Safety
  * `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads.
@@ -445,12 +452,33 @@ UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner,
 UavtrajStatus uavtraj_loop_set_goal(struct UavtrajLoop *lp, const double *goal);
 
 /**
+ * Sets the goal (3 values) and the waypoints to pass on the way to it, in order (`waypoints`,
+ * 3·count values; NULL when `count` is 0). Each plan then has one phase per leg. The loop drops
+ * a waypoint from the route once a pushed UAV position lies within the scenario's
+ * `experiment.goal_tolerance_m` of it, and from then on follows only plans made for the rest of
+ * the route (an escape plan is followed whatever the route). Plans for another goal or route
+ * are no longer adopted; the one being followed is kept until a plan for the new route
+ * arrives, unless the goal changed. `uavtraj_loop_stats` reports `waypoints_left`. Errors:
+ * `NULL_POINTER`, `INVALID_ARGUMENT` (NaN or infinite, a point outside the position or the
+ * control box, more than 100 waypoints); on error nothing changes.
+ *
+ * # Safety
+ * `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads; `waypoints` NULL
+ * or valid for 3·count reads.
+ */
+UavtrajStatus uavtraj_loop_set_route(struct UavtrajLoop *lp,
+                                     const double *goal,
+                                     const double *waypoints,
+                                     size_t count);
+
+/**
  * Pushes an observation at time `t` (seconds, non-decreasing over calls): the UAV position
  * (3 values) and the centres of the `count` obstacles (`obstacle_positions`, 3·count values,
  * count = the scenario's obstacle count), optionally their velocities (`obstacle_velocities`,
  * 3·count values, or NULL). The loop's estimators fit each obstacle's motion (per the
  * scenario's predictor) to the pushed history; given velocities replace the estimated ones.
- * Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
+ * A waypoint of the route within `experiment.goal_tolerance_m` of the UAV is dropped
+ * (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
  * its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
  * time going backwards).
  *

@@ -10,6 +10,7 @@ use planner::{Budget, Plan};
 use sim::closed_loop::{command, planned_command};
 use sim::estimator::ObstacleEstimator;
 use sim::realtime::{BackgroundOptimizer, PlanRequest};
+use sim::scenario::MAX_WAYPOINTS;
 use sim::slot::SolveRecord;
 use std::sync::Arc;
 use std::time::Duration;
@@ -52,6 +53,8 @@ pub struct UavtrajLoopStats {
     pub last_infeasible: bool,
     /// The newest finished solve's plan is an escape (see `UavtrajResult::escape`).
     pub last_escape: bool,
+    /// Waypoints of the route still to pass before the goal (`uavtraj_loop_set_route`).
+    pub waypoints_left: usize,
 }
 
 /// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
@@ -63,6 +66,8 @@ pub struct UavtrajLoop {
     radii: Vec<f64>,
     estimators: Vec<ObstacleEstimator>,
     goal: [f64; 3],
+    /// The waypoints still to pass before `goal`, in flying order.
+    route: Vec<[f64; 3]>,
     /// The plan the command follows and the `t` of the first command that used it.
     current: Option<(Arc<Plan>, f64)>,
     observed: Option<Vec<[f64; 3]>>,
@@ -87,7 +92,7 @@ impl UavtrajLoop {
                 .current
                 .as_ref()
                 .is_none_or(|(c, _)| !Arc::ptr_eq(c, &p));
-            if newer && p.goal == self.goal {
+            if newer && self.fits(&p) {
                 self.current = Some((p, t));
             }
         }
@@ -95,6 +100,22 @@ impl UavtrajLoop {
             .as_ref()
             .filter(|(p, _)| p.goal == self.goal)
             .map(|(p, at)| (p, *at))
+    }
+
+    /// Whether `plan` was made for the current goal and the waypoints still to pass (one phase
+    /// per leg). An escape plan is one phase of fixed duration, whatever the route.
+    fn fits(&self, plan: &Plan) -> bool {
+        plan.goal == self.goal
+            && (plan.escape.is_some() || plan.trajectory.phases.len() == self.route.len() + 1)
+    }
+
+    /// Drops the next waypoint when `x` is within the scenario's goal tolerance of it.
+    fn pass(&mut self, x: [f64; 3]) {
+        let tolerance = self.settings.goal_tolerance_m;
+        let near = |w: &[f64; 3]| (0..3).map(|a| (x[a] - w[a]).powi(2)).sum::<f64>().sqrt();
+        if self.route.first().is_some_and(|w| near(w) < tolerance) {
+            self.route.remove(0);
+        }
     }
 
     fn models(&self, velocities: Option<&[f64]>) -> Result<Vec<ObstacleModel>, CapiError> {
@@ -132,7 +153,8 @@ impl UavtrajLoop {
 /// `NOT_READY`). The loop's first plan is the planner's last converged solve, if any: solve once
 /// before starting so that commands follow a plan from the first step. The loop takes the goal,
 /// obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
-/// control box from the planner's scenario; every re-solve is warm and capped at
+/// control box from the planner's scenario, and its waypoints as the route to the goal (see
+/// `uavtraj_loop_set_route`); every re-solve is warm and capped at
 /// `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
 ///
 /// # Safety
@@ -156,6 +178,7 @@ pub unsafe extern "C" fn uavtraj_loop_start(
             .take()
             .ok_or_else(|| CapiError::Internal("planner vanished".into()))?;
         let goal = p.data().goal;
+        let route = p.data().waypoints.clone();
         let current = p.last_good().cloned().map(Arc::new);
         let cap = Duration::from_secs_f64(h.settings.max_time_s);
         let budget = Budget {
@@ -180,6 +203,7 @@ pub unsafe extern "C" fn uavtraj_loop_start(
                 .map(|&r| ObstacleEstimator::new(window, r))
                 .collect(),
             goal,
+            route,
             // A plan solved before the loop started is adopted at its own start time.
             current: current.map(|p| {
                 let at = p.trajectory.start_time();
@@ -197,8 +221,10 @@ pub unsafe extern "C" fn uavtraj_loop_start(
 }
 
 /// Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
-/// followed; a solve in flight for it is cancelled. Errors: `NULL_POINTER`, `INVALID_ARGUMENT`
-/// (NaN or infinite, or outside the position or the control box).
+/// followed; a solve in flight for it is cancelled. A new goal clears the route: the loop flies
+/// straight to it (`uavtraj_loop_set_route` sets a goal with waypoints); the same goal again
+/// changes nothing. Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN or infinite, or outside
+/// the position or the control box).
 ///
 /// # Safety
 /// `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads.
@@ -213,7 +239,53 @@ pub unsafe extern "C" fn uavtraj_loop_set_goal(
         // SAFETY: forwarded contract.
         let g = unsafe { ffi::vec3(goal, "goal") }?;
         h.settings.check_goal(g)?;
+        if g != h.goal {
+            h.goal = g;
+            h.route.clear();
+        }
+        Ok(())
+    })
+}
+
+/// Sets the goal (3 values) and the waypoints to pass on the way to it, in order (`waypoints`,
+/// 3·count values; NULL when `count` is 0). Each plan then has one phase per leg. The loop drops
+/// a waypoint from the route once a pushed UAV position lies within the scenario's
+/// `experiment.goal_tolerance_m` of it, and from then on follows only plans made for the rest of
+/// the route (an escape plan is followed whatever the route). Plans for another goal or route
+/// are no longer adopted; the one being followed is kept until a plan for the new route
+/// arrives, unless the goal changed. `uavtraj_loop_stats` reports `waypoints_left`. Errors:
+/// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN or infinite, a point outside the position or the
+/// control box, more than 100 waypoints); on error nothing changes.
+///
+/// # Safety
+/// `lp` must be NULL or a live loop handle; `goal` NULL or valid for 3 reads; `waypoints` NULL
+/// or valid for 3·count reads.
+#[no_mangle]
+pub unsafe extern "C" fn uavtraj_loop_set_route(
+    lp: *mut UavtrajLoop,
+    goal: *const f64,
+    waypoints: *const f64,
+    count: usize,
+) -> UavtrajStatus {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let h = unsafe { ffi::handle(lp, "loop") }?;
+        // SAFETY: forwarded contract.
+        let g = unsafe { ffi::vec3(goal, "goal") }?;
+        h.settings.check_goal(g)?;
+        if count > MAX_WAYPOINTS {
+            return Err(CapiError::invalid(format!(
+                "at most {MAX_WAYPOINTS} waypoints, got count = {count}"
+            )));
+        }
+        // SAFETY: forwarded contract (3·count does not overflow: count ≤ MAX_WAYPOINTS).
+        let w = unsafe { ffi::input(waypoints, 3 * count, "waypoints") }?;
+        let route: Vec<[f64; 3]> = ffi::triples(w).collect();
+        for (i, &p) in route.iter().enumerate() {
+            h.settings.check_point(&format!("waypoints[{i}]"), p)?;
+        }
         h.goal = g;
+        h.route = route;
         Ok(())
     })
 }
@@ -223,7 +295,8 @@ pub unsafe extern "C" fn uavtraj_loop_set_goal(
 /// count = the scenario's obstacle count), optionally their velocities (`obstacle_velocities`,
 /// 3·count values, or NULL). The loop's estimators fit each obstacle's motion (per the
 /// scenario's predictor) to the pushed history; given velocities replace the estimated ones.
-/// Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
+/// A waypoint of the route within `experiment.goal_tolerance_m` of the UAV is dropped
+/// (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
 /// its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
 /// time going backwards).
 ///
@@ -267,6 +340,7 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
         h.observed = Some(positions);
         h.last_t = Some(t);
         h.observations += 1;
+        h.pass(x);
         let obstacles = h.models(v)?;
         if let Some(o) = &h.optimizer {
             o.request(PlanRequest {
@@ -277,7 +351,7 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
                 // sets no manoeuvre margin (its manoeuvre test assumes exact positions).
                 soft_margins: Vec::new(),
                 goal: h.goal,
-                waypoints: None,
+                waypoints: Some(h.route.clone()),
             });
         }
         Ok(())
@@ -393,6 +467,7 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
             last_radius_reduction: last.as_ref().and_then(|r| r.elastic).unwrap_or(0.0),
             last_infeasible: last.as_ref().is_some_and(|r| r.infeasible),
             last_escape: last.as_ref().is_some_and(|r| r.escape.is_some()),
+            waypoints_left: h.route.len(),
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, s, "out") }

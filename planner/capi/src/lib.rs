@@ -20,7 +20,8 @@ mod planner;
 pub use crate::apf::{uavtraj_apf_command, UAVTRAJ_APF_PAPER_ALPHA, UAVTRAJ_APF_PAPER_ETA};
 pub use crate::closed_loop::{
     uavtraj_loop_command, uavtraj_loop_free, uavtraj_loop_push_observation, uavtraj_loop_set_goal,
-    uavtraj_loop_start, uavtraj_loop_stats, uavtraj_loop_stop, UavtrajLoop, UavtrajLoopStats,
+    uavtraj_loop_set_route, uavtraj_loop_start, uavtraj_loop_stats, uavtraj_loop_stop, UavtrajLoop,
+    UavtrajLoopStats,
 };
 pub use crate::error::{
     uavtraj_last_error, uavtraj_last_error_message, uavtraj_status_name, CapiError, UavtrajStatus,

@@ -123,6 +123,8 @@ pub(crate) struct LoopSettings {
     pub position_box: ([f64; 3], [f64; 3]),
     pub max_time_s: f64,
     pub linear_solver: UavtrajLinearSolver,
+    /// `experiment.goal_tolerance_m`: a waypoint counts as passed within this distance.
+    pub goal_tolerance_m: f64,
 }
 
 /// A receding-horizon planner (opaque). Create it with `uavtraj_planner_create_from_toml` or
@@ -163,6 +165,7 @@ impl UavtrajPlanner {
                 position_box: (s.bounds.position_lower, s.bounds.position_upper),
                 max_time_s: s.solver.max_time_s,
                 linear_solver,
+                goal_tolerance_m: s.experiment.goal_tolerance_m,
             },
             radii,
             plan: None,
@@ -332,14 +335,20 @@ impl LoopSettings {
     /// The scenario check's rule for a goal: inside the position and the control box (a goal
     /// outside them cannot be reached, and the planner would only report failed solves).
     pub(crate) fn check_goal(&self, g: [f64; 3]) -> Result<(), CapiError> {
-        for (name, (lo, hi)) in [
+        self.check_point("goal", g)
+    }
+
+    /// [`Self::check_goal`]'s rule for any point the route must reach (`name` is how the error
+    /// names it: `goal`, `waypoints[3]`; the coordinate's index follows).
+    pub(crate) fn check_point(&self, name: &str, g: [f64; 3]) -> Result<(), CapiError> {
+        for (what, (lo, hi)) in [
             ("position box", self.position_box),
             ("control box", self.control_box),
         ] {
             for a in 0..3 {
                 if !(lo[a]..=hi[a]).contains(&g[a]) {
                     return Err(CapiError::invalid(format!(
-                        "goal[{a}] = {} lies outside the {name} [{}, {}]",
+                        "{name}[{a}] = {} lies outside the {what} [{}, {}]",
                         g[a], lo[a], hi[a]
                     )));
                 }

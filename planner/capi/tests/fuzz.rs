@@ -187,6 +187,12 @@ enum Op {
     },
     LoopStart(Option<prop::sample::Index>, bool),
     LoopSetGoal(Option<prop::sample::Index>, Option<[f64; 3]>),
+    LoopSetRoute(
+        Option<prop::sample::Index>,
+        Option<[f64; 3]>,
+        usize,
+        Option<Vec<f64>>,
+    ),
     LoopPush(
         Option<prop::sample::Index>,
         f64,
@@ -276,6 +282,8 @@ fn op() -> impl Strategy<Value = Op> {
         }),
         1 => (handle(), prop::bool::weighted(0.9)).prop_map(|(h, o)| Op::LoopStart(h, o)),
         1 => (handle(), vec3()).prop_map(|(h, g)| Op::LoopSetGoal(h, g)),
+        1 => (handle(), vec3(), 0usize..4, prop::option::weighted(0.9, values(0..12)))
+            .prop_map(|(h, g, c, w)| Op::LoopSetRoute(h, g, c, w)),
         2 => (handle(), prop_oneof![4 => 0.0..5.0f64, 1 => hostile_f64()], vec3(), 0usize..3,
               values(0..9), any::<bool>())
             .prop_map(|(h, t, x, c, p, v)| Op::LoopPush(h, t, x, c, p, v)),
@@ -860,6 +868,28 @@ fn run(pool: &mut Pool, op: &Op) -> Result<(), TestCaseError> {
                 let expect = match (i, g) {
                     (None, _) => null_arg("loop"),
                     (_, None) => null_arg("goal"),
+                    (_, Some(g)) => non_finite(g, "goal"),
+                };
+                check(op, s, &expect)?;
+            }
+            Op::LoopSetRoute(h, g, count, waypoints) => {
+                let i = pick(&pool.loops, h);
+                let ptr = i.map_or(null_mut(), |i| pool.loops[i].ptr);
+                // a buffer of 3·count values, as the header requires
+                let w = waypoints.clone().map(|mut w| {
+                    w.resize(3 * count, 0.75);
+                    w
+                });
+                let s = uavtraj_loop_set_route(
+                    ptr,
+                    g.as_ref().map_or(null(), |g| g.as_ptr()),
+                    w.as_ref().map_or(null(), |w| w.as_ptr()),
+                    *count,
+                );
+                let expect = match (i, g) {
+                    (None, _) => null_arg("loop"),
+                    (_, None) => null_arg("goal"),
+                    // A finite goal may still lie outside the boxes, which is checked first.
                     (_, Some(g)) => non_finite(g, "goal"),
                 };
                 check(op, s, &expect)?;
