@@ -271,6 +271,15 @@ typedef struct UavtrajLoopStats {
    * Waypoints of the route still to pass before the goal (`uavtraj_loop_set_route`).
    */
   size_t waypoints_left;
+  /**
+   * The scenario's safety filter is on (`experiment.safety_filter`; see
+   * `uavtraj_loop_command`).
+   */
+  bool safety_filter;
+  /**
+   * Commands the safety filter replaced with a dash so far.
+   */
+  size_t safety_dashes;
 } UavtrajLoopStats;
 
 /**
@@ -496,7 +505,12 @@ UavtrajStatus uavtraj_loop_push_observation(struct UavtrajLoop *lp,
  * The command for the UAV at state `x` (3 values) and time `t`: `u_opt` from the newest plan for
  * the current goal at `t` (or at its start, per the scenario's `u_opt` mode), plus the APF
  * correction of the last observed obstacle positions, clipped to the control box; written to
- * `u_out` (3 values). Without a plan for the current goal `u_opt` is `x` (hover, the APF still
+ * `u_out` (3 values). When the scenario's safety filter is on (`experiment.safety_filter`, as
+ * in `scenarios/lab.toml`), that command is first rolled out over the filter's horizon on the
+ * scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
+ * obstacles as predicted from the pushed observations; if it would come too close, a straight
+ * dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
+ * the commands it returned, so call this once per control step, at non-decreasing `t`. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
  * acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
  * `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
  *

@@ -6,6 +6,7 @@ use crate::ffi;
 use crate::planner::{LoopSettings, UavtrajLinearSolver, UavtrajPlanner};
 use planner::obstacle::PredictorKind;
 use planner::obstacle::{ObstacleModel, Prediction};
+use planner::safety::SafetyFilter;
 use planner::{Budget, Plan};
 use sim::closed_loop::{command, planned_command};
 use sim::estimator::ObstacleEstimator;
@@ -55,6 +56,11 @@ pub struct UavtrajLoopStats {
     pub last_escape: bool,
     /// Waypoints of the route still to pass before the goal (`uavtraj_loop_set_route`).
     pub waypoints_left: usize,
+    /// The scenario's safety filter is on (`experiment.safety_filter`; see
+    /// `uavtraj_loop_command`).
+    pub safety_filter: bool,
+    /// Commands the safety filter replaced with a dash so far.
+    pub safety_dashes: usize,
 }
 
 /// A running closed loop (opaque): a background optimizer, obstacle estimators and the newest
@@ -71,6 +77,11 @@ pub struct UavtrajLoop {
     /// The plan the command follows and the `t` of the first command that used it.
     current: Option<(Arc<Plan>, f64)>,
     observed: Option<Vec<[f64; 3]>>,
+    /// The obstacle velocities of the newest observation, if it gave them.
+    velocities: Option<Vec<f64>>,
+    /// The safety filter, when the scenario switches it on, and its dashes so far.
+    safety: Option<SafetyFilter>,
+    safety_dashes: usize,
     last_t: Option<f64>,
     observations: usize,
     records: Vec<SolveRecord>,
@@ -118,7 +129,13 @@ impl UavtrajLoop {
         }
     }
 
-    fn models(&self, velocities: Option<&[f64]>) -> Result<Vec<ObstacleModel>, CapiError> {
+    /// The obstacles as the estimators predict them, with the given velocities if any, and
+    /// their radii grown by `margin` metres.
+    fn models(
+        &self,
+        velocities: Option<&[f64]>,
+        margin: f64,
+    ) -> Result<Vec<ObstacleModel>, CapiError> {
         self.estimators
             .iter()
             .enumerate()
@@ -126,9 +143,7 @@ impl UavtrajLoop {
                 let mut m = e
                     .estimate(self.settings.predictor)
                     .ok_or_else(|| CapiError::Internal("estimator without observation".into()))?;
-                // The scenario's planning margin (`experiment.planning_margin_m`), as the
-                // simulated loop plans with it.
-                m.radius += self.settings.planning_margin_m;
+                m.radius += margin;
                 let Some(v) = velocities else { return Ok(m) };
                 let velocity = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
                 let prediction = match (self.settings.predictor, m.prediction) {
@@ -193,6 +208,11 @@ pub unsafe extern "C" fn uavtraj_loop_start(
             ));
         }
         let window = h.settings.estimator_window_s;
+        let safety = h
+            .settings
+            .safety
+            .map(|s| SafetyFilter::new(s, h.settings.vehicle))
+            .transpose()?;
         let lp = UavtrajLoop {
             optimizer: Some(optimizer),
             settings: h.settings.clone(),
@@ -210,6 +230,9 @@ pub unsafe extern "C" fn uavtraj_loop_start(
                 (p, at)
             }),
             observed: None,
+            velocities: None,
+            safety,
+            safety_dashes: 0,
             last_t: None,
             observations: 0,
             records: Vec::new(),
@@ -338,10 +361,13 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
             e.observe(t, q);
         }
         h.observed = Some(positions);
+        h.velocities = v.map(<[f64]>::to_vec);
         h.last_t = Some(t);
         h.observations += 1;
         h.pass(x);
-        let obstacles = h.models(v)?;
+        // The scenario's planning margin (`experiment.planning_margin_m`), as the simulated loop
+        // plans with it.
+        let obstacles = h.models(v, h.settings.planning_margin_m)?;
         if let Some(o) = &h.optimizer {
             o.request(PlanRequest {
                 t0: t,
@@ -361,7 +387,12 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
 /// The command for the UAV at state `x` (3 values) and time `t`: `u_opt` from the newest plan for
 /// the current goal at `t` (or at its start, per the scenario's `u_opt` mode), plus the APF
 /// correction of the last observed obstacle positions, clipped to the control box; written to
-/// `u_out` (3 values). Without a plan for the current goal `u_opt` is `x` (hover, the APF still
+/// `u_out` (3 values). When the scenario's safety filter is on (`experiment.safety_filter`, as
+/// in `scenarios/lab.toml`), that command is first rolled out over the filter's horizon on the
+/// scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
+/// obstacles as predicted from the pushed observations; if it would come too close, a straight
+/// dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
+/// the commands it returned, so call this once per control step, at non-decreasing `t`. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
 /// acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
 /// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
 ///
@@ -385,9 +416,12 @@ pub unsafe extern "C" fn uavtraj_loop_command(
         // SAFETY: forwarded contract.
         let out = unsafe { ffi::output(u_out, 3, 3, "u_out") }?;
         let mode = h.settings.u_opt;
-        let u_opt = h
-            .plan(t)
-            .map(|(p, at)| planned_command(&p.trajectory, t, mode, at));
+        let plan = h.plan(t).map(|(p, at)| (p.clone(), at));
+        let u_opt_at = |tau: f64| {
+            plan.as_ref()
+                .map(|(p, at)| planned_command(&p.trajectory, tau, mode, *at))
+        };
+        let u_opt = u_opt_at(t);
         let observed = h.observed.as_ref().ok_or_else(|| {
             CapiError::NotReady("push an observation before asking for a command".into())
         })?;
@@ -396,13 +430,31 @@ pub unsafe extern "C" fn uavtraj_loop_command(
             .copied()
             .zip(h.radii.iter().copied())
             .collect();
-        let (u, _) = command(
+        let (u, push) = command(
             u_opt.unwrap_or(x),
             x,
             &obstacles,
             h.settings.apf.as_ref(),
             h.settings.control_box,
         );
+        let u = if h.safety.is_some() {
+            // The obstacles as predicted, with their true radii (no planning margin).
+            let models = h.models(h.velocities.as_deref(), 0.0)?;
+            // What the loop would send next: the plan ahead, with the APF's push of now.
+            let nominal = |tau: f64| {
+                let u = u_opt_at(tau).unwrap_or(x);
+                [u[0] + push[0], u[1] + push[1], u[2] + push[2]]
+            };
+            let filter = h
+                .safety
+                .as_mut()
+                .ok_or_else(|| CapiError::Internal("safety filter vanished".into()))?;
+            let filtered = filter.filter(t, x, nominal, &models);
+            h.safety_dashes += usize::from(filtered.dash.is_some());
+            filtered.command
+        } else {
+            u
+        };
         out.copy_from_slice(&u);
         if !has_plan.is_null() {
             // SAFETY: not NULL and valid for one write (contract).
@@ -468,6 +520,8 @@ pub unsafe extern "C" fn uavtraj_loop_stats(
             last_infeasible: last.as_ref().is_some_and(|r| r.infeasible),
             last_escape: last.as_ref().is_some_and(|r| r.escape.is_some()),
             waypoints_left: h.route.len(),
+            safety_filter: h.safety.is_some(),
+            safety_dashes: h.safety_dashes,
         };
         // SAFETY: forwarded contract.
         unsafe { ffi::write(out, s, "out") }

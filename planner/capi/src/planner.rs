@@ -5,6 +5,7 @@ use crate::error::{guard, CapiError, UavtrajStatus};
 use crate::ffi;
 use planner::apf::ApfSettings;
 use planner::obstacle::{ObstacleModel, Prediction, PredictorKind};
+use planner::safety::{SafetySettings, Vehicle};
 use planner::{Budget, Plan, Planner, SolveMode};
 use sim::scenario::{distance_to_box, Scenario, UOptMode, MAX_START_OUTSIDE_BOX};
 use std::ffi::{c_char, CStr};
@@ -125,6 +126,11 @@ pub(crate) struct LoopSettings {
     pub linear_solver: UavtrajLinearSolver,
     /// `experiment.goal_tolerance_m`: a waypoint counts as passed within this distance.
     pub goal_tolerance_m: f64,
+    /// The safety filter in force (`experiment.safety_filter`), `None` when off.
+    pub safety: Option<SafetySettings>,
+    /// The vehicle the safety filter predicts: `uav.gains`, `experiment.command_delay_s`, the
+    /// velocity and control boxes.
+    pub vehicle: Vehicle,
 }
 
 /// A receding-horizon planner (opaque). Create it with `uavtraj_planner_create_from_toml` or
@@ -166,6 +172,13 @@ impl UavtrajPlanner {
                 max_time_s: s.solver.max_time_s,
                 linear_solver,
                 goal_tolerance_m: s.experiment.goal_tolerance_m,
+                safety: s.effective_safety(),
+                vehicle: Vehicle {
+                    gains: s.uav.gains,
+                    command_delay_s: s.experiment.command_delay_s,
+                    velocity: (s.bounds.velocity_lower, s.bounds.velocity_upper),
+                    control: (s.bounds.control_lower, s.bounds.control_upper),
+                },
             },
             radii,
             plan: None,

@@ -6,10 +6,12 @@
 //! Pacing: each optimizer request is solved before the simulated clock goes on (the test waits
 //! for the loop's solve counter), so the outcome does not depend on how loaded the machine is.
 
-use std::ffi::CStr;
 use std::ptr::{null, null_mut};
 use std::time::{Duration, Instant};
 use uavtraj::*;
+
+mod common;
+use common::{last_error, ok};
 
 const WAYPOINTS: &str = include_str!("../../../scenarios/waypoints.toml");
 /// The scenario's route and its `experiment.goal_tolerance_m` (the default, 0.05 m).
@@ -24,17 +26,6 @@ const GAIN: f64 = 1.0;
 /// Optimizer requests at the paper's 10 Hz, commands at its 60 Hz.
 const PUSH_DT: f64 = 0.1;
 const COMMANDS_PER_PUSH: usize = 6;
-
-fn last_error() -> String {
-    // SAFETY: `uavtraj_last_error` never returns NULL and the string is NUL-terminated.
-    unsafe { CStr::from_ptr(uavtraj_last_error()) }
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn ok(s: UavtrajStatus, what: &str) {
-    assert_eq!(s, UavtrajStatus::Ok, "{what}: {}", last_error());
-}
 
 fn obstacle_at(t: f64) -> [f64; 3] {
     [0.5 * t.cos(), 0.5 * t.sin(), 0.75]
