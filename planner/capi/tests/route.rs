@@ -263,3 +263,53 @@ fn a_bad_route_is_refused_and_changes_nothing() {
         uavtraj_planner_free(p);
     }
 }
+
+/// A plan that finished for the old route but is picked up only after the UAV has passed a
+/// waypoint is not followed: it would fly back to the waypoint. The loop keeps the plan it
+/// follows until one for the rest of the route arrives.
+#[test]
+fn a_plan_for_a_waypoint_already_passed_is_not_adopted() {
+    let (p, lp) = start_loop(true);
+    let obs = obstacle_at(0.1);
+    let start = START;
+    let mut u = [0.0; 3];
+    let mut has_plan = false;
+    // SAFETY: live handles; 3-value arrays and one bool.
+    unsafe {
+        // Plan A: from the start, through both waypoints. Nothing reads the loop while it is
+        // solved (`uavtraj_loop_stats` and `uavtraj_loop_command` would adopt it); a warm
+        // solve takes tens of milliseconds and is capped at `solver.max_time_s` = 1 s.
+        ok(
+            uavtraj_loop_push_observation(lp, 0.1, start.as_ptr(), 1, obs.as_ptr(), null()),
+            "push A",
+        );
+        std::thread::sleep(Duration::from_millis(1500));
+        // Then the UAV is measured at the first waypoint: the route drops it.
+        ok(
+            uavtraj_loop_push_observation(lp, 0.2, ROUTE[0].as_ptr(), 1, obs.as_ptr(), null()),
+            "push B",
+        );
+        ok(
+            uavtraj_loop_command(lp, 0.2, ROUTE[0].as_ptr(), u.as_mut_ptr(), &mut has_plan),
+            "command",
+        );
+        let st = stats(lp);
+        assert_eq!(st.waypoints_left, 1);
+        assert!(st.solves >= 1, "plan A was solved: {st:?}");
+        assert_eq!(
+            st.plan_start_time, 0.0,
+            "the loop still follows the plan solved before it started, not plan A (t0 = 0.1)"
+        );
+        // Plan B, for the rest of the route, is adopted once it arrives.
+        let waited = Instant::now();
+        while stats(lp).solves < 2 && waited.elapsed() < Duration::from_secs(30) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let st = stats(lp);
+        assert_eq!(st.last_status, UavtrajStatus::Ok, "{st:?}");
+        assert_eq!(st.plan_start_time, 0.2, "{st:?}");
+        ok(uavtraj_loop_stop(lp), "stop");
+        uavtraj_loop_free(lp);
+        uavtraj_planner_free(p);
+    }
+}
