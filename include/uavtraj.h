@@ -437,8 +437,9 @@ UavtrajStatus uavtraj_apf_command(const double *x,
  * `uavtraj_planner_sample` and must still be freed, but its setters and solve return
  * `NOT_READY`). The loop's first plan is the planner's last converged solve, if any: solve once
  * before starting so that commands follow a plan from the first step. The loop takes the goal,
- * obstacle radii, predictor (`experiment.predictor`), estimator window, APF, `u_opt` mode and
- * control box from the planner's scenario, and its waypoints as the route to the goal (see
+ * obstacle radii, predictor (`experiment.predictor`), estimator window, APF, safety filter
+ * (`experiment.safety_filter`), `u_opt` mode and control box from the planner's scenario, and
+ * its waypoints as the route to the goal (see
  * `uavtraj_loop_set_route`); every re-solve is warm and capped at
  * `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
  *
