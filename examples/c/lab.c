@@ -149,6 +149,8 @@ int main(int argc, char **argv) {
            duration, now_s() - wall0, legs, stats.solves, uavtraj_status_name(stats.last_status),
            no_plan_steps);
     printf("minimum clearance %.3f m, collision steps %ld\n", min_clearance, collisions);
+    printf("safety filter %s, %zu dashes\n", stats.safety_filter ? "on" : "off",
+           stats.safety_dashes);
     rc = collisions > 0 ? 1 : 0;
 
 done:
