@@ -439,15 +439,14 @@ UavtrajStatus uavtraj_apf_command(const double *x,
  * before starting so that commands follow a plan from the first step. The loop takes the goal,
  * obstacle radii, predictor (`experiment.predictor`), estimator window, APF, safety filter
  * (`experiment.safety_filter`), `u_opt` mode and control box from the planner's scenario, and
- * its waypoints as the route to the goal (see
- * `uavtraj_loop_set_route`); every re-solve is warm and capped at
- * `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
+ * its waypoints as the route to the goal (see `uavtraj_loop_set_route`); every re-solve is warm
+ * and capped at `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape)
+ * together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
  *
  * # Safety
  * `planner` must be NULL or a live handle; `out` NULL or valid for one pointer write.
  */
-UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner,
-                                 struct UavtrajLoop **out);
+UavtrajStatus uavtraj_loop_start(struct UavtrajPlanner *planner, struct UavtrajLoop **out);
 
 /**
  * Sets the goal the loop plans to (3 values). Plans for the previous goal are no longer
@@ -488,8 +487,8 @@ UavtrajStatus uavtraj_loop_set_route(struct UavtrajLoop *lp,
  * 3·count values, or NULL). The loop's estimators fit each obstacle's motion (per the
  * scenario's predictor) to the pushed history; given velocities replace the estimated ones.
  * A waypoint of the route within `experiment.goal_tolerance_m` of the UAV is dropped
- * (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
- * its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
+ * (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes
+ * the newest request whenever its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
  * time going backwards).
  *
  * # Safety
@@ -511,8 +510,8 @@ UavtrajStatus uavtraj_loop_push_observation(struct UavtrajLoop *lp,
  * scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
  * obstacles as predicted from the pushed observations; if it would come too close, a straight
  * dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
- * the commands it returned, so call this once per control step, at non-decreasing `t`. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
- * acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
+ * the commands it returned, so call this once per control step, at non-decreasing `t`. Without
+ * a plan for the current goal `u_opt` is `x` (hover, the APF still acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
  * `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
  *
  * # Safety

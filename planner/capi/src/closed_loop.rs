@@ -7,6 +7,7 @@ use crate::planner::{LoopSettings, UavtrajLinearSolver, UavtrajPlanner};
 use planner::obstacle::PredictorKind;
 use planner::obstacle::{ObstacleModel, Prediction};
 use planner::safety::SafetyFilter;
+use planner::vec3::dist;
 use planner::{Budget, Plan};
 use sim::closed_loop::{command, planned_command};
 use sim::estimator::ObstacleEstimator;
@@ -77,8 +78,10 @@ pub struct UavtrajLoop {
     /// The plan the command follows and the `t` of the first command that used it.
     current: Option<(Arc<Plan>, f64)>,
     observed: Option<Vec<[f64; 3]>>,
-    /// The obstacle velocities of the newest observation, if it gave them.
-    velocities: Option<Vec<f64>>,
+    /// The obstacles as predicted from the newest observation, with their true radii (what
+    /// the safety filter checks; the plans add the planning margin). They change only when an
+    /// observation is pushed, so commands do not estimate them again.
+    predicted: Vec<ObstacleModel>,
     /// The safety filter, when the scenario switches it on, and its dashes so far.
     safety: Option<SafetyFilter>,
     safety_dashes: usize,
@@ -123,27 +126,21 @@ impl UavtrajLoop {
     /// Drops the next waypoint when `x` is within the scenario's goal tolerance of it.
     fn pass(&mut self, x: [f64; 3]) {
         let tolerance = self.settings.goal_tolerance_m;
-        let near = |w: &[f64; 3]| (0..3).map(|a| (x[a] - w[a]).powi(2)).sum::<f64>().sqrt();
-        if self.route.first().is_some_and(|w| near(w) < tolerance) {
+        if self.route.first().is_some_and(|&w| dist(x, w) < tolerance) {
             self.route.remove(0);
         }
     }
 
     /// The obstacles as the estimators predict them, with the given velocities if any, and
-    /// their radii grown by `margin` metres.
-    fn models(
-        &self,
-        velocities: Option<&[f64]>,
-        margin: f64,
-    ) -> Result<Vec<ObstacleModel>, CapiError> {
+    /// their true radii.
+    fn models(&self, velocities: Option<&[f64]>) -> Result<Vec<ObstacleModel>, CapiError> {
         self.estimators
             .iter()
             .enumerate()
             .map(|(k, e)| {
-                let mut m = e
+                let m = e
                     .estimate(self.settings.predictor)
                     .ok_or_else(|| CapiError::Internal("estimator without observation".into()))?;
-                m.radius += margin;
                 let Some(v) = velocities else { return Ok(m) };
                 let velocity = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
                 let prediction = match (self.settings.predictor, m.prediction) {
@@ -169,9 +166,9 @@ impl UavtrajLoop {
 /// before starting so that commands follow a plan from the first step. The loop takes the goal,
 /// obstacle radii, predictor (`experiment.predictor`), estimator window, APF, safety filter
 /// (`experiment.safety_filter`), `u_opt` mode and control box from the planner's scenario, and
-/// its waypoints as the route to the goal (see
-/// `uavtraj_loop_set_route`); every re-solve is warm and capped at
-/// `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape) together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
+/// its waypoints as the route to the goal (see `uavtraj_loop_set_route`); every re-solve is warm
+/// and capped at `solver.max_time_s` of wall time, all its attempts (retry, elastic, escape)
+/// together. Errors: `NULL_POINTER`, `NOT_READY` (planner already moved).
 ///
 /// # Safety
 /// `planner` must be NULL or a live handle; `out` NULL or valid for one pointer write.
@@ -231,7 +228,7 @@ pub unsafe extern "C" fn uavtraj_loop_start(
                 (p, at)
             }),
             observed: None,
-            velocities: None,
+            predicted: Vec::new(),
             safety,
             safety_dashes: 0,
             last_t: None,
@@ -320,8 +317,8 @@ pub unsafe extern "C" fn uavtraj_loop_set_route(
 /// 3·count values, or NULL). The loop's estimators fit each obstacle's motion (per the
 /// scenario's predictor) to the pushed history; given velocities replace the estimated ones.
 /// A waypoint of the route within `experiment.goal_tolerance_m` of the UAV is dropped
-/// (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes the newest request whenever
-/// its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
+/// (`uavtraj_loop_set_route`). Then the optimizer is asked to re-plan from this state (it takes
+/// the newest request whenever its previous solve is done). Errors: `NULL_POINTER`, `INVALID_ARGUMENT` (NaN, wrong count,
 /// time going backwards).
 ///
 /// # Safety
@@ -362,14 +359,22 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
             e.observe(t, q);
         }
         h.observed = Some(positions);
-        h.velocities = v.map(<[f64]>::to_vec);
         h.last_t = Some(t);
         h.observations += 1;
         h.pass(x);
-        // The scenario's planning margin (`experiment.planning_margin_m`), as the simulated loop
-        // plans with it.
-        let obstacles = h.models(v, h.settings.planning_margin_m)?;
+        h.predicted = h.models(v)?;
         if let Some(o) = &h.optimizer {
+            // The scenario's planning margin (`experiment.planning_margin_m`), as the simulated
+            // loop plans with it.
+            let margin = h.settings.planning_margin_m;
+            let obstacles = h
+                .predicted
+                .iter()
+                .map(|m| ObstacleModel {
+                    radius: m.radius + margin,
+                    ..*m
+                })
+                .collect();
             o.request(PlanRequest {
                 t0: t,
                 start: x,
@@ -393,8 +398,8 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
 /// scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
 /// obstacles as predicted from the pushed observations; if it would come too close, a straight
 /// dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
-/// the commands it returned, so call this once per control step, at non-decreasing `t`. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
-/// acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
+/// the commands it returned, so call this once per control step, at non-decreasing `t`. Without
+/// a plan for the current goal `u_opt` is `x` (hover, the APF still acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
 /// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
 ///
 /// # Safety
@@ -438,23 +443,18 @@ pub unsafe extern "C" fn uavtraj_loop_command(
             h.settings.apf.as_ref(),
             h.settings.control_box,
         );
-        let u = if h.safety.is_some() {
-            // The obstacles as predicted, with their true radii (no planning margin).
-            let models = h.models(h.velocities.as_deref(), 0.0)?;
-            // What the loop would send next: the plan ahead, with the APF's push of now.
-            let nominal = |tau: f64| {
-                let u = u_opt_at(tau).unwrap_or(x);
-                [u[0] + push[0], u[1] + push[1], u[2] + push[2]]
-            };
-            let filter = h
-                .safety
-                .as_mut()
-                .ok_or_else(|| CapiError::Internal("safety filter vanished".into()))?;
-            let filtered = filter.filter(t, x, nominal, &models);
-            h.safety_dashes += usize::from(filtered.dash.is_some());
-            filtered.command
-        } else {
-            u
+        let u = match h.safety.as_mut() {
+            Some(filter) => {
+                // What the loop would send next: the plan ahead, with the APF's push of now.
+                let nominal = |tau: f64| {
+                    let u = u_opt_at(tau).unwrap_or(x);
+                    [u[0] + push[0], u[1] + push[1], u[2] + push[2]]
+                };
+                let filtered = filter.filter(t, x, nominal, &h.predicted);
+                h.safety_dashes += usize::from(filtered.dash.is_some());
+                filtered.command
+            }
+            None => u,
         };
         out.copy_from_slice(&u);
         if !has_plan.is_null() {
