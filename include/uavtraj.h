@@ -52,7 +52,7 @@
 /**
  * Minor version.
  */
-#define UAVTRAJ_VERSION_MINOR 1
+#define UAVTRAJ_VERSION_MINOR 2
 
 /**
  * Patch version.
@@ -510,9 +510,11 @@ UavtrajStatus uavtraj_loop_push_observation(struct UavtrajLoop *lp,
  * scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
  * obstacles as predicted from the pushed observations; if it would come too close, a straight
  * dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
- * the commands it returned, so call this once per control step, at non-decreasing `t`. Without
- * a plan for the current goal `u_opt` is `x` (hover, the APF still acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
- * `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
+ * the commands it returned, so call this once per control step: `t` must not be earlier than
+ * the last command's. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
+ * acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
+ * `NULL_POINTER`, `INVALID_ARGUMENT` (NaN; `t` earlier than the last command's, which leaves
+ * the loop as it was), `NOT_READY` (no observation pushed yet).
  *
  * # Safety
  * `lp` must be NULL or a live loop handle; `x` NULL or valid for 3 reads; `u_out` NULL or valid

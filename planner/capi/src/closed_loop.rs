@@ -86,6 +86,9 @@ pub struct UavtrajLoop {
     safety: Option<SafetyFilter>,
     safety_dashes: usize,
     last_t: Option<f64>,
+    /// The `t` of the newest command returned: commands must not go back in time (the safety
+    /// filter rolls out the ones it sent by their times).
+    last_command_t: Option<f64>,
     observations: usize,
     records: Vec<SolveRecord>,
 }
@@ -232,6 +235,7 @@ pub unsafe extern "C" fn uavtraj_loop_start(
             safety,
             safety_dashes: 0,
             last_t: None,
+            last_command_t: None,
             observations: 0,
             records: Vec::new(),
         };
@@ -398,9 +402,11 @@ pub unsafe extern "C" fn uavtraj_loop_push_observation(
 /// scenario's vehicle (`uav.gains`, `experiment.command_delay_s`, the velocity box) against the
 /// obstacles as predicted from the pushed observations; if it would come too close, a straight
 /// dash away replaces it (`UavtrajLoopStats::safety_dashes` counts them). The filter remembers
-/// the commands it returned, so call this once per control step, at non-decreasing `t`. Without
-/// a plan for the current goal `u_opt` is `x` (hover, the APF still acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
-/// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN), `NOT_READY` (no observation pushed yet).
+/// the commands it returned, so call this once per control step: `t` must not be earlier than
+/// the last command's. Without a plan for the current goal `u_opt` is `x` (hover, the APF still
+/// acts). `*has_plan` (may be NULL) tells which. Never blocks on a solve. Errors:
+/// `NULL_POINTER`, `INVALID_ARGUMENT` (NaN; `t` earlier than the last command's, which leaves
+/// the loop as it was), `NOT_READY` (no observation pushed yet).
 ///
 /// # Safety
 /// `lp` must be NULL or a live loop handle; `x` NULL or valid for 3 reads; `u_out` NULL or valid
@@ -421,6 +427,11 @@ pub unsafe extern "C" fn uavtraj_loop_command(
         let x = unsafe { ffi::vec3(x, "x") }?;
         // SAFETY: forwarded contract.
         let out = unsafe { ffi::output(u_out, 3, 3, "u_out") }?;
+        if let Some(last) = h.last_command_t.filter(|&last| t < last) {
+            return Err(CapiError::invalid(format!(
+                "time went backwards: t = {t} after the last command at {last}"
+            )));
+        }
         let mode = h.settings.u_opt;
         let plan = h.plan(t).map(|(p, at)| (p.clone(), at));
         let u_opt_at = |tau: f64| {
@@ -457,6 +468,7 @@ pub unsafe extern "C" fn uavtraj_loop_command(
             None => u,
         };
         out.copy_from_slice(&u);
+        h.last_command_t = Some(t);
         if !has_plan.is_null() {
             // SAFETY: not NULL and valid for one write (contract).
             unsafe { has_plan.write(u_opt.is_some()) };

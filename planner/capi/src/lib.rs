@@ -39,12 +39,12 @@ use std::ffi::c_char;
 /// Major version of the library this header belongs to.
 pub const UAVTRAJ_VERSION_MAJOR: u32 = 0;
 /// Minor version.
-pub const UAVTRAJ_VERSION_MINOR: u32 = 1;
+pub const UAVTRAJ_VERSION_MINOR: u32 = 2;
 /// Patch version.
 pub const UAVTRAJ_VERSION_PATCH: u32 = 0;
 /// The version as a string, `"MAJOR.MINOR.PATCH"` (the header builds its `UAVTRAJ_VERSION`
 /// macro from the three numbers, since cbindgen cannot emit string constants).
-pub const UAVTRAJ_VERSION: &str = "0.1.0";
+pub const UAVTRAJ_VERSION: &str = "0.2.0";
 
 /// The version of the loaded library as a static string (`"MAJOR.MINOR.PATCH"`); compare with
 /// `UAVTRAJ_VERSION` to detect a header/library mismatch. Never NULL.

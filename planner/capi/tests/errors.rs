@@ -466,6 +466,23 @@ fn not_ready_short_buffers_and_a_full_cycle() {
             UavtrajStatus::InvalidArgument,
             "`t`",
         );
+        // Commands may not go back in time (the safety filter rolls out what it sent by its
+        // times); the same time again is fine, and a refused call writes nothing.
+        assert_eq!(
+            uavtraj_loop_command(lp, 0.2, x.as_ptr(), u.as_mut_ptr(), &mut has_plan),
+            UavtrajStatus::Ok
+        );
+        let mut untouched = [7.0; 3];
+        expect(
+            uavtraj_loop_command(lp, 0.1, x.as_ptr(), untouched.as_mut_ptr(), &mut has_plan),
+            UavtrajStatus::InvalidArgument,
+            "t = 0.1 after the last command at 0.2",
+        );
+        assert_eq!(untouched, [7.0; 3]);
+        assert_eq!(
+            uavtraj_loop_command(lp, 0.2, x.as_ptr(), u.as_mut_ptr(), &mut has_plan),
+            UavtrajStatus::Ok
+        );
         let mut stats = std::mem::MaybeUninit::<UavtrajLoopStats>::uninit();
         assert_eq!(uavtraj_loop_stop(lp), UavtrajStatus::Ok);
         assert_eq!(

@@ -314,6 +314,8 @@ struct Loop {
     obstacles: usize,
     observed: bool,
     last_t: Option<f64>,
+    /// The `t` of the last command returned (commands must not go back in time).
+    last_command_t: Option<f64>,
 }
 
 #[derive(Default)]
@@ -858,6 +860,7 @@ fn run(pool: &mut Pool, op: &Op) -> Result<(), TestCaseError> {
                         obstacles,
                         observed: false,
                         last_t: None,
+                        last_command_t: None,
                     });
                 }
             }
@@ -948,6 +951,8 @@ fn run(pool: &mut Pool, op: &Op) -> Result<(), TestCaseError> {
                 let ptr = i.map_or(null_mut(), |i| pool.loops[i].ptr);
                 let mut u = [SENTINEL; 3];
                 let mut has_plan = false;
+                let backwards =
+                    i.is_some_and(|i| pool.loops[i].last_command_t.is_some_and(|l| *t < l));
                 let s = uavtraj_loop_command(
                     ptr,
                     *t,
@@ -972,6 +977,9 @@ fn run(pool: &mut Pool, op: &Op) -> Result<(), TestCaseError> {
                         None => null_arg("x"),
                         Some(x) if non_finite(x, "x").is_some() => non_finite(x, "x"),
                         Some(_) if !with_out => null_arg("u_out"),
+                        Some(_) if backwards => {
+                            Some((UavtrajStatus::InvalidArgument, "backwards".into()))
+                        }
                         Some(_) => None,
                     },
                 };
@@ -983,6 +991,9 @@ fn run(pool: &mut Pool, op: &Op) -> Result<(), TestCaseError> {
                         UavtrajStatus::NotReady
                     };
                     prop_assert_eq!(s, want, "{}", last_error());
+                }
+                if let (Some(i), UavtrajStatus::Ok) = (i, s) {
+                    pool.loops[i].last_command_t = Some(*t);
                 }
                 if s == UavtrajStatus::Ok {
                     prop_assert!(u.iter().all(|v| v.is_finite()), "command {u:?}");
