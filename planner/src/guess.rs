@@ -322,6 +322,64 @@ pub fn initial_guess(
     g
 }
 
+/// Step 5 (ours, not the paper's): lifts a guess off the horizontal plane it shares with every
+/// sphere centre, and returns whether it did.
+///
+/// When the start, the goal and every sphere centre lie at one height `z₀`, steps 1–4 push the
+/// nodes out radially, that is horizontally, and the whole guess stays in the plane `z = z₀`.
+/// With a position box symmetric about `z₀` (as in the lab, `z ∈ [0.5, 1]` about 0.75) the NLP
+/// is then mirror-symmetric about that plane and so is every Ipopt iterate, in exact arithmetic:
+/// the solve cannot leave the plane except along negative curvature, through rounding. In the lab
+/// the optimum does leave it (it flies the straight diagonal and climbs over the obstacle to the
+/// box's top, `T = 6` s), and the cold solve at N = 16 spent iterations 18–53 of 74 crawling
+/// there: each needed a Hessian perturbation `δ_w ≈ 1…6` for the direction `z` (the reduced
+/// Hessian's lowest eigenvalue was −1.0, on the `z` of the nodes beside the obstacle), and that
+/// `δ_w` shortened the steps along every other direction, whose curvature was 1e-3.
+///
+/// The lift: each interior node rises (or sinks) by `h sin(π τ_i)`, `τ_i ∈ [0, 1]` its node,
+/// with `h` half the room between `z₀` and the box's farther `z` bound (up when the rooms are
+/// equal), at most the largest radius (also when that side is unbounded). Nothing happens when a node or a centre is off the plane
+/// (by more than 1e-9 (1 + |z₀|)), when there are no spheres, or when the box leaves no room.
+/// Measured on the lab's first solve (`uavtraj solve scenarios/lab.toml --nodes N`) and the README
+/// (*Performance*, eighth step).
+pub fn lift_off_common_plane(
+    x: &mut [[f64; 3]],
+    tau: &[f64],
+    spheres: &[Sphere],
+    z_bounds: (f64, f64),
+) -> bool {
+    let (Some(first), Some(largest)) =
+        (x.first(), spheres.iter().map(|s| s.radius).reduce(f64::max))
+    else {
+        return false;
+    };
+    let z0 = first[2];
+    let tol = 1e-9 * (1.0 + z0.abs());
+    let on_plane = |z: f64| (z - z0).abs() <= tol;
+    if tau.len() != x.len()
+        || !x.iter().all(|p| on_plane(p[2]))
+        || !spheres.iter().all(|s| on_plane(s.center[2]))
+    {
+        return false;
+    }
+    let (up, down) = (z_bounds.1 - z0, z0 - z_bounds.0);
+    let room = up.max(down);
+    // (`f64::min` would turn a NaN room into the radius.) An unbounded side leaves the radius.
+    if room.is_nan() || room <= 0.0 {
+        return false;
+    }
+    let h = (0.5 * room).min(largest);
+    if !(h > 0.0 && h.is_finite()) {
+        return false;
+    }
+    let h = if up >= down { h } else { -h };
+    let n = x.len();
+    for (p, &t) in x[1..n - 1].iter_mut().zip(&tau[1..n - 1]) {
+        p[2] += h * (std::f64::consts::PI * t).sin();
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -601,5 +659,74 @@ mod tests {
             assert!(dist(*p, *q) < 1e-15);
         }
         assert!((g.t - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_guess_on_the_plane_of_every_centre_is_lifted_by_half_the_room() {
+        let c = Cgl::new(16).unwrap();
+        let sp = Sphere {
+            center: [0.5, 0.0, 0.75],
+            radius: 0.5,
+        };
+        let g = initial_guess(&c, START, GOAL, V, &[sp], 0.05);
+        assert!(
+            g.x.iter().all(|p| p[2] == 0.75),
+            "steps 1–4 stay in the plane"
+        );
+        let mut x = g.x.clone();
+        // Box z ∈ [0.5, 1.0]: equal room (0.25) on both sides, so up by h = 0.125.
+        assert!(lift_off_common_plane(&mut x, c.nodes(), &[sp], (0.5, 1.0)));
+        for (i, (p, q)) in x.iter().zip(&g.x).enumerate() {
+            let want = 0.75 + 0.125 * (std::f64::consts::PI * c.nodes()[i]).sin();
+            assert!(
+                (p[2] - want).abs() < 1e-15,
+                "node {i}: {} against {want}",
+                p[2]
+            );
+            assert_eq!((p[0], p[1]), (q[0], q[1]), "node {i} moves only in z");
+        }
+        assert_eq!(x[0], START);
+        assert_eq!(x[16], GOAL);
+        // More room below (z ∈ [0.0, 0.9]: 0.75 down, 0.15 up): down by min(0.375, R = 0.5).
+        let mut x = g.x.clone();
+        assert!(lift_off_common_plane(&mut x, c.nodes(), &[sp], (0.0, 0.9)));
+        assert!((x[8][2] - (0.75 - 0.375)).abs() < 1e-15, "{}", x[8][2]);
+        // A tall box, or none above: capped at the largest radius.
+        for top in [10.0, f64::INFINITY] {
+            let mut x = g.x.clone();
+            assert!(lift_off_common_plane(&mut x, c.nodes(), &[sp], (0.5, top)));
+            assert!((x[8][2] - 1.25).abs() < 1e-15, "{}", x[8][2]);
+        }
+    }
+
+    #[test]
+    fn a_guess_off_the_plane_or_without_room_is_left_alone() {
+        let c = Cgl::new(8).unwrap();
+        let base = straight_line(&c, START, GOAL, V).x;
+        let sphere = |z: f64| Sphere {
+            center: [0.0, 0.0, z],
+            radius: 0.5,
+        };
+        for (spheres, bounds) in [
+            (vec![sphere(0.76)], (0.5, 1.0)), // a centre 1 cm off the plane
+            (vec![sphere(0.75), sphere(0.7)], (0.5, 1.0)), // one of two off
+            (vec![], (0.5, 1.0)),             // no sphere
+            (vec![sphere(0.75)], (0.75, 0.75)), // no room
+            (vec![sphere(0.75)], (f64::NAN, f64::NAN)), // no box
+        ] {
+            let mut x = base.clone();
+            assert!(!lift_off_common_plane(&mut x, c.nodes(), &spheres, bounds));
+            assert_eq!(x, base);
+        }
+        // A goal at another height: the guess is not in one horizontal plane.
+        let mut x = straight_line(&c, START, [1.5, 1.5, 0.9], V).x;
+        let before = x.clone();
+        assert!(!lift_off_common_plane(
+            &mut x,
+            c.nodes(),
+            &[sphere(0.75)],
+            (0.5, 1.0)
+        ));
+        assert_eq!(x, before);
     }
 }

@@ -96,6 +96,12 @@ pub struct SolverConfig {
     /// [`Transcription::escape`]) and fly it if its clearance over the horizon is larger.
     /// Default on.
     pub elastic: bool,
+    /// Lift a cold solve's guess off the horizontal plane it shares with every obstacle centre
+    /// (step 5 of docs/design.md §4, [`crate::guess::lift_off_common_plane`]): on that plane a
+    /// mirror-symmetric NLP keeps Ipopt's iterates in it, and the lab's cold solve crawled for
+    /// half its iterations. Default on (a scenario's `solver.lift_guess`); off starts from the
+    /// paper's steps 1–4 alone.
+    pub lift_guess: bool,
 }
 
 /// How a solve should start.
@@ -204,6 +210,7 @@ impl Planner {
         validate_data(&data)?;
         let cgl = Cgl::with_degree(degree);
         let mut transcription = Transcription::new(cgl, &data)?;
+        transcription.lift_guess = config.lift_guess;
         let mode = match config.hessian {
             HessianKind::Exact => HessianMode::Exact,
             HessianKind::Lbfgs => HessianMode::LimitedMemory,
@@ -381,6 +388,7 @@ impl Planner {
         let mode = self.transcription.nlp().hessian_mode();
         let mut transcription = Transcription::new(self.transcription.cgl.clone(), &data)?;
         transcription.nlp_mut().set_hessian_mode(mode);
+        transcription.lift_guess = self.transcription.lift_guess;
         self.data = data;
         self.transcription = transcription;
         if let Some((_, slot)) = self.elastic.as_mut() {

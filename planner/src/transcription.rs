@@ -18,7 +18,7 @@ use crate::constraints::ConstraintVariant;
 use crate::constraints::{
     ElasticNode, ElasticSegment, NodeConstraint, SegmentConstraint, VelocityRegularization,
 };
-use crate::guess::{initial_guess, Sphere};
+use crate::guess::{initial_guess, lift_off_common_plane, Sphere};
 use crate::obstacle::ObstacleModel;
 use crate::vec3::dist;
 use crate::PlanError;
@@ -207,6 +207,9 @@ pub struct Transcription {
     variant: ConstraintVariant,
     /// Start cold solves from `u = x + ẋ/K` instead of the paper's `u = x`.
     pub consistent_controls: bool,
+    /// Lift a fresh guess off the horizontal plane it shares with every obstacle centre
+    /// ([`crate::guess::lift_off_common_plane`]; [`SolverConfig::lift_guess`](crate::SolverConfig::lift_guess)).
+    pub lift_guess: bool,
 }
 
 impl Transcription {
@@ -445,6 +448,7 @@ impl Transcription {
             num_obstacles: data.obstacles.len(),
             variant: data.variant,
             consistent_controls: true,
+            lift_guess: true,
         };
         t.update(data)?;
         Ok(t)
@@ -629,7 +633,11 @@ impl Transcription {
         let mut x = vec![0.0; l.num_variables()];
         let mut s = data.t0;
         for p in 0..l.phases {
-            let g = initial_guess(&self.cgl, legs[p], legs[p + 1], v_max, &spheres, 0.05);
+            let mut g = initial_guess(&self.cgl, legs[p], legs[p + 1], v_max, &spheres, 0.05);
+            if self.lift_guess {
+                let z = (data.position_box.0[2], data.position_box.1[2]);
+                lift_off_common_plane(&mut g.x, self.cgl.nodes(), &spheres, z);
+            }
             let t = g.t.clamp(MIN_PHASE_DURATION, MAX_PHASE_DURATION);
             for a in 0..3 {
                 let xa: Vec<f64> = g.x.iter().map(|p| p[a]).collect();

@@ -239,26 +239,49 @@ fn a_predicted_moving_obstacle_is_avoided_where_a_frozen_one_is_hit() {
     );
 }
 
+/// A warm re-solve is measured against what the planner would do without it: a cold solve from a
+/// fresh guess at the same state. Over the first half second of the lab (the UAV advanced along
+/// the first plan, the obstacle predicted at each time), each warm re-solve takes fewer iterations
+/// than that cold solve, and all of them together at most two thirds. (This test used to compare
+/// with the first cold solve, 74 iterations from the paper's guess; with the lifted guess that
+/// solve takes 30, and the first warm re-solve, as the contact with the obstacle changes, 16.
+/// Here: warm 16, 4, 3, 18, 6 against cold 32, 25, 25, 24, 25. README *Performance*, eighth
+/// step.)
 #[test]
-fn a_warm_re_solve_after_a_small_move_takes_at_most_half_the_cold_iterations() {
+fn warm_re_solves_take_fewer_iterations_than_cold_solves_of_the_same_state() {
     let s = Scenario::lab();
     let mut planner = s.planner().unwrap();
-    let cold = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
-    assert!(cold.converged());
-    let dt = 0.1;
-    let start = cold.trajectory.position(dt);
-    planner.set_start(start, dt).unwrap();
-    planner
-        .set_obstacles(vec![s.prediction_at(0, dt, PredictorKind::TurnRate)])
-        .unwrap();
-    let warm = planner.solve(SolveMode::Warm, &Budget::default()).unwrap();
-    assert!(warm.converged(), "{}", warm.status);
-    assert!(warm.warm() && !warm.retried_cold());
+    let first = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(first.converged());
+    let (mut warm_total, mut cold_total) = (0, 0);
+    let mut previous = first.clone();
+    for step in 1..=5 {
+        let dt = 0.1 * step as f64;
+        let start = previous.trajectory.position(dt);
+        let obstacles = vec![s.prediction_at(0, dt, PredictorKind::TurnRate)];
+        planner.set_start(start, dt).unwrap();
+        planner.set_obstacles(obstacles.clone()).unwrap();
+        let warm = planner.solve(SolveMode::Warm, &Budget::default()).unwrap();
+        assert!(warm.converged(), "t = {dt}: {}", warm.status);
+        assert!(warm.warm() && !warm.retried_cold(), "t = {dt}");
+        let mut fresh = s.planner().unwrap();
+        fresh.set_start(start, dt).unwrap();
+        fresh.set_obstacles(obstacles).unwrap();
+        let cold = fresh.solve(SolveMode::Cold, &Budget::default()).unwrap();
+        assert!(cold.converged(), "t = {dt}: {}", cold.status);
+        assert!(
+            warm.iterations() < cold.iterations(),
+            "t = {dt}: warm {} cold {}",
+            warm.iterations(),
+            cold.iterations()
+        );
+        warm_total += warm.iterations();
+        cold_total += cold.iterations();
+        previous = warm;
+    }
     assert!(
-        2 * warm.iterations() <= cold.iterations(),
-        "cold {} warm {}",
-        cold.iterations(),
-        warm.iterations()
+        3 * warm_total <= 2 * cold_total,
+        "warm {warm_total} cold {cold_total} iterations"
     );
 }
 
@@ -430,4 +453,49 @@ fn the_derivatives_of_the_whole_lab_problem_pass_the_checker() {
         .unwrap();
         assert!(report.passes(1e-6), "{variant:?}:\n{report}");
     }
+}
+
+/// The lab's first plan leaves the plane `z = 0.75` of the start, the goal and the obstacle's
+/// centre (over the obstacle or under it: the box `z ∈ [0.5, 1]` is symmetric about that plane,
+/// so both are optimal) and keeps the straight diagonal, whose `T` is `max_a |Δ_a| / v_a =
+/// 3 / 0.5 = 6` s: the change of height is free, `x` and `y` fly at their speed bound and `z`
+/// idles. The paper's guess lies on that plane, which the NLP is mirror-symmetric about; the
+/// lifted guess starts off it and reaches an optimum of the same `T` in fewer iterations (README
+/// *Performance*, eighth step: 74 → 30 at N = 16).
+#[test]
+fn the_lifted_guess_reaches_an_optimum_off_the_plane_in_fewer_iterations() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 16;
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let degree = planner::Degree::new(16).unwrap();
+    let mut results = Vec::new();
+    for lift in [true, false] {
+        let mut config = s.solver_config();
+        config.lift_guess = lift;
+        let mut p = Planner::new(degree, data.clone(), &config).unwrap();
+        let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+        assert!(plan.converged(), "lift {lift}: {}", plan.status);
+        assert!(
+            (plan.duration() - 6.0).abs() < 1e-3,
+            "lift {lift}: T = {}",
+            plan.duration()
+        );
+        let off = (0..=600)
+            .map(|k| (plan.trajectory.position(plan.duration() * k as f64 / 600.0)[2] - 0.75).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            off > 0.2,
+            "lift {lift}: the plan stays within {off} m of the plane"
+        );
+        results.push((plan.iterations(), plan.duration()));
+    }
+    let ((lifted, t_lifted), (paper, t_paper)) = (results[0], results[1]);
+    assert!(
+        lifted < paper,
+        "lifted {lifted} iterations, paper's guess {paper}"
+    );
+    assert!(
+        (t_lifted - t_paper).abs() < 1e-9,
+        "T {t_lifted} against {t_paper}"
+    );
 }

@@ -385,6 +385,10 @@ pub struct SolverSettings {
     /// clearance; when that plan cuts a sphere within the next 2 s, fly an escape plan instead if
     /// it keeps a larger clearance over them (`planner::SolverConfig::elastic`). Default true.
     pub elastic: bool,
+    /// Lift a cold solve's guess off the horizontal plane it shares with every obstacle centre
+    /// (docs/design.md §4 step 5, `planner::SolverConfig::lift_guess`); false starts from the
+    /// paper's steps 1–4 alone. Default true.
+    pub lift_guess: bool,
 }
 
 impl Default for SolverSettings {
@@ -397,6 +401,7 @@ impl Default for SolverSettings {
             warm_max_iterations: 100,
             max_refinements: 3,
             elastic: true,
+            lift_guess: true,
             // Default linear solver: [`LinearSolverKind::Auto`], which a planner resolves to
             // [`LinearSolverKind::Builtin`] when its library is found, else to [`LinearSolverKind::Mumps`].
             //
@@ -528,6 +533,7 @@ impl Scenario {
             linear_solver: s.linear_solver.to_ipopt(),
             max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
             elastic: s.elastic,
+            lift_guess: s.lift_guess,
         }
     }
 
