@@ -4,7 +4,7 @@
 Record the factorizations of a solve with the built-in linear solver, then read them here:
 
     UAVTRAJ_KKT_RECORD=/tmp/cold.bin cargo run --release -p planner --example receding -- 16
-    python3 benches/kkt/reduced_hessian.py /tmp/cold.bin --nx 104 --ns 76 --nc 58 --calls 0:160 --show 60,61
+    python3 benches/kkt/reduced_hessian.py /tmp/cold.bin --nx 104 --ns 76 --nc 58 --calls 0:154 --show 60,61
 
 Ipopt's augmented system is ordered x (nx), slacks s (ns), equality multipliers (nc), inequality
 multipliers (ns). For every call the script prints one character: '.' when the matrix has the

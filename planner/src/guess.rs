@@ -330,18 +330,19 @@ pub fn initial_guess(
 /// With a position box symmetric about `z₀` (as in the lab, `z ∈ [0.5, 1]` about 0.75) the NLP
 /// is then mirror-symmetric about that plane and so is every Ipopt iterate, in exact arithmetic:
 /// the solve cannot leave the plane except along negative curvature, through rounding. In the lab
-/// the optimum does leave it (it flies the straight diagonal and climbs over the obstacle to the
-/// box's top, `T = 6` s), and the cold solve at N = 16 spent iterations 18–53 of 74 crawling
-/// there: each needed a Hessian perturbation `δ_w ≈ 1…6` for the direction `z` (the reduced
-/// Hessian's lowest eigenvalue was −1.0, on the `z` of the nodes beside the obstacle), and that
-/// `δ_w` shortened the steps along every other direction, whose curvature was 1e-3.
+/// the optimum does leave it (it flies the straight diagonal and passes over the obstacle at the
+/// box's top, or under it at the bottom, `T = 6` s), and the cold solve at N = 16 spent
+/// iterations 18–53 of 74 crawling there: each needed a Hessian perturbation `δ_w ≈ 1…6` for
+/// the direction `z` (the reduced Hessian's lowest eigenvalue was −1.0, on the `z` of the nodes
+/// beside the obstacle), and that `δ_w` shortened the steps along every other direction, whose
+/// curvature was 1e-3.
 ///
 /// The lift: each interior node rises (or sinks) by `h sin(π τ_i)`, `τ_i ∈ [0, 1]` its node,
 /// with `h` half the room between `z₀` and the box's farther `z` bound (up when the rooms are
-/// equal), at most the largest radius (also when that side is unbounded). Nothing happens when a node or a centre is off the plane
-/// (by more than 1e-9 (1 + |z₀|)), when there are no spheres, or when the box leaves no room.
-/// Measured on the lab's first solve (`uavtraj solve scenarios/lab.toml --nodes N`) and the README
-/// (*Performance*, eighth step).
+/// equal), at most the largest radius (also when that side is unbounded). Nothing happens when
+/// a node or a centre is off the plane (by more than 1e-9 (1 + |z₀|)), when there are no
+/// spheres, or when the box leaves no room. Measured on the lab's first solve (`uavtraj solve
+/// scenarios/lab.toml --nodes N`) and in the README (*Performance*, eighth step).
 pub fn lift_off_common_plane(
     x: &mut [[f64; 3]],
     tau: &[f64],
