@@ -150,7 +150,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or(0);
     let mut a = vec![0.0; la.max(1 << 16)];
     let mut iw = vec![0i32; la.max(1 << 16)];
-    let (mut pivoted, mut failed) = (0usize, 0usize);
+    // Calls by path, and how many of each path's calls were singular.
+    let (mut pivoted, mut failed, mut failed_pivoted) = (0usize, 0usize, 0usize);
     let mut negative = Vec::with_capacity(calls.len());
     let mut seconds = 0.0;
     for pass in 0..=repeat {
@@ -166,6 +167,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     Ok(f) => negative.push(f.negative as i64),
                     Err(_) => {
                         failed += 1;
+                        failed_pivoted += usize::from(trace.pivoted);
                         negative.push(-1);
                     }
                 }
@@ -177,9 +179,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let per_call = |s: f64| s / (repeat.max(1) * calls.len()) as f64 * 1e6;
     println!(
-        "as ma27bd_:       {:9.1} us per call; {} unpivoted, {pivoted} pivoted, {failed} failed",
+        "as ma27bd_:       {:9.1} us per call; {} unpivoted, {pivoted} pivoted; {failed} singular \
+         ({failed_pivoted} of them on the pivoted path)",
         per_call(seconds),
-        calls.len() - pivoted - failed,
+        calls.len() - pivoted,
     );
 
     // The pivoted path alone.

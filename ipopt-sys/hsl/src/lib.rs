@@ -16,8 +16,10 @@
 //!   was no faster overall). Otherwise a multifrontal LDLᵀ over the supernodes with threshold
 //!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the parent front the variables no
 //!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
-//!   of negative eigenvalues. A matrix singular to working accuracy gives `INFO(1) = -5`,
-//!   which Ipopt answers with regularization: the solver never perturbs the matrix itself.
+//!   of negative eigenvalues. A matrix that leaves a pivot of at most
+//!   [`ZERO_PIVOT_ROW_RELATIVE`] (1e-20) times its row's largest entry, or of at most `CNTL(3)`,
+//!   is singular (`INFO(1) = -5`), which Ipopt answers with regularization: the solver never
+//!   perturbs the matrix itself.
 //! * [`ma27cd_`] — solve with the factors.
 //! * [`ma27id_`] — default controls.
 //!
@@ -55,7 +57,7 @@
 //! | -2 | `NZ < 0` |
 //! | -3 | `LIW` too small; `INFO(2)` = the size needed |
 //! | -4 | `LA` too small; `INFO(2)` = the size needed |
-//! | -5 | the matrix is singular (to working accuracy); `INFO(2)` = pivots found before |
+//! | -5 | the matrix is singular (a zero pivot, as above); `INFO(2)` = pivots found before |
 //! | -7 | `IKEEP` does not hold a valid pivot order (call `ma27ad_` first) |
 //! | -99 | internal error (a caught panic) |
 //!
@@ -96,8 +98,25 @@ const TAG_SIMPLICIAL: i32 = 1;
 const TAG_MULTIFRONTAL: i32 = 3;
 const HEADER: usize = 3;
 
-/// A pivot is zero when `|d| ≤ ZERO_PIVOT_RELATIVE · max_j |a_kj|` (its row in the original
+/// A pivot is zero when `|d| ≤ ZERO_PIVOT_ROW_RELATIVE · max_j |a_kj|` (its row in the original
 /// matrix), or `≤ CNTL(3)`.
+///
+/// Close to MA27's own rule, under which only a pivot of exactly zero (or `≤ CNTL(3)`, 0 by
+/// default and in Ipopt) is zero. A 1×1 pivot must pass the threshold test `|d| ≥ u·γ` as well,
+/// so a tiny pivot beside larger entries of its column is delayed, not accepted. The row's largest
+/// original entry says little about a pivot's rounding error: near a solution a KKT row can hold
+/// an entry of 1e6 beside a barrier term of 1e12, and its pivot after elimination is a difference
+/// of O(1) numbers. At `64 ε` (2.8e-14) this rule called such pivots zero: Ipopt then took the
+/// matrix for singular and corrected it, and on the paper's NLP at N = 16 and 32 our solver took
+/// 180 and 220 iterations where MUMPS took 128 and 99 (`scripts/bench-peer --cases
+/// lab/paper/reg --nodes 16,32 --no-warm`). At `1e-20` the counts are MUMPS's. It is not zero
+/// because rounding can leave a residue on an exactly singular matrix: one of the duplicated-row
+/// KKT matrices of `tests/entry_points.rs` keeps a pivot between `1e-30` and `1e-25` of its row.
+pub const ZERO_PIVOT_ROW_RELATIVE: f64 = 1e-20;
+
+/// A 2×2 pivot is singular when `|det| ≤ ZERO_PIVOT_RELATIVE · max(|a_jj a_rr|, a_jr²)`: the
+/// determinant is a difference of those two products, so this is a test of cancellation, which
+/// `ZERO_PIVOT_ROW_RELATIVE` is not.
 pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
@@ -414,10 +433,11 @@ pub fn factorize_planned(
     (result, trace)
 }
 
-/// The zero-pivot tolerance of each (permuted) index of `mat` into `tol`: `ZERO_PIVOT_RELATIVE`
-/// times the largest entry of its own row of the matrix, or `zero` (`CNTL(3)`) if larger. KKT
-/// matrices near a solution mix barrier terms of 1e12 and more with O(1) rows, and a tolerance
-/// relative to the largest entry overall would call perfectly good pivots of the small rows zero.
+/// The zero-pivot tolerance of each (permuted) index of `mat` into `tol`:
+/// `ZERO_PIVOT_ROW_RELATIVE` times the largest entry of its own row of the matrix, or `zero`
+/// (`CNTL(3)`) if larger. KKT matrices near a solution mix barrier terms of 1e12 and more with
+/// O(1) rows, and a tolerance relative to the largest entry overall would call perfectly good
+/// pivots of the small rows zero.
 pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
     sparse::reset(tol, mat.n, 0.0);
     for k in 0..mat.n {
@@ -428,7 +448,7 @@ pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
         }
     }
     for t in tol.iter_mut() {
-        *t = zero.max(ZERO_PIVOT_RELATIVE * *t);
+        *t = zero.max(ZERO_PIVOT_ROW_RELATIVE * *t);
     }
 }
 

@@ -313,6 +313,43 @@ fn a_singular_matrix_is_reported_as_singular() {
 }
 
 #[test]
+fn a_small_pivot_in_a_row_of_large_entries_is_a_pivot_not_a_zero() {
+    // [[1e12, 1e6], [1e6, 1 + s]]: eliminating the first index leaves the pivot
+    // 1 + s − 1e12/1e12 = s exactly (1 + s is stored to within 1e-16), so det = 1e12 · s and
+    // the inertia is that of s. Barrier terms of 1e12 beside O(1) entries give KKT rows like
+    // this one near a solution; a zero test relative to the row's largest entry (1e6) called
+    // s = 1e-9 zero and sent Ipopt into its singular-matrix corrections.
+    for s in [1e-9, -1e-9, 1e-12, -3e-7] {
+        let mut t = Triplets::new(2);
+        t.push(0, 0, 1e12);
+        t.push(1, 0, 1e6);
+        t.push(1, 1, 1.0 + s);
+        let an = analyse(&t);
+        let f = factor(&t, &an, 5.0);
+        assert_eq!(f.info[0], 0, "s = {s}: reported singular");
+        let negative = usize::from(s < 0.0);
+        assert_eq!(
+            f.info[14] as usize, negative,
+            "s = {s}: negative eigenvalues"
+        );
+        // The solution itself is as ill-conditioned as the matrix (cond ≈ 1e12 / |s|); its
+        // residual is what a stable factorization keeps small.
+        let b = [2e6, 2.0 + s];
+        let mut x = b;
+        solve(&f, &an, &mut x);
+        let r = residual(&t.dense(), &x, &b);
+        assert!(r < 1e-12, "s = {s}: relative residual {r:e}, x = {x:?}");
+    }
+    // s = 0 is singular: the pivot is exactly zero.
+    let mut t = Triplets::new(2);
+    t.push(0, 0, 1e12);
+    t.push(1, 0, 1e6);
+    t.push(1, 1, 1.0);
+    let an = analyse(&t);
+    assert_eq!(factor(&t, &an, 5.0).info[0], -5);
+}
+
+#[test]
 fn a_non_finite_matrix_is_singular_not_a_crash() {
     let mut t = Triplets::new(2);
     t.push(0, 0, f64::NAN);
