@@ -31,6 +31,9 @@ struct Pattern {
     slots: Vec<usize>,
     lower: multifrontal::Lower,
     sn: Supernodes,
+    /// Nonzeros of `L`, its longest column, and `Σ_j c_j²` (the simplicial path's
+    /// multiply-adds, up to a factor) over its column counts `c_j`.
+    shape: (usize, usize, f64),
 }
 
 impl Pattern {
@@ -47,6 +50,11 @@ impl Pattern {
             plan: hsl::Plan::new(c.n, &c.irn, &c.icn, &c.order)?,
             lower: multifrontal::Lower::of(&mat),
             sn: Supernodes::relaxed(&sym),
+            shape: (
+                sym.nnz,
+                sym.counts.iter().copied().max().unwrap_or(0),
+                sym.counts.iter().map(|&c| (c * c) as f64).sum(),
+            ),
             mat,
             slots,
         })
@@ -140,6 +148,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         calls.len(),
         patterns.len()
     );
+    for (k, p) in patterns.iter().enumerate() {
+        let (nnz, longest, squares) = p.shape;
+        println!(
+            "pattern {k}: n {}, nnz(L) {nnz}, longest column of L {longest}, sum of squared column counts {squares:.3e}",
+            p.mat.n
+        );
+    }
 
     // As ma27bd_ does it.
     let mut scratch = hsl::Scratch::default();

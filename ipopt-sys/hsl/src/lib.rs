@@ -9,11 +9,13 @@
 //!   factors need without delayed pivots (`INFO(5)`, `INFO(6)`).
 //! * [`ma27bd_`] — factorization: first a simplicial LDLᵀ in the analysed order without
 //!   pivoting, accepted when every pivot passes MA27's threshold test (`|L| ≤ 1/u`, `u =
-//!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route,
-//!   which most factorizations of a cold lab solve take (93 % at N = 16 and 32); near a
-//!   solution (every warm re-solve) the multipliers grow past `1/u` and it fails, but trying it
-//!   first costs little (on matrices recorded from the lab, going straight to the pivoted path
-//!   was no faster overall). Otherwise a multifrontal LDLᵀ over the supernodes with threshold
+//!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route
+//!   for small fronts, which most factorizations of a cold lab solve at N = 16 take (35 of 44);
+//!   near a solution (every warm re-solve) the multipliers grow past `1/u` and it fails, but
+//!   trying it first costs little (on matrices recorded from the lab at N = 16, going straight
+//!   to the pivoted path was no faster overall). It only runs when `L`'s longest column is
+//!   shorter than [`SIMPLICIAL_MAX_COLUMN`]: above that (the lab from N = 20) the multifrontal
+//!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the supernodes with threshold
 //!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the parent front the variables no
 //!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
 //!   of negative eigenvalues. A matrix that leaves a pivot of at most
@@ -118,6 +120,19 @@ pub const ZERO_PIVOT_ROW_RELATIVE: f64 = 1e-20;
 /// determinant is a difference of those two products, so this is a test of cancellation, which
 /// `ZERO_PIVOT_ROW_RELATIVE` is not.
 pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
+
+/// The unpivoted (simplicial) attempt runs first only when the longest column of `L` (in the
+/// analysed order, without pivoting) has fewer entries than this; otherwise the multifrontal
+/// factorization runs at once.
+///
+/// The simplicial path works column by column with scattered updates; the multifrontal one
+/// works on dense fronts, which pays once the fronts are large. In the lab's KKT matrices the
+/// longest column is the dense block that the Chebyshev differentiation matrix couples (46
+/// entries at N = 16, 58 at N = 20, 94 at N = 32, 190 at N = 64). Recorded cold solves replayed
+/// (`examples/replay.rs`, mean per call, the unpivoted attempt first against the multifrontal
+/// path alone): 155 against 198 µs at N = 16 (static, two-obstacles and moving-obstacle alike),
+/// 290 against 263 at N = 20, 865 against 604 at N = 32, 5539 against 2460 at N = 64.
+pub const SIMPLICIAL_MAX_COLUMN: usize = 52;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
 /// `CNTL(1)` asks for.
@@ -358,6 +373,9 @@ pub struct Plan {
     sym: sparse::Symbolic,
     sn: Option<Supernodes>,
     lower: Option<multifrontal::Lower>,
+    /// Whether the unpivoted attempt runs first: only when `L`'s longest column is shorter than
+    /// [`SIMPLICIAL_MAX_COLUMN`].
+    simplicial_first: bool,
 }
 
 impl Plan {
@@ -372,6 +390,7 @@ impl Plan {
             slot[k] = at;
         }
         let sym = sparse::symbolic(&mat);
+        let longest = sym.counts.iter().copied().max().unwrap_or(0);
         Some(Self {
             nz: irn.len(),
             iperm,
@@ -380,6 +399,7 @@ impl Plan {
             sym,
             sn: None,
             lower: None,
+            simplicial_first: longest < SIMPLICIAL_MAX_COLUMN,
         })
     }
 }
@@ -425,8 +445,14 @@ pub fn factorize_planned(
     let u = if u.is_finite() { u } else { 0.0 };
     let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
     let u = u.clamp(MIN_PIVOT_THRESHOLD, 0.5);
-    // First the unpivoted attempt; if a pivot fails the test, the pivoted factorization.
-    let result = match simplicial(plan, scratch, a, iw, u, &mut trace) {
+    // First the unpivoted attempt where it is the cheaper path; if a pivot fails the test, the
+    // pivoted factorization.
+    let unpivoted = if plan.simplicial_first {
+        simplicial(plan, scratch, a, iw, u, &mut trace)
+    } else {
+        None
+    };
+    let result = match unpivoted {
         Some(f) => Ok(f),
         None => pivoted(plan, scratch, a, iw, u_pivoted, &mut trace),
     };

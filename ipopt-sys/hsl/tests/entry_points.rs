@@ -246,6 +246,38 @@ fn a_tridiagonal_spd_matrix_factors_without_pivoting() {
 }
 
 #[test]
+fn long_columns_go_straight_to_the_multifrontal_factorization() {
+    // A dense matrix of order n: whatever the order, L's first column has n − 1 entries below
+    // the diagonal. The unpivoted attempt runs first only below hsl::SIMPLICIAL_MAX_COLUMN, and
+    // IW(1) tells which path made the factors (1 simplicial, 3 multifrontal). Both must give
+    // the dense eigensolver's inertia and a solution with a small residual.
+    let limit = hsl::SIMPLICIAL_MAX_COLUMN;
+    for (n, layout) in [(limit, 1), (limit + 1, 3)] {
+        // n·diag(±1, every third index negative) + ones: indefinite, far from singular.
+        let mut t = Triplets::new(n);
+        for i in 0..n {
+            let d = if i % 3 == 0 { -(n as f64) } else { n as f64 };
+            t.push(i, i, d + 1.0);
+            for j in 0..i {
+                t.push(i, j, 1.0);
+            }
+        }
+        let mat = t.dense();
+        let (neg, zero, _) = eigen_inertia(&mat, 1e-12);
+        assert_eq!(zero, 0);
+        let an = analyse(&t);
+        let f = factor(&t, &an, 5.0);
+        assert_eq!(f.info[0], 0, "n = {n}");
+        assert_eq!(f.iw[0], layout, "n = {n}: factor layout");
+        assert_eq!(f.info[14] as usize, neg, "n = {n}: negative eigenvalues");
+        let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let mut x = b.clone();
+        solve(&f, &an, &mut x);
+        assert!(residual(&mat, &x, &b) < 1e-13, "n = {n}");
+    }
+}
+
+#[test]
 fn a_zero_diagonal_needs_a_two_by_two_pivot() {
     // [[0,1],[1,0]]: eigenvalues ±1; no 1×1 pivot exists.
     let mut t = Triplets::new(2);
