@@ -166,7 +166,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut a = vec![0.0; la.max(1 << 16)];
     let mut iw = vec![0i32; la.max(1 << 16)];
     // Calls by path, and how many of each path's calls were singular.
-    let (mut pivoted, mut failed, mut failed_pivoted) = (0usize, 0usize, 0usize);
+    let (mut unpivoted, mut pivoted) = (0usize, 0usize);
+    let (mut failed, mut failed_pivoted) = (0usize, 0usize);
     let mut negative = Vec::with_capacity(calls.len());
     let mut seconds = 0.0;
     for pass in 0..=repeat {
@@ -179,7 +180,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if pass == 0 {
                 pivoted += usize::from(trace.pivoted);
                 match result {
-                    Ok(f) => negative.push(f.negative as i64),
+                    Ok(f) => {
+                        unpivoted += usize::from(!trace.pivoted);
+                        negative.push(f.negative as i64)
+                    }
                     Err(_) => {
                         failed += 1;
                         failed_pivoted += usize::from(trace.pivoted);
@@ -194,10 +198,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let per_call = |s: f64| s / (repeat.max(1) * calls.len()) as f64 * 1e6;
     println!(
-        "as ma27bd_:       {:9.1} us per call; {} unpivoted, {pivoted} pivoted; {failed} singular \
-         ({failed_pivoted} of them on the pivoted path)",
+        "as ma27bd_:       {:9.1} us per call; {unpivoted} unpivoted, {pivoted} pivoted; {failed} \
+         singular ({failed_pivoted} of them on the pivoted path)",
         per_call(seconds),
-        calls.len() - pivoted,
     );
 
     // The pivoted path alone.

@@ -15,9 +15,9 @@
 //!   trying it first costs little (on matrices recorded from the lab at N = 16, going straight
 //!   to the pivoted path was no faster overall). It only runs when `L`'s longest column is
 //!   shorter than [`SIMPLICIAL_MAX_COLUMN`]: above that (the lab from N = 20) the multifrontal
-//!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the supernodes with threshold
-//!   pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the parent front the variables no
-//!   acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
+//!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the
+//!   supernodes with threshold pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the
+//!   parent front the variables no acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
 //!   of negative eigenvalues. A matrix that leaves a pivot of at most
 //!   [`ZERO_PIVOT_ROW_RELATIVE`] (1e-20) times its row's largest entry, or of at most `CNTL(3)`,
 //!   is singular (`INFO(1) = -5`), which Ipopt answers with regularization: the solver never
@@ -108,7 +108,7 @@ const HEADER: usize = 3;
 /// so a tiny pivot beside larger entries of its column is delayed, not accepted. The row's largest
 /// original entry says little about a pivot's rounding error: near a solution a KKT row can hold
 /// an entry of 1e6 beside a barrier term of 1e12, and its pivot after elimination is a difference
-/// of O(1) numbers. At `64 ε` (2.8e-14) this rule called such pivots zero: Ipopt then took the
+/// of O(1) numbers. At `64 ε` (1.4e-14) this rule called such pivots zero: Ipopt then took the
 /// matrix for singular and corrected it, and on the paper's NLP at N = 16 and 32 our solver took
 /// 180 and 220 iterations where MUMPS took 128 and 99 (`scripts/bench-peer --cases
 /// lab/paper/reg --nodes 16,32 --no-warm`). At `1e-20` the counts are MUMPS's. It is not zero

@@ -347,8 +347,8 @@ fn a_singular_matrix_is_reported_as_singular() {
 #[test]
 fn a_small_pivot_in_a_row_of_large_entries_is_a_pivot_not_a_zero() {
     // [[1e12, 1e6], [1e6, 1 + s]]: eliminating the first index leaves the pivot
-    // 1 + s − 1e12/1e12 = s exactly (1 + s is stored to within 1e-16), so det = 1e12 · s and
-    // the inertia is that of s. Barrier terms of 1e12 beside O(1) entries give KKT rows like
+    // fl(1 + s) − 1e12/1e12, which is s to within 1.1e-16 (the rounding of 1 + s; the rest is
+    // exact), so det ≈ 1e12 · s and the inertia is that of s. Barrier terms of 1e12 beside O(1) entries give KKT rows like
     // this one near a solution; a zero test relative to the row's largest entry (1e6) called
     // s = 1e-9 zero and sent Ipopt into its singular-matrix corrections.
     for s in [1e-9, -1e-9, 1e-12, -3e-7] {
