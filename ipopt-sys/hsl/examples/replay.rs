@@ -12,7 +12,8 @@
 //! then the pivoted path when it fails), and separately with the pivoted (multifrontal) path
 //! alone. It prints the mean time per call of each (over `K` passes after a first, untimed one;
 //! default 3), how many calls took which path, the pivoted path's delayed pivots, 2×2 pivots and
-//! deferred fronts per call, and the largest componentwise backward error of a solve with the
+//! deferred fronts per call (and how many fronts took their deferred children's updates group
+//! by group), and the largest componentwise backward error of a solve with the
 //! pivoted factors. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
 //! line, to compare two builds.
 
@@ -205,7 +206,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // The pivoted path alone.
     let mut ws = multifrontal::Workspace::default();
-    let (mut delayed, mut two, mut deferred, mut max_front, mut worst) = (0, 0, 0, 0, 0.0f64);
+    let (mut delayed, mut two, mut deferred, mut grouped) = (0, 0, 0, 0);
+    let (mut max_front, mut worst) = (0, 0.0f64);
     let mut seconds = 0.0;
     for (c, &k) in calls.iter().zip(&which) {
         let p = &mut patterns[k];
@@ -221,6 +223,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 delayed += f.delayed;
                 two += f.two_by_two;
                 deferred += f.deferred;
+                grouped += f.grouped;
                 max_front = max_front.max(f.max_front);
                 worst = worst.max(backward_error(&p.mat, f));
             }
@@ -228,11 +231,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mean = |v: usize| v as f64 / calls.len() as f64;
     println!(
-        "pivoted alone:    {:9.1} us per call; per call {:.1} delayed, {:.1} 2x2, {:.1} deferred fronts; largest front {max_front}; backward error up to {worst:.1e}",
+        "pivoted alone:    {:9.1} us per call; per call {:.1} delayed, {:.1} 2x2, {:.1} deferred fronts, {:.1} grouped parents; largest front {max_front}; backward error up to {worst:.1e}",
         per_call(seconds),
         mean(delayed),
         mean(two),
         mean(deferred),
+        mean(grouped),
     );
     if let Some(out) = inertia_out {
         let text: String = negative.iter().map(|v| format!("{v}\n")).collect();

@@ -31,8 +31,19 @@
 //! replaying the 176 factorizations of a cold solve, the pivoted factorization went from
 //! 6.12 to 2.40 ms (fastest of 3 alternating runs against the build before, `examples/replay.rs`,
 //! 2026-12-15; the README's Performance section has the other degrees).
+//!
+//! The parent subtracts its deferred children's updates as products of dense blocks (faer's
+//! kernels, one thread). On the lab's KKT matrices each child's `L₂₁` column is dense in
+//! structure but nonzero on one axis's rows only (the Hessian entries that couple the axes are
+//! exact zeros while no obstacle is near), so the columns are grouped by their nonzero rows and
+//! each group is one product on its own rows (`Factors::grouped`); at N = 64 the 191 × 191
+//! update takes three products of 64 rows instead of one of 191. Within a front, runs of up to
+//! [`PIVOT_RUN`] 1×1 pivots update the other fully summed columns in one pass, with the same
+//! operations in the same order as one pivot at a time.
 
 use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::{Accum, MatMut, MatRef, Par};
 
 /// Supernodes of up to this many columns are always merged into their parent by
 /// [`Supernodes::relaxed`].
@@ -237,6 +248,10 @@ pub struct Factors {
     /// Fronts whose own update was applied by their parent from the factors (see the module
     /// docs).
     pub deferred: usize,
+    /// Fronts that subtracted their deferred children's updates group by group, not as one
+    /// dense product: the children's `L₂₁` columns fall into groups by the rows where they are
+    /// nonzero, and a group nonzero on the rows `S` only updates `F(S, S)`.
+    pub grouped: usize,
 }
 
 /// An update matrix waiting for its parent, on the update stacks: its indices (the delayed
@@ -321,6 +336,10 @@ pub struct Workspace {
     /// own update applied by their parent, from the factors (see the module docs); `None`:
     /// [`DEFER_MIN_ROWS`].
     pub defer_min_rows: Option<usize>,
+    /// A parent subtracts its deferred children's updates group by group (see
+    /// [`Factors::grouped`]) when that costs at most this share of one dense product; `None`:
+    /// [`GROUPED_MAX_SHARE`].
+    pub grouped_max_share: Option<f64>,
     head: Vec<usize>,
     next: Vec<usize>,
     pending: Vec<Option<Update>>,
@@ -382,8 +401,10 @@ pub fn factor_in(
     let (lower_ptr, lower_rows) = (&lower.ptr, &lower.rows);
     let ns = sn.len();
     let defer_min_rows = ws.defer_min_rows.unwrap_or(DEFER_MIN_ROWS);
+    let grouped_max_share = ws.grouped_max_share.unwrap_or(GROUPED_MAX_SHARE);
     let Workspace {
         defer_min_rows: _,
+        grouped_max_share: _,
         head,
         next,
         pending,
@@ -419,6 +440,7 @@ pub fn factor_in(
     out.delayed = 0;
     out.max_front = 0;
     out.deferred = 0;
+    out.grouped = 0;
 
     // Children of each supernode, as linked lists.
     reset(head, ns, NONE);
@@ -542,7 +564,17 @@ pub fn factor_in(
             c = next[c];
         }
         if !late.is_empty() {
-            apply_deferred(front, nf, late, idx_stack, pos, out, panel);
+            let grouped = apply_deferred(
+                front,
+                nf,
+                late,
+                idx_stack,
+                pos,
+                out,
+                panel,
+                grouped_max_share,
+            );
+            out.grouped += usize::from(grouped);
         }
         if lowest.0 != usize::MAX {
             // The stacks shrink back when no update still waiting lies above the ones consumed.
@@ -729,11 +761,14 @@ struct Panel {
     panel: Vec<f64>,
     wpanel: Vec<f64>,
     tmp: Vec<f64>,
+    groups: Groups,
 }
 
 /// Subtracts the updates `L₂₁ D L₂₁ᵀ` of the deferred children `late` from the front: their
 /// `L₂₁` columns gathered side by side as `P` (rows: the front positions `U` any of them
-/// touches), `W = P D`, then `F(U, U) −= W Pᵀ` column by column through one buffer.
+/// touches), `W = P D`, then `F(U, U) −= P Wᵀ`: group by group when the columns fall into
+/// groups with few nonzero rows (true is returned), else as one dense product.
+#[allow(clippy::too_many_arguments)]
 fn apply_deferred(
     front: &mut [f64],
     nf: usize,
@@ -742,7 +777,8 @@ fn apply_deferred(
     pos: &[usize],
     out: &Factors,
     ws: &mut Panel,
-) {
+    grouped_max_share: f64,
+) -> bool {
     let Panel {
         mark,
         upos,
@@ -750,6 +786,7 @@ fn apply_deferred(
         panel,
         wpanel,
         tmp,
+        groups,
     } = ws;
     reset(mark, nf, false);
     for up in late {
@@ -815,23 +852,166 @@ fn apply_deferred(
         }
         col += npiv;
     }
-    tmp.resize(nu, 0.0);
-    for j in 0..nu {
-        let t = &mut tmp[j..nu];
-        t.fill(0.0);
-        for c in 0..k {
-            let wj = wpanel[c * nu + j];
-            if wj != 0.0 {
-                for (ti, &x) in t.iter_mut().zip(&panel[c * nu + j..(c + 1) * nu]) {
-                    *ti += x * wj;
-                }
-            }
-        }
-        let fc = upos[j] * nf;
-        for (&pi, &v) in upos[j..].iter().zip(t.iter()) {
+    if groups.find(panel, wpanel, nu, k, grouped_max_share) {
+        groups.subtract(front, nf, upos, panel, wpanel, nu, tmp);
+        return true;
+    }
+    let p = MatRef::from_column_major_slice(&panel[..nu * k], nu, k);
+    let w = MatRef::from_column_major_slice(&wpanel[..nu * k], nu, k);
+    let first = upos.first().copied().unwrap_or(0);
+    if nu > 0 && upos[nu - 1] - first == nu - 1 {
+        // U is a block of consecutive positions: subtract in place.
+        let dst = MatMut::from_column_major_slice_with_stride_mut(
+            &mut front[first + first * nf..],
+            nu,
+            nu,
+            nf,
+        );
+        lower_product(dst, Accum::Add, p, w, -1.0);
+        return false;
+    }
+    tmp.resize(nu * nu, 0.0);
+    let dst = MatMut::from_column_major_slice_mut(&mut tmp[..nu * nu], nu, nu);
+    lower_product(dst, Accum::Replace, p, w, 1.0);
+    scatter_subtract(front, nf, upos, &tmp[..nu * nu], nu);
+    false
+}
+
+/// `F(U, U) −= C` for the lower triangle of the `nu × nu` matrix `c` (column-major), `U` the
+/// increasing front positions `upos`.
+fn scatter_subtract(front: &mut [f64], nf: usize, upos: &[usize], c: &[f64], nu: usize) {
+    for (j, &pj) in upos.iter().enumerate() {
+        let fc = pj * nf;
+        for (&pi, &v) in upos[j..].iter().zip(&c[j * nu + j..(j + 1) * nu]) {
             front[pi + fc] -= v;
         }
     }
+}
+
+/// The panel's columns grouped by the rows where they (in `P` or in `W`) are nonzero. On the
+/// lab's KKT matrices the deferred children's `L₂₁` columns are dense in structure but each is
+/// nonzero only on the rows of one axis (the interleaved thirds of the rows below): the Hessian
+/// entries that couple the axes are exact zeros wherever no obstacle is near. A column whose
+/// nonzeros lie in the rows `S` only updates `F(S, S)`, so each group is one dense product of
+/// `|S|` rows instead of a share of one over all `nu`.
+#[derive(Default)]
+struct Groups {
+    /// Per column: a hash of its nonzero rows, and the column (sorted by hash, then column).
+    keys: Vec<(u64, usize)>,
+    /// Per column, the range of its nonzero rows in `rows`.
+    at: Vec<(usize, usize)>,
+    rows: Vec<usize>,
+    /// The groups: ranges of `keys`.
+    runs: Vec<(usize, usize)>,
+    gp: Vec<f64>,
+    gw: Vec<f64>,
+}
+
+/// Grouping pays off when the groups' products cost at most this share of the dense one
+/// (`Σ |S|² · columns` against `nu² · k`), by default ([`Workspace::grouped_max_share`]).
+pub const GROUPED_MAX_SHARE: f64 = 0.5;
+
+impl Groups {
+    /// Groups the `k` columns of the `nu × k` panels; false when the grouped products would not
+    /// save enough (the dense product is then used).
+    fn find(&mut self, panel: &[f64], wpanel: &[f64], nu: usize, k: usize, share: f64) -> bool {
+        self.keys.clear();
+        self.at.clear();
+        self.rows.clear();
+        self.runs.clear();
+        for c in 0..k {
+            let start = self.rows.len();
+            let (pc, wc) = (&panel[c * nu..(c + 1) * nu], &wpanel[c * nu..(c + 1) * nu]);
+            // FNV-1a over the nonzero rows.
+            let mut h = 0xcbf2_9ce4_8422_2325u64;
+            for (i, (&x, &y)) in pc.iter().zip(wc).enumerate() {
+                if x != 0.0 || y != 0.0 {
+                    self.rows.push(i);
+                    h = (h ^ i as u64).wrapping_mul(0x0100_0000_01b3);
+                }
+            }
+            self.at.push((start, self.rows.len()));
+            if self.rows.len() > start {
+                self.keys.push((h, c));
+            }
+        }
+        self.keys.sort_unstable();
+        let (mut cost, dense) = (0.0, (nu * nu) as f64 * k as f64);
+        let mut b = 0;
+        while b < self.keys.len() {
+            let (h, c0) = self.keys[b];
+            let lead = &self.rows[self.at[c0].0..self.at[c0].1];
+            let mut e = b + 1;
+            while e < self.keys.len() && self.keys[e].0 == h {
+                let (s, t) = self.at[self.keys[e].1];
+                if self.rows[s..t] != *lead {
+                    // A hash collision: not worth resolving.
+                    return false;
+                }
+                e += 1;
+            }
+            cost += (lead.len() * lead.len()) as f64 * (e - b) as f64;
+            self.runs.push((b, e));
+            b = e;
+        }
+        cost <= share * dense
+    }
+
+    /// Subtracts each group's product from the front.
+    #[allow(clippy::too_many_arguments)]
+    fn subtract(
+        &mut self,
+        front: &mut [f64],
+        nf: usize,
+        upos: &[usize],
+        panel: &[f64],
+        wpanel: &[f64],
+        nu: usize,
+        tmp: &mut Vec<f64>,
+    ) {
+        let mut gpos = Vec::new();
+        for &(b, e) in &self.runs {
+            let (s, t) = self.at[self.keys[b].1];
+            let rows = &self.rows[s..t];
+            let (m, kc) = (rows.len(), e - b);
+            self.gp.clear();
+            self.gw.clear();
+            for &(_, c) in &self.keys[b..e] {
+                self.gp.extend(rows.iter().map(|&i| panel[c * nu + i]));
+                self.gw.extend(rows.iter().map(|&i| wpanel[c * nu + i]));
+            }
+            let p = MatRef::from_column_major_slice(&self.gp[..m * kc], m, kc);
+            let w = MatRef::from_column_major_slice(&self.gw[..m * kc], m, kc);
+            tmp.resize(m * m, 0.0);
+            let dst = MatMut::from_column_major_slice_mut(&mut tmp[..m * m], m, m);
+            lower_product(dst, Accum::Replace, p, w, 1.0);
+            gpos.clear();
+            gpos.extend(rows.iter().map(|&i| upos[i]));
+            scatter_subtract(front, nf, &gpos, &tmp[..m * m], m);
+        }
+    }
+}
+
+/// The lower triangle of `dst = accum(dst) + alpha · P Wᵀ`, at the speed of a dense product
+/// (faer's kernels, sequential).
+fn lower_product(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    p: MatRef<'_, f64>,
+    w: MatRef<'_, f64>,
+    alpha: f64,
+) {
+    triangular::matmul(
+        dst,
+        BlockStructure::TriangularLower,
+        accum,
+        p,
+        BlockStructure::Rectangular,
+        w.transpose(),
+        BlockStructure::Rectangular,
+        alpha,
+        Par::Seq,
+    );
 }
 
 /// Entries of the packed lower triangle of an `m × m` matrix.
@@ -897,31 +1077,43 @@ fn partial_factor(
         match pivot {
             Pivot::One(j) => {
                 swap(f, nf, k, j, idx, tol);
-                let d = f[k + k * nf];
-                let (head, tail) = f.split_at_mut((k + 1) * nf);
-                let col_k = &mut head[k * nf..];
-                // Only the fully summed columns now (the pivot search reads nothing else); the
-                // block below them is updated once, blocked, after the last pivot.
-                for jj in k + 1..nfs {
-                    let w = col_k[jj];
-                    if w != 0.0 {
-                        let cj = w / d;
-                        let start = (jj - k - 1) * nf;
-                        let target = &mut tail[start + jj..start + nf];
-                        for (t, &v) in target.iter_mut().zip(&col_k[jj..nf]) {
-                            *t -= v * cj;
+                // A run of 1×1 pivots, each the first candidate `choose` would try: the next
+                // column is brought up to date by the run so far (it is all the test reads),
+                // and the rest of the fully summed columns take the whole run in one pass.
+                let mut b = 1;
+                let mut current = k + 1;
+                while b < PIVOT_RUN && k + b < nfs {
+                    let kb = k + b;
+                    for c in k..kb {
+                        let w = f[kb + c * nf];
+                        if w != 0.0 {
+                            let cj = w / f[c + c * nf];
+                            let (src, dst) = f.split_at_mut(kb * nf);
+                            let target = &mut dst[kb..nf];
+                            for (t, &v) in target.iter_mut().zip(&src[c * nf + kb..(c + 1) * nf]) {
+                                *t -= v * cj;
+                            }
                         }
                     }
+                    current = kb + 1;
+                    if !first_candidate_passes(f, nf, kb, u, tol) {
+                        break;
+                    }
+                    b += 1;
                 }
-                for v in &mut col_k[k + 1..nf] {
-                    *v /= d;
+                run_update(f, nf, k, b, current, nfs);
+                for c in k..k + b {
+                    let d = f[c + c * nf];
+                    for v in &mut f[c * nf + c + 1..(c + 1) * nf] {
+                        *v /= d;
+                    }
+                    if d < 0.0 {
+                        out.negative += 1;
+                    }
+                    kinds.push(kind::ONE);
+                    dd.push((d, 0.0));
                 }
-                if d < 0.0 {
-                    out.negative += 1;
-                }
-                kinds.push(kind::ONE);
-                dd.push((d, 0.0));
-                k += 1;
+                k += b;
             }
             Pivot::Two(j, r) => {
                 swap(f, nf, k, j, idx, tol);
@@ -967,6 +1159,80 @@ fn partial_factor(
         }
     }
     Ok(out)
+}
+
+/// Longest run of 1×1 pivots whose updates [`partial_factor`] applies to the other fully summed
+/// columns in one pass (each target column is read and written once per run, not once per
+/// pivot).
+pub const PIVOT_RUN: usize = 4;
+
+/// Whether the first candidate of `choose` at position `k`, column `k` itself, passes as a 1×1
+/// pivot: the same test on the same values (the column must be up to date; nothing else is
+/// read). False also where `choose` would report a singular row; `choose` then says so.
+fn first_candidate_passes(f: &[f64], nf: usize, k: usize, u: f64, tol: &[f64]) -> bool {
+    let akk = f[k + k * nf];
+    let gamma = abs_max(&f[k * nf + k + 1..(k + 1) * nf]);
+    if !akk.is_finite() || !gamma.is_finite() || gamma == 0.0 && akk.abs() <= tol[k] {
+        return false;
+    }
+    akk.abs() > tol[k] && akk.abs() >= u * gamma
+}
+
+/// Subtracts the updates of the `b` pivots `k..k + b` (their columns not yet divided by the
+/// pivots) from the fully summed columns `from..nfs`, rows from each column's diagonal down:
+/// the terms of each entry in pivot order and each skipped where its multiplier is zero, so the
+/// result is the one of `b` rank-1 updates in turn, bit for bit.
+fn run_update(f: &mut [f64], nf: usize, k: usize, b: usize, from: usize, nfs: usize) {
+    let (src, dst) = f.split_at_mut((k + b) * nf);
+    let cols = &src[k * nf..];
+    // Up to 4 terms (the kernels below); `PIVOT_RUN` may be lower.
+    const _: () = assert!(PIVOT_RUN <= 4);
+    let mut terms = [(0usize, 0.0f64); 4];
+    for jj in from..nfs {
+        let mut n = 0;
+        for i in 0..b {
+            let w = cols[i * nf + jj];
+            if w != 0.0 {
+                terms[n] = (i * nf, w / cols[i * nf + k + i]);
+                n += 1;
+            }
+        }
+        let start = (jj - k - b) * nf;
+        let target = &mut dst[start + jj..start + nf];
+        let len = nf - jj;
+        let col = |t: usize| &cols[terms[t].0 + jj..terms[t].0 + jj + len];
+        match n {
+            0 => {}
+            1 => {
+                let (v0, c0) = (col(0), terms[0].1);
+                for (t, &x0) in target.iter_mut().zip(v0) {
+                    *t -= x0 * c0;
+                }
+            }
+            2 => {
+                let (v0, c0, v1, c1) = (col(0), terms[0].1, col(1), terms[1].1);
+                for ((t, &x0), &x1) in target.iter_mut().zip(v0).zip(v1) {
+                    *t = *t - x0 * c0 - x1 * c1;
+                }
+            }
+            3 => {
+                let (v0, v1, v2) = (col(0), col(1), col(2));
+                let (c0, c1, c2) = (terms[0].1, terms[1].1, terms[2].1);
+                for (((t, &x0), &x1), &x2) in target.iter_mut().zip(v0).zip(v1).zip(v2) {
+                    *t = *t - x0 * c0 - x1 * c1 - x2 * c2;
+                }
+            }
+            _ => {
+                let (v0, v1, v2, v3) = (col(0), col(1), col(2), col(3));
+                let (c0, c1, c2, c3) = (terms[0].1, terms[1].1, terms[2].1, terms[3].1);
+                for ((((t, &x0), &x1), &x2), &x3) in
+                    target.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3)
+                {
+                    *t = *t - x0 * c0 - x1 * c1 - x2 * c2 - x3 * c3;
+                }
+            }
+        }
+    }
 }
 
 /// The deferred update of the rows below the fully summed ones: `C −= L₂₁ D L₂₁ᵀ` over the

@@ -708,8 +708,12 @@ fn the_thread_counters_count_each_call_and_the_pivoted_path() {
 /// in its axis's positions (a random differentiation matrix `D`) and touches its control and a
 /// shared duration `T`; each inequality row (multiplier y) ties a control and a position to a
 /// slack whose barrier term is tiny (inactive) or huge (active), as near a solution; an obstacle
-/// row per node ties its three axes together (with a slack, and a Hessian block).
-fn collocation_kkt(rng: &mut Rng, q: usize) -> Triplets {
+/// row per node ties its three axes together (with a slack, and a Hessian block). With
+/// `coupled` false, the obstacle rows and Hessian blocks keep their places in the pattern but
+/// hold exact zeros (but the obstacle rows' first axis), as where no obstacle is near: the axes
+/// are then coupled in structure only.
+fn collocation_kkt(rng: &mut Rng, q: usize, coupled: bool) -> Triplets {
+    let near = if coupled { 1.0 } else { 0.0 };
     let axes = 3 * q;
     // Layout: x (axes), u (axes), T, s (axes), λ (axes), y (axes), obstacle slacks (q) and
     // multipliers (q).
@@ -721,9 +725,11 @@ fn collocation_kkt(rng: &mut Rng, q: usize) -> Triplets {
         t.push(ov + i, ov + i, 0.0);
         t.push(ov + i, os + i, -1.0);
         for a in 0..3 {
-            t.push(ov + i, x + a * q + i, rng.sym());
+            // The first axis keeps its entry, so the row stays nonsingular on its own.
+            let w = if a == 0 { 1.0 } else { near };
+            t.push(ov + i, x + a * q + i, w * rng.sym());
             for b in 0..a {
-                t.push(x + a * q + i, x + b * q + i, 0.1 * rng.sym());
+                t.push(x + a * q + i, x + b * q + i, near * 0.1 * rng.sym());
             }
         }
     }
@@ -764,15 +770,46 @@ fn componentwise_error(m: &DMatrix<f64>, x: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The matrix of `t` in the order `hsl::analyse` chooses, and that order (the position of each
+/// variable).
+fn analysed(t: &Triplets) -> (hsl::sparse::UpperCsc, Vec<usize>) {
+    let rows: Vec<usize> = t.irn.iter().map(|&r| r as usize - 1).collect();
+    let cols: Vec<usize> = t.icn.iter().map(|&c| c as usize - 1).collect();
+    let mut ikeep = vec![0; 3 * t.n];
+    hsl::analyse(t.n, &t.irn, &t.icn, &mut ikeep, false).expect("analysis");
+    let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
+    let a = hsl::sparse::UpperCsc::from_triplets(t.n, &iperm, &rows, &cols, Some(&t.val));
+    (a, iperm)
+}
+
+/// Solves `m x = b` with multifrontal factors of `m` permuted by `iperm` (position of each
+/// variable), and gives the componentwise backward error of `x`.
+fn multifrontal_error(
+    f: &hsl::multifrontal::Factors,
+    iperm: &[usize],
+    m: &DMatrix<f64>,
+    b: &[f64],
+) -> f64 {
+    let mut xp = vec![0.0; b.len()];
+    for (i, &p) in iperm.iter().enumerate() {
+        xp[p] = b[i];
+    }
+    assert!(hsl::multifrontal::solve(
+        f.fronts, &f.ints, &f.reals, &mut xp
+    ));
+    let x: Vec<f64> = iperm.iter().map(|&p| xp[p]).collect();
+    componentwise_error(m, &x, b)
+}
+
 #[test]
 fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
     use hsl::multifrontal::{self, Supernodes};
-    use hsl::sparse::{self, UpperCsc};
+    use hsl::sparse;
     let mut rng = Rng(0x5eed_0fc0_ffee);
     let (mut deferred, mut delayed, mut checked) = (0, 0, 0);
     for case in 0..12 {
         let q = 4 + case % 6;
-        let t = collocation_kkt(&mut rng, q);
+        let t = collocation_kkt(&mut rng, q, true);
         let mat = t.dense();
         let (neg, zero, _) = eigen_inertia(&mat, 1e-13);
         assert_eq!(
@@ -797,12 +834,7 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
             assert!(r < 1e-10, "case {case}: backward error {r:e}");
         }
         // The multifrontal path alone, which defers the updates.
-        let rows: Vec<usize> = t.irn.iter().map(|&r| r as usize - 1).collect();
-        let cols: Vec<usize> = t.icn.iter().map(|&c| c as usize - 1).collect();
-        let mut ikeep = vec![0; 3 * t.n];
-        hsl::analyse(t.n, &t.irn, &t.icn, &mut ikeep, false).expect("analysis");
-        let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
-        let a = UpperCsc::from_triplets(t.n, &iperm, &rows, &cols, Some(&t.val));
+        let (a, iperm) = analysed(&t);
         let sym = sparse::symbolic(&a);
         // Every front that may be deferred is (these fronts are small), none is, the default.
         for defer_min_rows in [Some(0), Some(usize::MAX), None] {
@@ -822,13 +854,7 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
                 }
                 delayed += f.delayed;
                 let b: Vec<f64> = (0..t.n).map(|i| (i % 7) as f64 - 3.0).collect();
-                let mut xp = vec![0.0; t.n];
-                for i in 0..t.n {
-                    xp[iperm[i]] = b[i];
-                }
-                assert!(multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut xp));
-                let x_sol: Vec<f64> = (0..t.n).map(|i| xp[iperm[i]]).collect();
-                let r = componentwise_error(&mat, &x_sol, &b);
+                let r = multifrontal_error(f, &iperm, &mat, &b);
                 assert!(
                     r < 1e-10,
                     "case {case}, u {u}, {defer_min_rows:?}: backward error {r:e}"
@@ -843,4 +869,57 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
         delayed > 0,
         "no pivot was delayed: the tiny and huge barriers should need some"
     );
+}
+
+/// Where the axes are coupled in structure only (`collocation_kkt` with `coupled` false), the
+/// deferred children's columns are nonzero on one axis's rows each, and their parents subtract
+/// the updates axis by axis (`Factors::grouped`). Grouped or as one dense product (share 0),
+/// coupled or not, the inertia must be the eigenvalues' (nalgebra's) and the solutions backward
+/// stable.
+#[test]
+fn updates_grouped_by_their_nonzero_rows_give_the_exact_inertia() {
+    use hsl::multifrontal::{self, Supernodes};
+    use hsl::sparse;
+    let mut rng = Rng(0x0a11_5eed_0b57);
+    let (mut grouped, mut checked) = (0, 0);
+    for case in 0..8 {
+        let q = 6 + case % 4;
+        for coupled in [false, true] {
+            let t = collocation_kkt(&mut rng, q, coupled);
+            let mat = t.dense();
+            let (neg, zero, _) = eigen_inertia(&mat, 1e-13);
+            if zero > 0 {
+                // A near-singular draw (the decoupled rows leave less to lean on): its inertia
+                // is not a fair test of any factorization.
+                continue;
+            }
+            checked += 1;
+            let (a, iperm) = analysed(&t);
+            let sym = sparse::symbolic(&a);
+            let lower = multifrontal::Lower::of(&a);
+            let tol = vec![1e-14; t.n];
+            for share in [None, Some(0.0)] {
+                let mut ws = multifrontal::Workspace::default();
+                ws.defer_min_rows = Some(0);
+                ws.grouped_max_share = share;
+                let sn = Supernodes::relaxed(&sym);
+                multifrontal::factor_in(&a, &lower, &sn, &tol, 1e-2, &mut ws)
+                    .unwrap_or_else(|r| panic!("case {case}: singular after {r} pivots"));
+                let f = ws.factors();
+                let what = format!("case {case}, coupled {coupled}, share {share:?}");
+                assert_eq!(f.negative, neg, "{what}");
+                assert!(f.deferred > 0, "{what}: nothing deferred");
+                if share.is_some() {
+                    assert_eq!(f.grouped, 0, "{what}");
+                } else if !coupled {
+                    grouped += f.grouped;
+                }
+                let b: Vec<f64> = (0..t.n).map(|i| (i % 5) as f64 - 2.0).collect();
+                let r = multifrontal_error(f, &iperm, &mat, &b);
+                assert!(r < 1e-10, "{what}: backward error {r:e}");
+            }
+        }
+    }
+    assert!(checked >= 12, "only {checked} of 16 draws were nonsingular");
+    assert!(grouped > 0, "no parent grouped its deferred updates");
 }
