@@ -1161,9 +1161,12 @@ fn partial_factor(
     Ok(out)
 }
 
-/// Longest run of 1×1 pivots whose updates [`partial_factor`] applies to the other fully summed
-/// columns in one pass (each target column is read and written once per run, not once per
-/// pivot).
+/// Longest run of 1×1 pivots whose updates the partial factorization of a front applies to the
+/// other fully summed columns in one pass (each target column is read and written once per run,
+/// not once per pivot). Replaying the record of a cold lab solve at N = 64 (`examples/replay.rs`,
+/// 10 alternating rounds, 2026-12-23), runs of 8 took as long as runs of 4 (fastest round 1325
+/// against 1296 µs per call); the README's Performance section (eleventh step) has runs of 4
+/// against single pivots.
 pub const PIVOT_RUN: usize = 4;
 
 /// Whether the first candidate of `choose` at position `k`, column `k` itself, passes as a 1×1
@@ -1185,9 +1188,9 @@ fn first_candidate_passes(f: &[f64], nf: usize, k: usize, u: f64, tol: &[f64]) -
 fn run_update(f: &mut [f64], nf: usize, k: usize, b: usize, from: usize, nfs: usize) {
     let (src, dst) = f.split_at_mut((k + b) * nf);
     let cols = &src[k * nf..];
-    // Up to 4 terms (the kernels below); `PIVOT_RUN` may be lower.
+    // The kernels below take up to 4 terms.
     const _: () = assert!(PIVOT_RUN <= 4);
-    let mut terms = [(0usize, 0.0f64); 4];
+    let mut terms = [(0usize, 0.0f64); PIVOT_RUN];
     for jj in from..nfs {
         let mut n = 0;
         for i in 0..b {
@@ -1199,39 +1202,34 @@ fn run_update(f: &mut [f64], nf: usize, k: usize, b: usize, from: usize, nfs: us
         }
         let start = (jj - k - b) * nf;
         let target = &mut dst[start + jj..start + nf];
-        let len = nf - jj;
-        let col = |t: usize| &cols[terms[t].0 + jj..terms[t].0 + jj + len];
         match n {
             0 => {}
-            1 => {
-                let (v0, c0) = (col(0), terms[0].1);
-                for (t, &x0) in target.iter_mut().zip(v0) {
-                    *t -= x0 * c0;
-                }
-            }
-            2 => {
-                let (v0, c0, v1, c1) = (col(0), terms[0].1, col(1), terms[1].1);
-                for ((t, &x0), &x1) in target.iter_mut().zip(v0).zip(v1) {
-                    *t = *t - x0 * c0 - x1 * c1;
-                }
-            }
-            3 => {
-                let (v0, v1, v2) = (col(0), col(1), col(2));
-                let (c0, c1, c2) = (terms[0].1, terms[1].1, terms[2].1);
-                for (((t, &x0), &x1), &x2) in target.iter_mut().zip(v0).zip(v1).zip(v2) {
-                    *t = *t - x0 * c0 - x1 * c1 - x2 * c2;
-                }
-            }
-            _ => {
-                let (v0, v1, v2, v3) = (col(0), col(1), col(2), col(3));
-                let (c0, c1, c2, c3) = (terms[0].1, terms[1].1, terms[2].1, terms[3].1);
-                for ((((t, &x0), &x1), &x2), &x3) in
-                    target.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3)
-                {
-                    *t = *t - x0 * c0 - x1 * c1 - x2 * c2 - x3 * c3;
-                }
-            }
+            1 => subtract_terms::<1>(target, cols, &terms, jj),
+            2 => subtract_terms::<2>(target, cols, &terms, jj),
+            3 => subtract_terms::<3>(target, cols, &terms, jj),
+            _ => subtract_terms::<4>(target, cols, &terms, jj),
         }
+    }
+}
+
+/// `target[i] −= Σ_q cols[o_q + jj + i] · c_q` over the first `Q` terms `(o_q, c_q)`, the
+/// terms subtracted one after the other in their order (as `Q` rank-1 updates would).
+#[inline(always)]
+fn subtract_terms<const Q: usize>(
+    target: &mut [f64],
+    cols: &[f64],
+    terms: &[(usize, f64)],
+    jj: usize,
+) {
+    let len = target.len();
+    let v: [&[f64]; Q] = std::array::from_fn(|q| &cols[terms[q].0 + jj..terms[q].0 + jj + len]);
+    let c: [f64; Q] = std::array::from_fn(|q| terms[q].1);
+    for (i, t) in target.iter_mut().enumerate() {
+        let mut acc = *t;
+        for q in 0..Q {
+            acc -= v[q][i] * c[q];
+        }
+        *t = acc;
     }
 }
 
@@ -1529,4 +1527,81 @@ fn solve_in(
         }
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `b` rank-1 updates in turn, as `partial_factor` made them before pivot runs: column
+    /// `k + i` (not yet divided by its pivot) updates each fully summed column `jj` from its
+    /// diagonal down, skipped where its multiplier is zero.
+    fn rank_one_in_turn(f: &mut [f64], nf: usize, k: usize, b: usize, from: usize, nfs: usize) {
+        for i in 0..b {
+            let c = k + i;
+            let d = f[c + c * nf];
+            for jj in from..nfs {
+                let w = f[jj + c * nf];
+                if w != 0.0 {
+                    let cj = w / d;
+                    for r in jj..nf {
+                        f[r + jj * nf] -= f[r + c * nf] * cj;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_pivot_run_updates_bit_for_bit_as_its_rank_one_updates_in_turn() {
+        // A fixed pseudo-random front, a third of its entries zero (so multipliers are skipped
+        // in every pattern), magnitudes over six decades (so the order of the terms shows in
+        // the rounding).
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut checked = 0;
+        let shapes = [
+            (40, 30, 3),
+            (25, 25, 0),
+            (60, 17, 5),
+            (12, 12, 2),
+            (33, 20, 9),
+            (50, 50, 30),
+        ];
+        for (nf, nfs, k) in shapes {
+            for b in 1..=PIVOT_RUN.min(nfs - k) {
+                let from = k + b + (next() % 2) as usize;
+                if from > nfs {
+                    continue;
+                }
+                let front: Vec<f64> = (0..nf * nf)
+                    .map(|_| {
+                        let r = next();
+                        if r % 3 == 0 {
+                            0.0
+                        } else {
+                            let mag = 10f64.powi((r >> 8) as i32 % 7 - 3);
+                            mag * ((r >> 20) as f64 / (1u64 << 44) as f64 - 0.5)
+                        }
+                    })
+                    .collect();
+                let (mut runs, mut turns) = (front.clone(), front.clone());
+                run_update(&mut runs, nf, k, b, from, nfs);
+                rank_one_in_turn(&mut turns, nf, k, b, from, nfs);
+                let same = runs
+                    .iter()
+                    .zip(&turns)
+                    .all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "nf {nf}, nfs {nfs}, k {k}, b {b}, from {from}");
+                assert_ne!(runs, front, "nothing was updated");
+                checked += 1;
+            }
+        }
+        assert!(checked >= 20, "{checked} runs checked");
+    }
 }
