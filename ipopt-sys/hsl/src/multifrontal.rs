@@ -34,10 +34,10 @@
 //!
 //! The parent subtracts its deferred children's updates as products of dense blocks (faer's
 //! kernels, one thread). On the lab's KKT matrices each child's `L₂₁` column is dense in
-//! structure but nonzero on one axis's rows only (the Hessian entries that couple the axes are
-//! exact zeros while no obstacle is near), so the columns are grouped by their nonzero rows and
-//! each group is one product on its own rows (`Factors::grouped`); at N = 64 the 191 × 191
-//! update takes three products of 64 rows instead of one of 191. Within a front, runs of up to
+//! structure but nonzero on one axis's rows only (the entries that couple the axes are in the
+//! parent's own columns), so the columns are read from the factors as their nonzero rows,
+//! grouped by those rows, and each group is one product on its own rows (`Factors::grouped`);
+//! at N = 64 the 191 × 191 update takes three products of 64 rows instead of one of 191. Within a front, runs of up to
 //! [`PIVOT_RUN`] 1×1 pivots update the other fully summed columns in one pass, with the same
 //! operations in the same order as one pivot at a time.
 
@@ -802,60 +802,12 @@ fn apply_deferred(
     }
     let nu = upos.len();
     let k: usize = late.iter().flat_map(|up| up.deferred).map(|f| f.npiv).sum();
-    reset(panel, nu * k, 0.0);
-    // Every column of W is written below.
-    wpanel.resize(nu * k, 0.0);
-    let mut col = 0;
-    for up in late {
-        let Some(Deferred {
-            ip,
-            rp,
-            npiv,
-            nf: cnf,
-            ..
-        }) = up.deferred
-        else {
-            continue;
-        };
-        let m = cnf - npiv;
-        let rows = &idx_stack[up.idx..up.idx + m];
-        let kinds = &out.ints[ip + 2..ip + 2 + npiv];
-        let dd = &out.reals[rp..rp + 2 * npiv];
-        // Column p of L holds the child's positions p + 1..cnf; its last m are the rows below.
-        let mut lp = rp + 2 * npiv;
-        for p in 0..npiv {
-            let below = &out.reals[lp + (npiv - p - 1)..lp + (cnf - p - 1)];
-            let pc = &mut panel[(col + p) * nu..(col + p + 1) * nu];
-            for (&g, &v) in rows.iter().zip(below) {
-                pc[uidx[pos[g]]] = v;
-            }
-            lp += cnf - p - 1;
-        }
-        let mut p = 0;
-        while p < npiv {
-            let c0 = (col + p) * nu;
-            if kinds[p] == kind::ONE {
-                let dv = dd[2 * p];
-                for (w, &x) in wpanel[c0..c0 + nu].iter_mut().zip(&panel[c0..c0 + nu]) {
-                    *w = dv * x;
-                }
-                p += 1;
-            } else {
-                let (a, b, c) = (dd[2 * p], dd[2 * p + 1], dd[2 * p + 2]);
-                for i in 0..nu {
-                    let (x0, x1) = (panel[c0 + i], panel[c0 + nu + i]);
-                    wpanel[c0 + i] = a * x0 + b * x1;
-                    wpanel[c0 + nu + i] = b * x0 + c * x1;
-                }
-                p += 2;
-            }
-        }
-        col += npiv;
-    }
-    if groups.find(panel, wpanel, nu, k, grouped_max_share) {
-        groups.subtract(front, nf, upos, panel, wpanel, nu, tmp);
+    groups.collect(late, idx_stack, pos, uidx, out);
+    if groups.find(nu, k, grouped_max_share) {
+        groups.subtract(front, nf, upos, tmp);
         return true;
     }
+    groups.dense(panel, wpanel, nu, k);
     let p = MatRef::from_column_major_slice(&panel[..nu * k], nu, k);
     let w = MatRef::from_column_major_slice(&wpanel[..nu * k], nu, k);
     let first = upos.first().copied().unwrap_or(0);
@@ -888,23 +840,44 @@ fn scatter_subtract(front: &mut [f64], nf: usize, upos: &[usize], c: &[f64], nu:
     }
 }
 
-/// The panel's columns grouped by the rows where they (in `P` or in `W`) are nonzero. On the
-/// lab's KKT matrices the deferred children's `L₂₁` columns are dense in structure but each is
-/// nonzero only on the rows of one axis (the interleaved thirds of the rows below): the Hessian
-/// entries that couple the axes are exact zeros wherever no obstacle is near. A column whose
-/// nonzeros lie in the rows `S` only updates `F(S, S)`, so each group is one dense product of
-/// `|S|` rows instead of a share of one over all `nu`.
+/// The deferred children's `L₂₁` columns, each as its nonzero rows and their values, grouped by
+/// those rows. On the lab's KKT matrices (the records of cold solves at N = 32 and 64) the
+/// columns are dense in structure but each is nonzero on the rows of one axis only (one of
+/// three interleaved sets); the entries that couple the axes are in the parent's own columns.
+/// A column nonzero on the rows `S` only updates `F(S, S)`, so each group is one dense product
+/// of `|S|` rows instead of a share of one over all `nu`.
 #[derive(Default)]
 struct Groups {
-    /// Per column: a hash of its nonzero rows, and the column (sorted by hash, then column).
+    /// Per column: a hash of its rows, and the column (sorted by hash, then column).
     keys: Vec<(u64, usize)>,
-    /// Per column, the range of its nonzero rows in `rows`.
-    at: Vec<(usize, usize)>,
+    /// Where each column starts in `rows` and `vals` (which run in step), then their length.
+    at: Vec<usize>,
+    /// Per column, what makes its column of `W = P D` from its own values and its 2×2
+    /// partner's (on the same rows).
+    scale: Vec<Scale>,
     rows: Vec<usize>,
+    vals: Vec<f64>,
     /// The groups: ranges of `keys`.
     runs: Vec<(usize, usize)>,
     gp: Vec<f64>,
     gw: Vec<f64>,
+    gpos: Vec<usize>,
+}
+
+/// A column of `W = P D`: `d · x` for a 1×1 pivot; for a 2×2 pivot `[a b; b c]`, the first
+/// column `a x₀ + b x₁` and the second `b x₀ + c x₁`.
+#[derive(Clone, Copy)]
+enum Scale {
+    One(f64),
+    First(f64, f64),
+    Second(f64, f64),
+}
+
+/// FNV-1a over a column's rows.
+fn rows_hash(rows: &[usize]) -> u64 {
+    rows.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &i| {
+        (h ^ i as u64).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// Grouping pays off when the groups' products cost at most this share of the dense one
@@ -912,27 +885,102 @@ struct Groups {
 pub const GROUPED_MAX_SHARE: f64 = 0.5;
 
 impl Groups {
-    /// Groups the `k` columns of the `nu × k` panels; false when the grouped products would not
-    /// save enough (the dense product is then used).
-    fn find(&mut self, panel: &[f64], wpanel: &[f64], nu: usize, k: usize, share: f64) -> bool {
-        self.keys.clear();
+    /// Reads the children's columns from the factors: the rows (as positions `uidx` in `U`)
+    /// where a column is nonzero, or for a 2×2 pivot where either of its two columns is, with
+    /// the values there.
+    fn collect(
+        &mut self,
+        late: &[Update],
+        idx_stack: &[usize],
+        pos: &[usize],
+        uidx: &[usize],
+        out: &Factors,
+    ) {
         self.at.clear();
+        self.scale.clear();
         self.rows.clear();
-        self.runs.clear();
-        for c in 0..k {
-            let start = self.rows.len();
-            let (pc, wc) = (&panel[c * nu..(c + 1) * nu], &wpanel[c * nu..(c + 1) * nu]);
-            // FNV-1a over the nonzero rows.
-            let mut h = 0xcbf2_9ce4_8422_2325u64;
-            for (i, (&x, &y)) in pc.iter().zip(wc).enumerate() {
-                if x != 0.0 || y != 0.0 {
-                    self.rows.push(i);
-                    h = (h ^ i as u64).wrapping_mul(0x0100_0000_01b3);
+        self.vals.clear();
+        for up in late {
+            let Some(Deferred {
+                ip,
+                rp,
+                npiv,
+                nf: cnf,
+                ..
+            }) = up.deferred
+            else {
+                continue;
+            };
+            let m = cnf - npiv;
+            let rows = &idx_stack[up.idx..up.idx + m];
+            let kinds = &out.ints[ip + 2..ip + 2 + npiv];
+            let dd = &out.reals[rp..rp + 2 * npiv];
+            // Column p of L holds the child's positions p + 1..cnf; its last m are the rows
+            // below.
+            let below = |p: usize| {
+                let lp = rp + 2 * npiv + p * cnf - p * (p + 1) / 2;
+                &out.reals[lp + (npiv - p - 1)..lp + (cnf - p - 1)]
+            };
+            let mut p = 0;
+            while p < npiv {
+                let r0 = self.rows.len();
+                if kinds[p] == kind::ONE {
+                    for (&g, &x) in rows.iter().zip(below(p)) {
+                        if x != 0.0 {
+                            self.rows.push(uidx[pos[g]]);
+                            self.vals.push(x);
+                        }
+                    }
+                    self.at.push(r0);
+                    self.scale.push(Scale::One(dd[2 * p]));
+                    p += 1;
+                } else {
+                    let (x0, x1) = (below(p), below(p + 1));
+                    for ((&g, &a), &b) in rows.iter().zip(x0).zip(x1) {
+                        if a != 0.0 || b != 0.0 {
+                            self.rows.push(uidx[pos[g]]);
+                            self.vals.push(a);
+                        }
+                    }
+                    let len = self.rows.len() - r0;
+                    for ((&a, &b), _) in x0.iter().zip(x1).zip(rows) {
+                        if a != 0.0 || b != 0.0 {
+                            self.vals.push(b);
+                        }
+                    }
+                    self.rows.extend_from_within(r0..r0 + len);
+                    self.at.push(r0);
+                    self.at.push(r0 + len);
+                    let (a, b, c) = (dd[2 * p], dd[2 * p + 1], dd[2 * p + 2]);
+                    self.scale.push(Scale::First(a, b));
+                    self.scale.push(Scale::Second(b, c));
+                    p += 2;
                 }
             }
-            self.at.push((start, self.rows.len()));
-            if self.rows.len() > start {
-                self.keys.push((h, c));
+        }
+        // The end of the last column.
+        self.at.push(self.rows.len());
+    }
+
+    /// The rows of column `c`.
+    fn col_rows(&self, c: usize) -> &[usize] {
+        &self.rows[self.at[c]..self.at[c + 1]]
+    }
+
+    /// The values of column `c`.
+    fn col_vals(&self, c: usize) -> &[f64] {
+        &self.vals[self.at[c]..self.at[c + 1]]
+    }
+
+    /// Groups the `k` collected columns; false when the grouped products would not save
+    /// enough (the dense product is then used).
+    fn find(&mut self, nu: usize, k: usize, share: f64) -> bool {
+        self.keys.clear();
+        self.runs.clear();
+        for c in 0..k {
+            let rows = self.col_rows(c);
+            if !rows.is_empty() {
+                self.keys.push((rows_hash(rows), c));
             }
         }
         self.keys.sort_unstable();
@@ -940,11 +988,10 @@ impl Groups {
         let mut b = 0;
         while b < self.keys.len() {
             let (h, c0) = self.keys[b];
-            let lead = &self.rows[self.at[c0].0..self.at[c0].1];
+            let lead = self.col_rows(c0);
             let mut e = b + 1;
             while e < self.keys.len() && self.keys[e].0 == h {
-                let (s, t) = self.at[self.keys[e].1];
-                if self.rows[s..t] != *lead {
+                if self.col_rows(self.keys[e].1) != lead {
                     // A hash collision: not worth resolving.
                     return false;
                 }
@@ -957,31 +1004,40 @@ impl Groups {
         cost <= share * dense
     }
 
-    /// Subtracts each group's product from the front.
-    #[allow(clippy::too_many_arguments)]
-    fn subtract(
-        &mut self,
-        front: &mut [f64],
-        nf: usize,
-        upos: &[usize],
-        panel: &[f64],
-        wpanel: &[f64],
-        nu: usize,
-        tmp: &mut Vec<f64>,
-    ) {
-        let mut gpos = Vec::new();
-        for &(b, e) in &self.runs {
-            let (s, t) = self.at[self.keys[b].1];
-            let rows = &self.rows[s..t];
-            let (m, kc) = (rows.len(), e - b);
-            self.gp.clear();
-            self.gw.clear();
-            for &(_, c) in &self.keys[b..e] {
-                self.gp.extend(rows.iter().map(|&i| panel[c * nu + i]));
-                self.gw.extend(rows.iter().map(|&i| wpanel[c * nu + i]));
+    /// The values of column `c` of `W`, into `w`.
+    fn w_column(&self, c: usize, w: &mut Vec<f64>) {
+        let own = self.col_vals(c);
+        match self.scale[c] {
+            Scale::One(d) => w.extend(own.iter().map(|&x| d * x)),
+            Scale::First(a, b) => {
+                let partner = self.col_vals(c + 1);
+                w.extend(own.iter().zip(partner).map(|(&x0, &x1)| a * x0 + b * x1));
             }
-            let p = MatRef::from_column_major_slice(&self.gp[..m * kc], m, kc);
-            let w = MatRef::from_column_major_slice(&self.gw[..m * kc], m, kc);
+            Scale::Second(b, cc) => {
+                let partner = self.col_vals(c - 1);
+                w.extend(partner.iter().zip(own).map(|(&x0, &x1)| b * x0 + cc * x1));
+            }
+        }
+    }
+
+    /// Subtracts each group's product from the front.
+    fn subtract(&mut self, front: &mut [f64], nf: usize, upos: &[usize], tmp: &mut Vec<f64>) {
+        let (mut gp, mut gw, mut gpos) = (
+            std::mem::take(&mut self.gp),
+            std::mem::take(&mut self.gw),
+            std::mem::take(&mut self.gpos),
+        );
+        for &(b, e) in &self.runs {
+            let rows = self.col_rows(self.keys[b].1);
+            let (m, kc) = (rows.len(), e - b);
+            gp.clear();
+            gw.clear();
+            for &(_, c) in &self.keys[b..e] {
+                gp.extend_from_slice(self.col_vals(c));
+                self.w_column(c, &mut gw);
+            }
+            let p = MatRef::from_column_major_slice(&gp[..m * kc], m, kc);
+            let w = MatRef::from_column_major_slice(&gw[..m * kc], m, kc);
             tmp.resize(m * m, 0.0);
             let dst = MatMut::from_column_major_slice_mut(&mut tmp[..m * m], m, m);
             lower_product(dst, Accum::Replace, p, w, 1.0);
@@ -989,6 +1045,23 @@ impl Groups {
             gpos.extend(rows.iter().map(|&i| upos[i]));
             scatter_subtract(front, nf, &gpos, &tmp[..m * m], m);
         }
+        (self.gp, self.gw, self.gpos) = (gp, gw, gpos);
+    }
+
+    /// The collected columns as the dense `nu × k` panels `P` and `W`.
+    fn dense(&mut self, panel: &mut Vec<f64>, wpanel: &mut Vec<f64>, nu: usize, k: usize) {
+        reset(panel, nu * k, 0.0);
+        reset(wpanel, nu * k, 0.0);
+        let mut w = std::mem::take(&mut self.gw);
+        for c in 0..k {
+            w.clear();
+            self.w_column(c, &mut w);
+            for ((&i, &x), &y) in self.col_rows(c).iter().zip(self.col_vals(c)).zip(&w) {
+                panel[c * nu + i] = x;
+                wpanel[c * nu + i] = y;
+            }
+        }
+        self.gw = w;
     }
 }
 

@@ -710,8 +710,8 @@ fn the_thread_counters_count_each_call_and_the_pivoted_path() {
 /// slack whose barrier term is tiny (inactive) or huge (active), as near a solution; an obstacle
 /// row per node ties its three axes together (with a slack, and a Hessian block). With
 /// `coupled` false, the obstacle rows and Hessian blocks keep their places in the pattern but
-/// hold exact zeros (but the obstacle rows' first axis), as where no obstacle is near: the axes
-/// are then coupled in structure only.
+/// hold exact zeros (but the obstacle rows' first axis): the axes are then coupled in structure
+/// only, as the lab's deferred children are (each nonzero on one axis's rows).
 fn collocation_kkt(rng: &mut Rng, q: usize, coupled: bool) -> Triplets {
     let near = if coupled { 1.0 } else { 0.0 };
     let axes = 3 * q;
