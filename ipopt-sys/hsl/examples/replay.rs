@@ -44,13 +44,16 @@ impl Pattern {
         let cols: Vec<usize> = c.icn.iter().map(|&v| v as usize - 1).collect();
         let (mat, slots) = UpperCsc::pattern_with_slots(c.n, &iperm, &rows, &cols);
         let sym = sparse::symbolic(&mat);
+        let lower = multifrontal::Lower::of(&mat);
+        // As `ma27bd_` keeps them: the rows below each front worked out once.
+        let sn = Supernodes::relaxed(&sym).with_rows_below(&lower);
         Some(Self {
             irn: c.irn.clone(),
             icn: c.icn.clone(),
             order: c.order.clone(),
             plan: hsl::Plan::new(c.n, &c.irn, &c.icn, &c.order)?,
-            lower: multifrontal::Lower::of(&mat),
-            sn: Supernodes::relaxed(&sym),
+            lower,
+            sn,
             shape: (
                 sym.nnz,
                 sym.counts.iter().copied().max().unwrap_or(0),

@@ -547,12 +547,12 @@ fn pivoted(
 ) -> Result<Factorization, Failure> {
     trace.pivoted = true;
     let n = plan.mat.n;
-    let sn = plan
-        .sn
-        .get_or_insert_with(|| Supernodes::relaxed(&plan.sym));
     let lower = plan
         .lower
         .get_or_insert_with(|| multifrontal::Lower::of(&plan.mat));
+    let sn = plan
+        .sn
+        .get_or_insert_with(|| Supernodes::relaxed(&plan.sym).with_rows_below(lower));
     let ws = &mut scratch.pivoted;
     multifrontal::factor_in(&plan.mat, lower, sn, &scratch.tol, u, ws)
         .map_err(|rank| fail(flag::SINGULAR, rank))?;

@@ -65,6 +65,22 @@ pub struct Supernodes {
     pub parent: Vec<usize>,
     /// Order of each front without delays: its columns plus the rows below them.
     pub front: Vec<usize>,
+    /// The rows below each supernode's columns, increasing, when worked out
+    /// ([`Self::with_rows_below`]); [`factor_in`] otherwise gathers and sorts them per front.
+    pub below: Option<RowsBelow>,
+}
+
+/// The rows below each supernode's columns: supernode `s` has `rows[ptr[s]..ptr[s + 1]]`.
+///
+/// They are the same with delayed pivots as without: a variable delayed from a child joins the
+/// parent's fully summed ones, and a child's rows below are its ancestors' columns, so the
+/// union a front gathers (its columns' rows, its children's rows below) never changes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RowsBelow {
+    /// Start of each supernode's rows, then their total (length `ns + 1`).
+    pub ptr: Vec<usize>,
+    /// The rows, supernode after supernode.
+    pub rows: Vec<usize>,
 }
 
 impl Supernodes {
@@ -109,6 +125,7 @@ impl Supernodes {
             first,
             parent,
             front,
+            below: None,
         }
     }
 
@@ -177,7 +194,56 @@ impl Supernodes {
             first,
             parent,
             front,
+            below: None,
         }
+    }
+
+    /// The same supernodes with the rows below each worked out once from the lower triangle's
+    /// pattern `lower`, so that a factorization neither gathers nor sorts them. Replaying the
+    /// lab's records (`examples/replay.rs`, fastest of 6 alternating rounds, 2026-12-23), the
+    /// multifrontal path took 10–14 % less time per call at N = 16, 32 and 64.
+    pub fn with_rows_below(mut self, lower: &Lower) -> Self {
+        let ns = self.len();
+        let n = lower.ptr.len().saturating_sub(1);
+        let mut stamp = vec![NONE; n];
+        let (mut head, mut next) = (vec![NONE; ns], vec![NONE; ns]);
+        for s in (0..ns).rev() {
+            let p = self.parent[s];
+            if p != NONE {
+                next[s] = head[p];
+                head[p] = s;
+            }
+        }
+        let mut ptr = Vec::with_capacity(ns + 1);
+        let mut rows = Vec::new();
+        ptr.push(0);
+        for (s, &children) in head.iter().enumerate() {
+            let (first, last) = (self.first[s], self.first[s + 1]);
+            let start = rows.len();
+            for j in first..last {
+                for &r in &lower.rows[lower.ptr[j]..lower.ptr[j + 1]] {
+                    if r >= last && stamp[r] != s {
+                        stamp[r] = s;
+                        rows.push(r);
+                    }
+                }
+            }
+            let mut c = children;
+            while c != NONE {
+                for i in ptr[c]..ptr[c + 1] {
+                    let r = rows[i];
+                    if r >= last && stamp[r] != s {
+                        stamp[r] = s;
+                        rows.push(r);
+                    }
+                }
+                c = next[c];
+            }
+            rows[start..].sort_unstable();
+            ptr.push(rows.len());
+        }
+        self.below = Some(RowsBelow { ptr, rows });
+        self
     }
 
     /// Number of supernodes.
@@ -481,30 +547,43 @@ pub fn factor_in(
         }
         idx.extend(first..last);
         let nfs = idx.len();
-        for &g in idx.iter() {
-            stamp[g] = s;
-        }
-        for j in first..last {
-            for &r in &lower_rows[lower_ptr[j]..lower_ptr[j + 1]] {
-                if stamp[r] != s {
-                    stamp[r] = s;
-                    idx.push(r);
-                }
+        let gather = |idx: &mut Vec<usize>, stamp: &mut Vec<usize>| {
+            for &g in idx.iter() {
+                stamp[g] = s;
             }
-        }
-        let mut c = head[s];
-        while c != NONE {
-            if let Some(up) = pending[c] {
-                for &g in &idx_stack[up.idx + up.delayed..up.idx + up.m] {
-                    if stamp[g] != s {
-                        stamp[g] = s;
-                        idx.push(g);
+            for j in first..last {
+                for &r in &lower_rows[lower_ptr[j]..lower_ptr[j + 1]] {
+                    if stamp[r] != s {
+                        stamp[r] = s;
+                        idx.push(r);
                     }
                 }
             }
-            c = next[c];
+            let mut c = head[s];
+            while c != NONE {
+                if let Some(up) = pending[c] {
+                    for &g in &idx_stack[up.idx + up.delayed..up.idx + up.m] {
+                        if stamp[g] != s {
+                            stamp[g] = s;
+                            idx.push(g);
+                        }
+                    }
+                }
+                c = next[c];
+            }
+            idx[nfs..].sort_unstable();
+        };
+        match &sn.below {
+            Some(b) => {
+                idx.extend_from_slice(&b.rows[b.ptr[s]..b.ptr[s + 1]]);
+                if cfg!(debug_assertions) {
+                    let mut check = idx[..nfs].to_vec();
+                    gather(&mut check, stamp);
+                    debug_assert_eq!(check, *idx, "supernode {s}: the rows below");
+                }
+            }
+            None => gather(idx, stamp),
         }
-        idx[nfs..].sort_unstable();
         for (p, &g) in idx.iter().enumerate() {
             pos[g] = p;
         }

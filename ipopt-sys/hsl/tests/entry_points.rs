@@ -618,7 +618,16 @@ fn the_multifrontal_factorization_alone_has_the_exact_inertia() {
         for iperm in [&analysed, &natural] {
             let a = UpperCsc::from_triplets(t.n, iperm, &rows, &cols, Some(&t.val));
             let sym = sparse::symbolic(&a);
-            for sn in [Supernodes::fundamental(&sym), Supernodes::relaxed(&sym)] {
+            // The rows below each front gathered per factorization, and worked out once (debug
+            // builds check those against the gathering on every front).
+            let lower = multifrontal::Lower::of(&a);
+            let once = Supernodes::relaxed(&sym).with_rows_below(&lower);
+            assert!(once.below.is_some());
+            for sn in [
+                Supernodes::fundamental(&sym),
+                Supernodes::relaxed(&sym),
+                once,
+            ] {
                 for u in [1e-2, 0.5] {
                     let tol = vec![1e-14; t.n];
                     let f = multifrontal::factor(&a, &sn, &tol, u)
