@@ -37,9 +37,11 @@
 //! structure but nonzero on one axis's rows only (the entries that couple the axes are in the
 //! parent's own columns), so the columns are read from the factors as their nonzero rows,
 //! grouped by those rows, and each group is one product on its own rows (`Factors::grouped`);
-//! at N = 64 the 191 × 191 update takes three products of 64 rows instead of one of 191. Within a front, runs of up to
-//! [`PIVOT_RUN`] 1×1 pivots update the other fully summed columns in one pass, with the same
-//! operations in the same order as one pivot at a time.
+//! at N = 64 the 191 × 191 update takes three products of 64 rows instead of one of 191.
+//!
+//! Within a front, runs of 1×1 pivots update the other fully summed columns in one pass: up to
+//! [`PIVOT_RUN`] with the same operations in the same order as one pivot at a time, longer ones
+//! (up to [`WIDE_RUN`]) through faer's products.
 
 use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -1234,7 +1236,7 @@ fn partial_factor(
                 // and the rest of the fully summed columns take the whole run in one pass.
                 let mut b = 1;
                 let mut current = k + 1;
-                while b < PIVOT_RUN && k + b < nfs {
+                while b < WIDE_RUN && k + b < nfs {
                     let kb = k + b;
                     for c in k..kb {
                         let w = f[kb + c * nf];
@@ -1253,7 +1255,11 @@ fn partial_factor(
                     }
                     b += 1;
                 }
-                run_update(f, nf, k, b, current, nfs);
+                if b <= PIVOT_RUN {
+                    run_update(f, nf, k, b, current, nfs);
+                } else {
+                    wide_update(f, nf, k, b, current, nfs, l1);
+                }
                 for c in k..k + b {
                     let d = f[c + c * nf];
                     for v in &mut f[c * nf + c + 1..(c + 1) * nf] {
@@ -1331,6 +1337,51 @@ fn first_candidate_passes(f: &[f64], nf: usize, k: usize, u: f64, tol: &[f64]) -
         return false;
     }
     akk.abs() > tol[k] && akk.abs() >= u * gamma
+}
+
+/// Longest run of 1×1 pivots; runs longer than [`PIVOT_RUN`] update the other fully summed
+/// columns through faer's products (`wide_update`). Replaying the lab's records
+/// (`examples/replay.rs`, fastest of 5 alternating rounds, 2026-12-23), runs of up to 16 took
+/// 6–12 % less time per call than runs of up to 4 at N = 16, 32 and 64, and no more than runs
+/// of up to 32 (at N = 16, 32, 64) or 64 (at N = 32, 64).
+pub const WIDE_RUN: usize = 16;
+
+/// [`run_update`] for a long run, as dense products: the square block of the fully summed
+/// columns `from..nfs` (lower triangle) and the rows below it, each `−= V Wᵀ` with `V` the run's
+/// columns (not yet divided) and `W = V D⁻¹` on the rows `from..nfs`. Rounding differs from
+/// one pivot at a time (no term is skipped, the order is faer's).
+fn wide_update(
+    f: &mut [f64],
+    nf: usize,
+    k: usize,
+    b: usize,
+    from: usize,
+    nfs: usize,
+    w: &mut Vec<f64>,
+) {
+    if from >= nfs {
+        return;
+    }
+    let m = nfs - from;
+    let (src, dst) = f.split_at_mut((k + b) * nf);
+    w.clear();
+    for i in 0..b {
+        let c = (k + i) * nf;
+        let d = src[c + k + i];
+        w.extend(src[c + from..c + nfs].iter().map(|&v| v / d));
+    }
+    let wm = MatRef::from_column_major_slice(&w[..m * b], m, b);
+    let top = MatRef::from_column_major_slice_with_stride(&src[k * nf + from..], m, b, nf);
+    let at = (from - k - b) * nf;
+    let square = MatMut::from_column_major_slice_with_stride_mut(&mut dst[at + from..], m, m, nf);
+    lower_product(square, Accum::Add, top, wm, -1.0);
+    if nf > nfs {
+        let below =
+            MatRef::from_column_major_slice_with_stride(&src[k * nf + nfs..], nf - nfs, b, nf);
+        let rect =
+            MatMut::from_column_major_slice_with_stride_mut(&mut dst[at + nfs..], nf - nfs, m, nf);
+        faer::linalg::matmul::matmul(rect, Accum::Add, below, wm.transpose(), -1.0, Par::Seq);
+    }
 }
 
 /// Subtracts the updates of the `b` pivots `k..k + b` (their columns not yet divided by the
@@ -1685,6 +1736,33 @@ fn solve_in(
 mod tests {
     use super::*;
 
+    /// Xorshift64: fixed pseudo-random numbers for the fronts below.
+    struct Xorshift(u64);
+
+    impl Xorshift {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+
+        /// An `nf × nf` front, a third of its entries zero, the others over six decades.
+        fn front(&mut self, nf: usize) -> Vec<f64> {
+            (0..nf * nf)
+                .map(|_| {
+                    let r = self.next();
+                    if r.is_multiple_of(3) {
+                        0.0
+                    } else {
+                        let mag = 10f64.powi((r >> 8) as i32 % 7 - 3);
+                        mag * ((r >> 20) as f64 / (1u64 << 44) as f64 - 0.5)
+                    }
+                })
+                .collect()
+        }
+    }
+
     /// `b` rank-1 updates in turn, as `partial_factor` made them before pivot runs: column
     /// `k + i` (not yet divided by its pivot) updates each fully summed column `jj` from its
     /// diagonal down, skipped where its multiplier is zero.
@@ -1709,13 +1787,7 @@ mod tests {
         // A fixed pseudo-random front, a third of its entries zero (so multipliers are skipped
         // in every pattern), magnitudes over six decades (so the order of the terms shows in
         // the rounding).
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Xorshift(0x2545_f491_4f6c_dd1d);
         let mut checked = 0;
         let shapes = [
             (40, 30, 3),
@@ -1727,21 +1799,11 @@ mod tests {
         ];
         for (nf, nfs, k) in shapes {
             for b in 1..=PIVOT_RUN.min(nfs - k) {
-                let from = k + b + (next() % 2) as usize;
+                let from = k + b + (rng.next() % 2) as usize;
                 if from > nfs {
                     continue;
                 }
-                let front: Vec<f64> = (0..nf * nf)
-                    .map(|_| {
-                        let r = next();
-                        if r % 3 == 0 {
-                            0.0
-                        } else {
-                            let mag = 10f64.powi((r >> 8) as i32 % 7 - 3);
-                            mag * ((r >> 20) as f64 / (1u64 << 44) as f64 - 0.5)
-                        }
-                    })
-                    .collect();
+                let front = rng.front(nf);
                 let (mut runs, mut turns) = (front.clone(), front.clone());
                 run_update(&mut runs, nf, k, b, from, nfs);
                 rank_one_in_turn(&mut turns, nf, k, b, from, nfs);
@@ -1755,5 +1817,58 @@ mod tests {
             }
         }
         assert!(checked >= 20, "{checked} runs checked");
+    }
+
+    #[test]
+    fn a_wide_run_updates_as_its_rank_one_updates_in_turn_to_rounding() {
+        // The same kind of fronts, runs longer than `PIVOT_RUN`: faer's products round
+        // differently, so each entry must agree to a few ulps of the sum of magnitudes of its
+        // terms (computed alongside, independently of both kernels).
+        let mut rng = Xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut checked = 0;
+        for (nf, nfs, k, b) in [
+            (80, 70, 2, 32),
+            (60, 60, 0, 9),
+            (120, 40, 5, 20),
+            (45, 45, 10, 30),
+        ] {
+            let mut front = rng.front(nf);
+            // Pivots are nonzero.
+            for i in 0..b {
+                let c = k + i;
+                front[c + c * nf] = 1.0 + (i % 3) as f64;
+            }
+            let from = k + b;
+            let (mut wide, mut turns) = (front.clone(), front.clone());
+            let mut w = Vec::new();
+            wide_update(&mut wide, nf, k, b, from, nfs, &mut w);
+            rank_one_in_turn(&mut turns, nf, k, b, from, nfs);
+            for jj in from..nfs {
+                for r in jj..nf {
+                    let scale: f64 = front[r + jj * nf].abs()
+                        + (0..b)
+                            .map(|i| {
+                                let c = (k + i) * nf;
+                                (front[c + r] * front[c + jj] / front[c + k + i]).abs()
+                            })
+                            .sum::<f64>();
+                    let (x, y) = (wide[r + jj * nf], turns[r + jj * nf]);
+                    assert!(
+                        (x - y).abs() <= 8.0 * f64::EPSILON * (b as f64) * scale,
+                        "nf {nf}, k {k}, b {b}: entry ({r}, {jj}) {x:e} against {y:e}"
+                    );
+                }
+            }
+            assert_ne!(wide, front, "nothing was updated");
+            // Columns before `from` and entries above the diagonal are left alone.
+            for jj in 0..from.min(nf) {
+                assert_eq!(
+                    &wide[jj * nf..(jj + 1) * nf],
+                    &front[jj * nf..(jj + 1) * nf]
+                );
+            }
+            checked += 1;
+        }
+        assert_eq!(checked, 4);
     }
 }
