@@ -17,8 +17,8 @@
 //!   shorter than [`SIMPLICIAL_MAX_COLUMN`]: above that (the lab from N = 20) the multifrontal
 //!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the
 //!   supernodes with threshold pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the
-//!   parent front the variables no acceptable pivot can be found for (see [`multifrontal`]). `INFO(15)` is the exact number
-//!   of negative eigenvalues. A matrix that leaves a pivot of at most
+//!   parent front the variables no acceptable pivot can be found for (see [`multifrontal`]).
+//!   `INFO(15)` is the exact number of negative eigenvalues. A matrix that leaves a pivot of at most
 //!   [`ZERO_PIVOT_ROW_RELATIVE`] (1e-20) times its row's largest entry, or of at most `CNTL(3)`,
 //!   is singular (`INFO(1) = -5`), which Ipopt answers with regularization: the solver never
 //!   perturbs the matrix itself.

@@ -1258,6 +1258,7 @@ fn partial_factor(
                 if b <= PIVOT_RUN {
                     run_update(f, nf, k, b, current, nfs);
                 } else {
+                    // `l1` is the 2×2 branch's scratch, free here.
                     wide_update(f, nf, k, b, current, nfs, l1);
                 }
                 for c in k..k + b {
@@ -1319,24 +1320,31 @@ fn partial_factor(
     Ok(out)
 }
 
-/// Longest run of 1×1 pivots whose updates the partial factorization of a front applies to the
-/// other fully summed columns in one pass (each target column is read and written once per run,
-/// not once per pivot). Replaying the record of a cold lab solve at N = 64 (`examples/replay.rs`,
+/// Longest run of 1×1 pivots whose updates go to the other fully summed columns through the
+/// kernel that keeps one pivot at a time's operations and their order (`run_update`; each
+/// target column is read and written once per run, not once per pivot); longer runs, up to
+/// [`WIDE_RUN`], go through faer's products. Replaying the record of a cold lab solve at N = 64 (`examples/replay.rs`,
 /// 10 alternating rounds, 2026-12-23), runs of 8 took as long as runs of 4 (fastest round 1325
 /// against 1296 µs per call); the README's Performance section (eleventh step) has runs of 4
 /// against single pivots.
 pub const PIVOT_RUN: usize = 4;
 
+/// The threshold test of a 1×1 pivot `a` whose column's other entries are at most `gamma`:
+/// `Ok(true)` when it passes, `Err` when the row is singular (non-finite, or zero but for a
+/// negligible diagonal).
+fn one_by_one(a: f64, gamma: f64, tol: f64, u: f64) -> Result<bool, ()> {
+    if !a.is_finite() || !gamma.is_finite() || gamma == 0.0 && a.abs() <= tol {
+        return Err(());
+    }
+    Ok(a.abs() > tol && a.abs() >= u * gamma)
+}
+
 /// Whether the first candidate of `choose` at position `k`, column `k` itself, passes as a 1×1
 /// pivot: the same test on the same values (the column must be up to date; nothing else is
 /// read). False also where `choose` would report a singular row; `choose` then says so.
 fn first_candidate_passes(f: &[f64], nf: usize, k: usize, u: f64, tol: &[f64]) -> bool {
-    let akk = f[k + k * nf];
     let gamma = abs_max(&f[k * nf + k + 1..(k + 1) * nf]);
-    if !akk.is_finite() || !gamma.is_finite() || gamma == 0.0 && akk.abs() <= tol[k] {
-        return false;
-    }
-    akk.abs() > tol[k] && akk.abs() >= u * gamma
+    one_by_one(f[k + k * nf], gamma, tol[k], u) == Ok(true)
 }
 
 /// Longest run of 1×1 pivots; runs longer than [`PIVOT_RUN`] update the other fully summed
@@ -1525,13 +1533,7 @@ fn choose(
             }
         }
         gamma_j = bigger(gamma_j, abs_max(rest));
-        if !ajj.is_finite() || !gamma_j.is_finite() {
-            return Err(());
-        }
-        if gamma_j == 0.0 && ajj.abs() <= tol[j] {
-            return Err(());
-        }
-        if ajj.abs() > tol[j] && ajj.abs() >= u * gamma_j {
+        if one_by_one(ajj, gamma_j, tol[j], u)? {
             return Ok(Some(Pivot::One(j)));
         }
         if r == NONE {
@@ -1860,7 +1862,7 @@ mod tests {
                 }
             }
             assert_ne!(wide, front, "nothing was updated");
-            // Columns before `from` and entries above the diagonal are left alone.
+            // Columns before `from` are left alone.
             for jj in 0..from.min(nf) {
                 assert_eq!(
                     &wide[jj * nf..(jj + 1) * nf],
