@@ -554,7 +554,9 @@ def main(argv=None) -> int:
     # Our certificate refinement re-solves with inflated radii when a plan cuts a sphere between
     # nodes, and a failed solve is followed by an elastic re-solve: both a different NLP from
     # CasADi's. Off here, so both sides solve the same problem.
-    extra = ["--max-refinements", "0", "--no-elastic"]
+    # The direct solve from the shared initial point: the coarse start (solver.coarse_degree)
+    # would begin ours elsewhere than the peer.
+    extra = ["--max-refinements", "0", "--no-elastic", "--coarse-degree", "0"]
     if a.linear_solver:
         extra += ["--linear-solver", a.linear_solver]
     if a.our_max_time is not None:

@@ -14,6 +14,10 @@ use std::time::Duration;
 pub struct Attempt {
     /// Started warm.
     pub warm: bool,
+    /// The coarse start's solve at the coarse degree (see
+    /// [`SolverConfig::coarse_degree`](crate::planner::SolverConfig::coarse_degree)): not the
+    /// problem as posed, only a start for it.
+    pub coarse: bool,
     /// A plain solve with the soft margins on the radii
     /// (see [`Planner::set_soft_margins`](crate::Planner::set_soft_margins)).
     pub softened: bool,
@@ -32,6 +36,13 @@ pub struct Attempt {
     pub wall_time: Duration,
     /// Time inside our callbacks.
     pub callback_time: Duration,
+}
+
+impl Attempt {
+    /// An attempt at the problem as posed: not a refinement, elastic, escape or coarse solve.
+    pub fn plain(&self) -> bool {
+        !self.refinement && !self.elastic && !self.escape && !self.coarse
+    }
 }
 
 /// The result of [`Planner::solve`](crate::Planner::solve): the trajectory of the final attempt, whether or not it
@@ -134,13 +145,17 @@ impl Plan {
     pub fn regular_status(&self) -> Status {
         self.attempts
             .iter()
-            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
+            .rfind(|a| a.plain())
             .map_or(self.status, |a| a.status)
     }
     /// The plain NLP with the soft margins failed and the plan (if any) comes from the problem
     /// without them (see [`Planner::set_soft_margins`](crate::Planner::set_soft_margins)).
     pub fn soft_margins_given_up(&self) -> bool {
-        let mut softened = self.attempts.iter().filter(|a| a.softened).peekable();
+        let mut softened = self
+            .attempts
+            .iter()
+            .filter(|a| a.softened && !a.coarse)
+            .peekable();
         softened.peek().is_some() && !softened.any(|a| a.status.is_success())
     }
     /// The plain NLP failed (its plan, if any, comes from the elastic re-solve).
@@ -171,16 +186,13 @@ impl Plan {
     pub fn warm(&self) -> bool {
         self.attempts
             .iter()
-            .rfind(|a| !a.refinement && !a.elastic && !a.escape)
+            .rfind(|a| a.plain())
             .is_some_and(|a| a.warm)
     }
     /// A warm attempt failed and the plan comes from its cold retry.
     pub fn retried_cold(&self) -> bool {
-        self.attempts
-            .iter()
-            .filter(|a| !a.refinement && !a.elastic && !a.escape)
-            .count()
-            > 1
+        let mut plain = self.attempts.iter().filter(|a| a.plain());
+        plain.next().is_some_and(|a| a.warm) && plain.next().is_some()
     }
     /// Re-solves with inflated obstacles that tried to make the certificate hold.
     pub fn refinements(&self) -> usize {

@@ -102,6 +102,12 @@ pub struct SolverConfig {
     /// half its iterations. Default on (a scenario's `solver.lift_guess`); off starts from the
     /// paper's steps 1–4 alone.
     pub lift_guess: bool,
+    /// The coarse start of cold solves ([`COARSE_START_MU_INIT`], docs/design.md §4): a cold
+    /// solve of degree `N ≥ 2 c` first solves the same problem at degree `c` from the fresh
+    /// guess, then the degree-`N` problem from that solution resampled on its nodes; if either
+    /// fails, it solves from the fresh guess as before. `None`: every cold solve starts from
+    /// the fresh guess. Default `Some(16)` (a scenario's `solver.coarse_degree`, 0 = off).
+    pub coarse_degree: Option<Degree>,
 }
 
 /// How a solve should start.
@@ -176,6 +182,13 @@ pub const ESCAPE_HORIZON_S: f64 = 2.0;
 /// [`ESCAPE_HORIZON_S`] is larger by more than this, metres.
 pub const ESCAPE_GAIN_M: f64 = 1e-3;
 
+/// Ipopt's `mu_init` of the degree-`N` solve that starts from the coarse solution (see
+/// [`SolverConfig::coarse_degree`]): the point is near the optimum already, and the default
+/// 0.1 pushes it back into the interior. On the lab at N = 64 (coarse degree 16, `cargo run
+/// --release -p planner --example coarse_start`, 2026-12-23), the fine solve took 98 iterations
+/// at 0.1, 21 at 1e-2, 17 at 1e-3, 15 at 1e-4 and 15 at 1e-5.
+pub const COARSE_START_MU_INIT: f64 = 1e-4;
+
 /// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
 #[derive(Debug, Clone)]
 pub struct Planner {
@@ -185,6 +198,12 @@ pub struct Planner {
     transcription: Transcription,
     cold: Solver,
     warm: Solver,
+    /// The coarse start's degree, its solver for the fine solve ([`COARSE_START_MU_INIT`]) and,
+    /// once first needed, its coarse transcription.
+    coarse: Option<(Degree, Solver, Option<Box<Transcription>>)>,
+    /// The Hessian mode and guess lifting of every transcription made later (the coarse one).
+    hessian_mode: HessianMode,
+    lift_guess: bool,
     /// The elastic re-solve's solver and, once first needed, its transcription.
     elastic: Option<(Solver, Option<Box<Transcription>>)>,
     /// The escape form's transcription, once first needed (it uses the elastic solver).
@@ -240,6 +259,14 @@ impl Planner {
         } else {
             None
         };
+        let coarse = match config.coarse_degree {
+            Some(c) if degree.get() >= 2 * c.get() => {
+                let mut o = base(config.max_iterations);
+                o.set("mu_init", COARSE_START_MU_INIT);
+                Some((c, Solver::new(o)?.with_linear_solver(linear.clone())?, None))
+            }
+            _ => None,
+        };
         let warm = Solver::new(base(config.warm_max_iterations))?
             .with_linear_solver(linear)?
             .with_warm_options(config.warm_options.clone())?;
@@ -250,6 +277,9 @@ impl Planner {
             transcription,
             cold,
             warm,
+            coarse,
+            hessian_mode: mode,
+            lift_guess: config.lift_guess,
             elastic,
             escape: None,
             last_escape: None,
@@ -257,6 +287,13 @@ impl Planner {
             soft_margins: Vec::new(),
             carried: Vec::new(),
         })
+    }
+
+    /// The degree of the coarse start of this planner's cold solves (see
+    /// [`SolverConfig::coarse_degree`]): `None` when it is off or this planner's degree is below
+    /// twice it.
+    pub fn coarse_degree(&self) -> Option<Degree> {
+        self.coarse.as_ref().map(|c| c.0)
     }
 
     /// The polynomial degree `N` of every phase (`N + 1` nodes).
@@ -463,14 +500,19 @@ impl Planner {
             // failed warm solve.
             Some(sol) if stopped => sol,
             _ => {
-                self.transcription
-                    .fresh_guess(softened.as_ref().unwrap_or(&self.data));
-                let sol = self.run(Start::Cold, false, budget)?;
-                attempts.push(Attempt {
-                    softened: soft,
-                    ..attempt(&sol, false)
-                });
-                sol
+                let data = softened.as_ref().unwrap_or(&self.data).clone();
+                match self.solve_from_coarse(&data, soft, &mut attempts, budget)? {
+                    Some(sol) => sol,
+                    None => {
+                        self.transcription.fresh_guess(&data);
+                        let sol = self.run(Start::Cold, false, budget)?;
+                        attempts.push(Attempt {
+                            softened: soft,
+                            ..attempt(&sol, false)
+                        });
+                        sol
+                    }
+                }
             }
         };
         let mut plan = self.make_plan(sol, attempts);
@@ -496,6 +538,61 @@ impl Planner {
             self.last_good = Some(plan.clone());
         }
         Ok(plan)
+    }
+
+    /// The coarse start of a cold solve of `data` (see [`SolverConfig::coarse_degree`]): the
+    /// problem at the coarse degree from the fresh guess, then at the planner's degree from that
+    /// solution. Both attempts go on `attempts` (the first marked [`Attempt::coarse`]). `None`
+    /// when it is off or either solve failed: the caller then starts from the fresh guess.
+    fn solve_from_coarse(
+        &mut self,
+        data: &ProblemData,
+        soft: bool,
+        attempts: &mut Vec<Attempt>,
+        budget: &Limits<'_>,
+    ) -> Result<Option<ipopt::Solution>, PlanError> {
+        let Some((degree, fine, coarse)) = self.coarse.as_mut() else {
+            return Ok(None);
+        };
+        if budget.stopped() {
+            return Ok(None);
+        }
+        let tr = match coarse {
+            Some(tr) => {
+                tr.update(data)?;
+                tr
+            }
+            None => {
+                let mut tr = Transcription::new(Cgl::with_degree(*degree), data)?;
+                tr.lift_guess = self.lift_guess;
+                tr.nlp_mut().set_hessian_mode(self.hessian_mode);
+                coarse.insert(Box::new(tr))
+            }
+        };
+        tr.fresh_guess(data);
+        let sol = run_ipopt(&self.cold, tr.nlp_mut(), Start::Cold, budget)?;
+        attempts.push(Attempt {
+            softened: soft,
+            coarse: true,
+            ..attempt(&sol, false)
+        });
+        if !sol.status.is_success() || budget.stopped() {
+            return Ok(None);
+        }
+        let coarse_plan = trajectory_of(&tr.layout, &tr.cgl, &sol.iterate.x);
+        let Some(x0) = self.transcription.resampled_guess(data, &coarse_plan) else {
+            return Ok(None);
+        };
+        // The NLP's starting point is the one the solve starts from, as after a fresh guess
+        // (`uavtraj solve --emit-iterates` hands it to the peer).
+        let nlp = self.transcription.nlp_mut();
+        nlp.initial_point_mut().copy_from_slice(&x0);
+        let sol = run_ipopt(fine, nlp, Start::Cold, budget)?;
+        attempts.push(Attempt {
+            softened: soft,
+            ..attempt(&sol, false)
+        });
+        Ok(sol.status.is_success().then_some(sol))
     }
 
     /// The escape after a failed plain NLP (see [`Plan::escape`]): when the plan in hand (the
@@ -1004,6 +1101,7 @@ fn run_ipopt(
 fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
     Attempt {
         warm,
+        coarse: false,
         softened: false,
         elastic: false,
         escape: false,

@@ -20,6 +20,7 @@ use crate::constraints::{
 };
 use crate::guess::{initial_guess, lift_off_common_plane, Sphere};
 use crate::obstacle::ObstacleModel;
+use crate::plan::Trajectory;
 use crate::vec3::dist;
 use crate::PlanError;
 use autodiff::{GroupId, Nlp, NlpBuilder, Target};
@@ -606,6 +607,36 @@ impl Transcription {
         }
         x[l.t(0)] = horizon;
         x[l.s(0)] = data.t0;
+        Some(x)
+    }
+
+    /// A starting point of this (plain) form from `trajectory`, a plan of the same problem at
+    /// another degree (the coarse start, [`SolverConfig::coarse_degree`](crate::SolverConfig::coarse_degree)):
+    /// each phase's polynomials evaluated on this degree's nodes, clamped to the position and
+    /// control boxes, the same durations and start times, node 0 the start. `None` for the
+    /// elastic and escape forms, or when the phase counts differ.
+    pub fn resampled_guess(&self, data: &ProblemData, trajectory: &Trajectory) -> Option<Vec<f64>> {
+        if self.sigma.is_some() || self.escape.is_some() || trajectory.phases.len() != data.phases()
+        {
+            return None;
+        }
+        let l = self.layout;
+        let mut x = vec![0.0; l.num_variables()];
+        for (p, phase) in trajectory.phases.iter().enumerate() {
+            for (i, &tau) in self.cgl.nodes().iter().enumerate() {
+                let xp = trajectory.cgl.interpolate3(&phase.x, tau);
+                let up = trajectory.cgl.interpolate3(&phase.u, tau);
+                for a in 0..3 {
+                    x[l.x(p, i, a)] = xp[a].clamp(data.position_box.0[a], data.position_box.1[a]);
+                    x[l.u(p, i, a)] = up[a].clamp(data.control_box.0[a], data.control_box.1[a]);
+                }
+            }
+            x[l.t(p)] = phase.duration;
+            x[l.s(p)] = phase.start_time;
+        }
+        for a in 0..3 {
+            x[l.x(0, 0, a)] = data.start[a];
+        }
         Some(x)
     }
 

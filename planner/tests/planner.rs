@@ -499,3 +499,153 @@ fn the_lifted_guess_reaches_an_optimum_off_the_plane_in_fewer_iterations() {
         "T {t_lifted} against {t_paper}"
     );
 }
+
+/// The coarse start (`SolverConfig::coarse_degree`) of a cold solve at N = 32: the degree-16
+/// solve, then N = 32 from its solution. The reference is the direct solve from the fresh guess
+/// (coarse start off): the same plan (the lab's N = 32 optimum is the one both reach; other
+/// scenarios can end in another local optimum), and the fine solve from the coarse solution
+/// takes under half the direct solve's iterations (14 against 44 when this was written), which
+/// a badly resampled start would not.
+#[test]
+fn the_coarse_start_reaches_the_direct_plan_in_fewer_fine_iterations() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 32;
+    s.solver.max_refinements = 0;
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let degree = planner::Degree::new(32).unwrap();
+    let with = s.solver_config();
+    assert_eq!(with.coarse_degree.map(|d| d.get()), Some(16));
+    let mut without = with.clone();
+    without.coarse_degree = None;
+    let mut coarse_planner = Planner::new(degree, data.clone(), &with).unwrap();
+    let mut direct_planner = Planner::new(degree, data, &without).unwrap();
+    assert_eq!(coarse_planner.coarse_degree().map(|d| d.get()), Some(16));
+    assert_eq!(direct_planner.coarse_degree(), None);
+    let coarse = coarse_planner
+        .solve(SolveMode::Cold, &Budget::default())
+        .unwrap();
+    let direct = direct_planner
+        .solve(SolveMode::Cold, &Budget::default())
+        .unwrap();
+    assert!(coarse.converged() && direct.converged());
+    assert_eq!(direct.attempts.len(), 1);
+    assert!(!direct.attempts[0].coarse);
+    assert_eq!(coarse.attempts.len(), 2);
+    assert!(coarse.attempts[0].coarse && coarse.attempts[0].status.is_success());
+    assert!(!coarse.attempts[1].coarse && !coarse.attempts[1].warm);
+    assert!(!coarse.retried_cold() && coarse.regular_status().is_success());
+    assert_eq!(
+        coarse.total_iterations(),
+        coarse.attempts[0].iterations + coarse.iterations()
+    );
+    assert!(
+        2 * coarse.iterations() < direct.iterations(),
+        "fine {} iterations from the coarse start, {} from the fresh guess",
+        coarse.iterations(),
+        direct.iterations()
+    );
+    assert!((coarse.duration() - direct.duration()).abs() < 1e-6);
+    let apart = (0..=200)
+        .map(|k| {
+            let t = direct.duration() * k as f64 / 200.0;
+            let (a, b) = (coarse.trajectory.position(t), direct.trajectory.position(t));
+            (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    assert!(apart < 1e-2, "the plans are {apart} m apart");
+}
+
+/// A coarse solve that fails (here: stopped by the iteration budget) leaves the cold solve to
+/// start from the fresh guess, exactly as without the coarse start.
+#[test]
+fn a_failed_coarse_start_falls_back_to_the_fresh_guess() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 32;
+    s.solver.max_refinements = 0;
+    s.solver.elastic = false;
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let degree = planner::Degree::new(32).unwrap();
+    let with = s.solver_config();
+    let mut without = with.clone();
+    without.coarse_degree = None;
+    let budget = Budget {
+        max_iterations: Some(3),
+        ..Budget::default()
+    };
+    let mut coarse_planner = Planner::new(degree, data.clone(), &with).unwrap();
+    let mut direct_planner = Planner::new(degree, data, &without).unwrap();
+    let plan = coarse_planner.solve(SolveMode::Cold, &budget).unwrap();
+    let direct = direct_planner.solve(SolveMode::Cold, &budget).unwrap();
+    assert_eq!(plan.attempts.len(), 2);
+    assert!(plan.attempts[0].coarse && !plan.attempts[0].status.is_success());
+    assert!(!plan.attempts[1].coarse);
+    assert_eq!(plan.attempts[1].iterations, direct.attempts[0].iterations);
+    assert!(!plan.converged());
+    let start = |p: &mut Planner| {
+        let mut x = vec![0.0; p.nlp_mut().num_variables()];
+        p.nlp_mut().initial_point(&mut x);
+        x
+    };
+    assert_eq!(start(&mut coarse_planner), start(&mut direct_planner));
+}
+
+/// `Transcription::resampled_guess` against a closed form: a trajectory of degree 8 whose
+/// position and command are cubics in time, resampled on the degree-16 nodes, gives the cubics'
+/// values there (a cubic is its own degree-8 interpolant), the same duration and start, node 0
+/// the start, and the boxes hold.
+#[test]
+fn a_resampled_guess_takes_the_coarse_polynomials_values_on_the_fine_nodes() {
+    use planner::cgl::Cgl;
+    use planner::plan::Phase;
+    use planner::transcription::Transcription;
+    let s = Scenario::lab();
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let (t0, duration) = (0.0, 6.0);
+    let pos = |t: f64| {
+        [
+            -1.5 + 0.5 * t,
+            -1.5 + 0.02 * t * t * t,
+            0.75 + 0.1 * t - 0.02 * t * t,
+        ]
+    };
+    let ctl = |t: f64| [-1.0 + 0.5 * t, -1.5 + 0.06 * t * t, 0.8 - 0.01 * t * t * t];
+    let coarse = Cgl::with_degree(planner::Degree::new(8).unwrap());
+    let nodes: Vec<f64> = coarse.nodes().to_vec();
+    let trajectory = planner::Trajectory {
+        cgl: coarse,
+        phases: vec![Phase {
+            start_time: t0,
+            duration,
+            x: nodes.iter().map(|&tau| pos(t0 + tau * duration)).collect(),
+            u: nodes.iter().map(|&tau| ctl(t0 + tau * duration)).collect(),
+        }],
+    };
+    let fine = Cgl::with_degree(planner::Degree::new(16).unwrap());
+    let tr = Transcription::new(fine.clone(), &data).unwrap();
+    let x = tr.resampled_guess(&data, &trajectory).unwrap();
+    let l = tr.layout;
+    assert_eq!(x[l.t(0)], duration);
+    assert_eq!(x[l.s(0)], t0);
+    for (i, &tau) in fine.nodes().iter().enumerate() {
+        let (p, u) = (pos(t0 + tau * duration), ctl(t0 + tau * duration));
+        for a in 0..3 {
+            let p = p[a].clamp(data.position_box.0[a], data.position_box.1[a]);
+            let u = u[a].clamp(data.control_box.0[a], data.control_box.1[a]);
+            let p = if i == 0 { data.start[a] } else { p };
+            assert!((x[l.x(0, i, a)] - p).abs() < 1e-12, "x node {i} axis {a}");
+            assert!((x[l.u(0, i, a)] - u).abs() < 1e-12, "u node {i} axis {a}");
+        }
+    }
+    // The command's z cubic goes below the control box's 0.5 after 30^(1/3) ≈ 3.1 s (and the
+    // position's y one above 2 after 4.8 s): those nodes take the box's bound.
+    assert!(fine
+        .nodes()
+        .iter()
+        .enumerate()
+        .any(|(i, &tau)| ctl(tau * duration)[2] < data.control_box.0[2]
+            && x[l.u(0, i, 2)] == data.control_box.0[2]));
+    // Another phase count is refused.
+    let mut two = trajectory.clone();
+    two.phases.push(two.phases[0].clone());
+    assert!(tr.resampled_guess(&data, &two).is_none());
+}

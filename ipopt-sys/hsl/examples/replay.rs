@@ -14,7 +14,8 @@
 //! default 3), how many calls took which path, the pivoted path's delayed pivots, 2×2 pivots and
 //! deferred fronts per call (and how many fronts took their deferred children's updates group
 //! by group), and the largest componentwise backward error of a solve with the
-//! pivoted factors. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
+//! pivoted factors, and a digest of the pivoted factors' bits (equal digests: the same factors,
+//! bit for bit). `--inertia OUT` writes the negative-eigenvalue count of every call, one per
 //! line, to compare two builds.
 
 use hsl::multifrontal::{self, Supernodes};
@@ -211,6 +212,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut ws = multifrontal::Workspace::default();
     let (mut delayed, mut two, mut deferred, mut grouped) = (0, 0, 0, 0);
     let (mut max_front, mut worst) = (0, 0.0f64);
+    // A hash of the bits of every call's factors (FNV-1a's steps, a word at a time): equal
+    // digests, bit-identical factors.
+    let mut digest = 0xcbf2_9ce4_8422_2325u64;
     let mut seconds = 0.0;
     for (c, &k) in calls.iter().zip(&which) {
         let p = &mut patterns[k];
@@ -229,12 +233,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 grouped += f.grouped;
                 max_front = max_front.max(f.max_front);
                 worst = worst.max(backward_error(&p.mat, f));
+                for v in &f.reals {
+                    digest = (digest ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);
+                }
             }
         }
     }
     let mean = |v: usize| v as f64 / calls.len() as f64;
     println!(
-        "pivoted alone:    {:9.1} us per call; per call {:.1} delayed, {:.1} 2x2, {:.1} deferred fronts, {:.1} grouped parents; largest front {max_front}; backward error up to {worst:.1e}",
+        "pivoted alone:    {:9.1} us per call; per call {:.1} delayed, {:.1} 2x2, {:.1} deferred fronts, {:.1} grouped parents; largest front {max_front}; backward error up to {worst:.1e}; factors' digest {digest:016x}",
         per_call(seconds),
         mean(delayed),
         mean(two),

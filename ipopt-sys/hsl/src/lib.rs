@@ -466,11 +466,24 @@ pub fn factorize_planned(
 /// pivots of the small rows zero.
 pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
     sparse::reset(tol, mat.n, 0.0);
+    // Comparisons rather than `f64::max` (NaN never wins either way), and each column's own
+    // largest entry kept in a register: the scattered row updates are the only stores left.
+    // The same tolerances, bit for bit; `perf record` of `examples/replay` on a cold N = 64
+    // record (2026-12-23): this function's share of the samples 3.0 → 2.1 %.
     for k in 0..mat.n {
-        for p in mat.colptr[k]..mat.colptr[k + 1] {
-            let (r, v) = (mat.rows[p], mat.values[p].abs());
-            tol[k] = tol[k].max(v);
-            tol[r] = tol[r].max(v);
+        let (start, end) = (mat.colptr[k], mat.colptr[k + 1]);
+        let mut column = 0.0f64;
+        for (&r, &v) in mat.rows[start..end].iter().zip(&mat.values[start..end]) {
+            let v = v.abs();
+            if v > column {
+                column = v;
+            }
+            if v > tol[r] {
+                tol[r] = v;
+            }
+        }
+        if column > tol[k] {
+            tol[k] = column;
         }
     }
     for t in tol.iter_mut() {

@@ -14,14 +14,24 @@ pub struct BenchArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Degree of the coarse start of the cold solves at each N, 0 = off (every cold solve from
+    /// the fresh guess; default: the lab scenario's solver.coarse_degree, 16).
+    #[arg(long, value_name = "C")]
+    pub coarse_degree: Option<u32>,
 }
 
 pub fn run(args: BenchArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
-    let settings = if args.quick {
+    let mut settings = if args.quick {
         BenchSettings::quick()
     } else {
         BenchSettings::full()
     };
+    if let Some(c) = args.coarse_degree {
+        let mut s = sim::scenario::Scenario::lab();
+        s.solver.coarse_degree = c;
+        s.validate()?;
+        settings.coarse_degree = Some(c);
+    }
     let terminal = std::io::stderr().is_terminal();
     let report = run_report(&settings, |what| {
         if terminal {

@@ -123,6 +123,10 @@ pub struct ScenarioArgs {
     /// solver.elastic = false): a failed solve then gives no plan.
     #[arg(long)]
     pub no_elastic: bool,
+    /// Degree of the coarse start of cold solves, 0 = off (overrides solver.coarse_degree): a
+    /// cold solve of degree N >= 2C first solves at degree C, then at N from that solution.
+    #[arg(long, value_name = "C")]
+    pub coarse_degree: Option<u32>,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.
     #[arg(long)]
     pub lbfgs: bool,
@@ -190,6 +194,9 @@ impl ScenarioArgs {
         }
         if self.no_elastic {
             s.solver.elastic = false;
+        }
+        if let Some(c) = self.coarse_degree {
+            s.solver.coarse_degree = c;
         }
         if self.lbfgs {
             s.solver.hessian = planner::planner::HessianKind::Lbfgs;

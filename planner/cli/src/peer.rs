@@ -123,6 +123,7 @@ fn plan_json(plan: &Plan) -> Value {
         "total_iterations": plan.total_iterations(),
         "attempts": plan.attempts.iter().map(|a| json!({
             "warm": a.warm,
+            "coarse": a.coarse,
             "status": a.status.name(),
             "iterations": a.iterations,
             "wall_ms": a.wall_time.as_secs_f64() * 1e3,

@@ -81,6 +81,13 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             "min_clearance_m": plan.min_clearance(),
             "solve_time_ms": plan.solve_time().as_secs_f64() * 1e3,
             "callback_time_ms": plan.callback_time().as_secs_f64() * 1e3,
+            // The coarse start's solve at a lower degree, when the cold solve began with one.
+            "coarse_start": plan.attempts.iter().find(|a| a.coarse).map(|a| json!({
+                "degree": planner.coarse_degree().map(|d| d.get()),
+                "status": a.status.name(),
+                "iterations": a.iterations,
+                "wall_ms": a.wall_time.as_secs_f64() * 1e3,
+            })),
             "degree": planner.degree().get(),
             "nodes": planner.degree().node_count(),
             "variables": planner.num_variables(),
@@ -117,6 +124,15 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             plan.iterations(),
             plan.total_iterations()
         );
+        if let Some(a) = plan.attempts.iter().find(|a| a.coarse) {
+            outln!(
+                "coarse start  degree {}: {} after {} iterations, {:.2} ms",
+                planner.coarse_degree().map_or(0, |d| d.get()),
+                a.status,
+                a.iterations,
+                a.wall_time.as_secs_f64() * 1e3
+            );
+        }
         if plan.regular_failed() {
             outln!(
                 "diagnosis     {}",

@@ -165,6 +165,7 @@ fn bench_and_run_build_the_same_degree() {
         cold_repeats: 1,
         warm_steps: 0,
         loop_seconds: 0.0,
+        coarse_degree: None,
     };
     let row = solve_row(8, &settings).unwrap();
     assert_eq!(

@@ -22,6 +22,9 @@ pub struct BenchSettings {
     pub warm_steps: usize,
     /// Simulated seconds of the closed-loop measurement.
     pub loop_seconds: f64,
+    /// `solver.coarse_degree` of the solves at each N (0: every cold solve from the fresh
+    /// guess); `None`: the lab scenario's (16). The closed loop runs the lab as it is.
+    pub coarse_degree: Option<u32>,
 }
 
 impl BenchSettings {
@@ -32,6 +35,7 @@ impl BenchSettings {
             cold_repeats: 5,
             warm_steps: 20,
             loop_seconds: 150.0,
+            coarse_degree: None,
         }
     }
     /// A quick report: N = 8, 16, 32, a 20 s loop.
@@ -41,6 +45,7 @@ impl BenchSettings {
             cold_repeats: 2,
             warm_steps: 10,
             loop_seconds: 20.0,
+            coarse_degree: None,
         }
     }
 }
@@ -194,6 +199,9 @@ pub struct BenchReport {
     pub ipopt: String,
     /// The linear solver of every solve (the scenario default, `mumps` or `builtin`).
     pub linear_solver: String,
+    /// `solver.coarse_degree` of the solves at each N: a cold solve of degree `N ≥ 2c` starts
+    /// from a solve at degree `c`, whose iterations and time its figures include; 0: off.
+    pub coarse_degree: u32,
     /// Share of the machine's CPU time that its hypervisor gave to others while the report ran
     /// ("steal" in `/proc/stat`), 0..=1; `None` where the kernel does not say. The development
     /// machine read 0.5 on some evenings, and then every time in the report is up to twice what
@@ -257,6 +265,9 @@ fn median(v: &mut [f64]) -> f64 {
 pub fn solve_row(n: usize, settings: &BenchSettings) -> Result<SolveRow, PlanError> {
     let mut s = Scenario::lab();
     s.transcription.nodes = n;
+    if let Some(c) = settings.coarse_degree {
+        s.solver.coarse_degree = c;
+    }
     let predictor = s.effective_predictor();
     let mut cold_ms = Vec::new();
     let mut cold_it = Vec::new();
@@ -380,6 +391,9 @@ pub fn run_report(
         loop_wall_s: loop_wall,
         ipopt: ipopt::ipopt_version().to_owned(),
         linear_solver: Scenario::lab().solver.linear_solver.as_str().to_owned(),
+        coarse_degree: settings
+            .coarse_degree
+            .unwrap_or(Scenario::lab().solver.coarse_degree),
         steal_share: ticks
             .zip(CpuTicks::now())
             .and_then(|(a, b)| a.steal_share_until(&b)),
@@ -403,8 +417,16 @@ impl std::fmt::Display for BenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "uavtraj bench (Ipopt {}, {} linear solver, lab problem, 1 obstacle)",
-            self.ipopt, self.linear_solver
+            "uavtraj bench (Ipopt {}, {} linear solver, lab problem, 1 obstacle; {})",
+            self.ipopt,
+            self.linear_solver,
+            match self.coarse_degree {
+                0 => "cold solves from the fresh guess".to_owned(),
+                c => format!(
+                    "cold solves at N >= {} start from one at degree {c}, included",
+                    2 * c
+                ),
+            }
         )?;
         writeln!(
             f,

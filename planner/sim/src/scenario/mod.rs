@@ -389,6 +389,11 @@ pub struct SolverSettings {
     /// (docs/design.md §4 step 5, `planner::SolverConfig::lift_guess`); false starts from the
     /// paper's steps 1–4 alone. Default true.
     pub lift_guess: bool,
+    /// Degree `c` of the coarse start of cold solves: a cold solve of degree `N ≥ 2c` first
+    /// solves the problem at degree `c`, then at `N` from that solution, and starts from the
+    /// fresh guess only if either fails (`planner::SolverConfig::coarse_degree`). 0 turns it
+    /// off; else in `2..=200`. Default 16.
+    pub coarse_degree: u32,
 }
 
 impl Default for SolverSettings {
@@ -402,6 +407,7 @@ impl Default for SolverSettings {
             max_refinements: 3,
             elastic: true,
             lift_guess: true,
+            coarse_degree: 16,
             // Default linear solver: [`LinearSolverKind::Auto`], which a planner resolves to
             // [`LinearSolverKind::Builtin`] when its library is found, else to [`LinearSolverKind::Mumps`].
             //
@@ -534,6 +540,10 @@ impl Scenario {
             max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
             elastic: s.elastic,
             lift_guess: s.lift_guess,
+            coarse_degree: usize::try_from(s.coarse_degree)
+                .ok()
+                .filter(|&c| c > 0)
+                .and_then(|c| Degree::new(c).ok()),
         }
     }
 

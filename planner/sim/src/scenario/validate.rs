@@ -495,6 +495,15 @@ impl Scenario {
                 "must be ≥ 1",
             ));
         }
+        if s.coarse_degree == 1 || s.coarse_degree as usize > MAX_NODES {
+            return Err(ScenarioError::invalid(
+                "solver.coarse_degree",
+                format!(
+                    "must be 0 (off) or in 2..={MAX_NODES}, got {}",
+                    s.coarse_degree
+                ),
+            ));
+        }
 
         let e = &self.experiment;
         Check::positive("experiment.duration_s", e.duration_s)?;
@@ -803,6 +812,16 @@ mod tests {
                 "experiment.estimator_window_s",
                 f(0.0),
                 "experiment.estimator_window_s",
+            ),
+            (
+                "solver.coarse_degree",
+                toml::Value::Integer(1),
+                "solver.coarse_degree",
+            ),
+            (
+                "solver.coarse_degree",
+                toml::Value::Integer(201),
+                "solver.coarse_degree",
             ),
         ];
         for (path, value, field) in cases {
