@@ -93,7 +93,42 @@ pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> O
         // Exact already, but written so rounding cannot move the pinned start.
         x[l.x(0, 0, a)] = data.start[a];
     }
+    commands_into_the_velocity_box(x, data, l, prev.trajectory.phases.len(), cgl.len());
     Some(iterate)
+}
+
+/// Moves each node's command `u_i` to the nearest one whose velocity `K (u_i − x_i)` lies in the
+/// velocity box (and `u_i` in the control box, where the two meet). The previous plan met the
+/// velocity rows at its own nodes only, and the start's relaxation above adds the speed of
+/// taking the offset back: at a plan that flies at the speed bound the shifted start broke the
+/// box by 0.1–0.4 m/s in a third of the 150 s lab's warm solves, whose first steps then went
+/// through Ipopt's restoration phase. In the box the start leaves the collocation rows a residual
+/// instead, which costs Ipopt less: `uavtraj run scenarios/lab.toml` took 10 342 Ipopt
+/// iterations instead of 11 034 (the same 16 legs and mean leg time, the smallest clearance
+/// 0.24444 → 0.24436 m), and 30 s at N = 8 and 32 1560 and 3826 instead of 1721 and 4019
+/// (2026-12-23, README *Performance*, twelfth step).
+fn commands_into_the_velocity_box(
+    x: &mut [f64],
+    data: &ProblemData,
+    l: Layout,
+    phases: usize,
+    nodes: usize,
+) {
+    let (v_lo, v_hi) = data.velocity_box;
+    let (u_lo, u_hi) = data.control_box;
+    for p in 0..phases {
+        for i in 0..nodes {
+            for a in 0..3 {
+                let xv = x[l.x(p, i, a)];
+                let lo = (xv + v_lo[a] / data.gains[a]).max(u_lo[a]);
+                let hi = (xv + v_hi[a] / data.gains[a]).min(u_hi[a]);
+                if lo <= hi {
+                    let u = &mut x[l.u(p, i, a)];
+                    *u = u.clamp(lo, hi);
+                }
+            }
+        }
+    }
 }
 
 /// How the first-order autopilot `ẋ = K (u − x)` takes a displacement `δ` of the start back to

@@ -313,7 +313,10 @@ fn a_start_off_the_plan_is_moved_along_the_dynamics_in_the_warm_start() {
     let on_plan = cold.trajectory.position(t0);
     planner.set_start(on_plan, t0).unwrap();
     let resampled = planner.warm_start_point().unwrap().x;
-    let delta = [0.03, -0.02, 0.01];
+    // Ahead of the plan on x and y, which it flies at the speed bound: taking the offset back
+    // slows the UAV down. Behind it, the way back would need more speed than the velocity box
+    // allows, and the warm start moves the commands into the box instead (next test).
+    let delta = [0.03, 0.02, 0.01];
     let off_plan: [f64; 3] = std::array::from_fn(|a| on_plan[a] + delta[a]);
     planner.set_start(off_plan, t0).unwrap();
     let moved = planner.warm_start_point().unwrap().x;
@@ -334,10 +337,33 @@ fn a_start_off_the_plan_is_moved_along_the_dynamics_in_the_warm_start() {
         first_phase_collocation(&planner, s.uav.gains, &resampled),
         first_phase_collocation(&planner, s.uav.gains, &moved),
     );
-    let added = r0
+    // Rows whose command either start has on a bound of the velocity or control box are left
+    // out: there the warm start moved the command into the box (the next test), which leaves a
+    // residual of its own.
+    let data = planner.data();
+    let on_a_bound = |x: &[f64], i: usize, a: usize| {
+        let (xi, ui) = (x[l.x(0, i, a)], x[l.u(0, i, a)]);
+        let k = s.uav.gains[a];
+        [
+            xi + data.velocity_box.0[a] / k,
+            xi + data.velocity_box.1[a] / k,
+            data.control_box.0[a],
+            data.control_box.1[a],
+        ]
+        .contains(&ui)
+    };
+    let free: Vec<usize> = (0..r0.len())
+        .filter(|&k| !on_a_bound(&resampled, k / 3, k % 3) && !on_a_bound(&moved, k / 3, k % 3))
+        .collect();
+    assert!(
+        2 * free.len() > r0.len(),
+        "{} of {} rows free",
+        free.len(),
+        r0.len()
+    );
+    let added = free
         .iter()
-        .zip(&r1)
-        .map(|(a, b)| (a - b).abs())
+        .map(|&k| (r0[k] - r1[k]).abs())
         .fold(0.0, f64::max);
     assert!(
         added < 1e-3,
@@ -350,6 +376,46 @@ fn a_start_off_the_plan_is_moved_along_the_dynamics_in_the_warm_start() {
         node(&moved, 2) - node(&resampled, 2),
     );
     assert!(0.0 < d2 && d2 < d1 && d1 < delta[0], "{d1} {d2}");
+}
+
+/// A start behind the plan, which flies at the speed bound: the start's relaxation would take
+/// the offset back faster than the velocity box allows, and the warm start's commands are moved
+/// into the box. Checked against the box itself, from the iterate's own positions and commands:
+/// every node's `K (u − x)` lies in it, and some command sits exactly on the bound
+/// `x + v_U / K`, which only the move puts there.
+#[test]
+fn a_start_behind_the_plan_keeps_the_warm_start_in_the_velocity_box() {
+    let s = Scenario::lab();
+    let mut planner = s.planner().unwrap();
+    let cold = planner.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(cold.converged(), "{}", cold.status);
+    let t0 = 0.1;
+    let on_plan = cold.trajectory.position(t0);
+    // The plan's velocity at t0: at the bound on x and y (the diagonal at 0.5 m/s per axis).
+    let v = cold.trajectory.velocity(t0);
+    assert!(v[0] > 0.49 && v[1] > 0.49, "{v:?}");
+    let behind = [on_plan[0] - 0.05, on_plan[1] - 0.05, on_plan[2]];
+    planner.set_start(behind, t0).unwrap();
+    let x = planner.warm_start_point().unwrap().x;
+    let l = planner.transcription().layout;
+    let data = planner.data();
+    let (lo, hi) = data.velocity_box;
+    let mut on_bound = 0;
+    for i in 0..planner.transcription().cgl.len() {
+        for a in 0..3 {
+            let (xi, ui) = (x[l.x(0, i, a)], x[l.u(0, i, a)]);
+            let speed = s.uav.gains[a] * (ui - xi);
+            assert!(
+                lo[a] - 1e-12 <= speed && speed <= hi[a] + 1e-12,
+                "node {i} axis {a}: K (u − x) = {speed}"
+            );
+            on_bound += usize::from(ui == xi + hi[a] / s.uav.gains[a]);
+        }
+    }
+    assert!(on_bound > 0, "no command was moved onto the bound");
+    // The warm solve from it converges.
+    let plan = planner.solve(SolveMode::Warm, &Budget::default()).unwrap();
+    assert!(plan.converged() && plan.warm(), "{}", plan.status);
 }
 
 #[test]
