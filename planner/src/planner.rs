@@ -189,6 +189,10 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 /// at 0.1, 21 at 1e-2, 17 at 1e-3, 15 at 1e-4 and 15 at 1e-5.
 pub const COARSE_START_MU_INIT: f64 = 1e-4;
 
+/// A cold solve takes the coarse start (see [`SolverConfig::coarse_degree`]) when its degree is
+/// at least this many times the coarse one.
+pub const COARSE_START_MIN_RATIO: usize = 2;
+
 /// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
 #[derive(Debug, Clone)]
 pub struct Planner {
@@ -260,7 +264,7 @@ impl Planner {
             None
         };
         let coarse = match config.coarse_degree {
-            Some(c) if degree.get() >= 2 * c.get() => {
+            Some(c) if degree.get() >= COARSE_START_MIN_RATIO * c.get() => {
                 let mut o = base(config.max_iterations);
                 o.set("mu_init", COARSE_START_MU_INIT);
                 Some((c, Solver::new(o)?.with_linear_solver(linear.clone())?, None))
@@ -500,11 +504,19 @@ impl Planner {
             // failed warm solve.
             Some(sol) if stopped => sol,
             _ => {
-                let data = softened.as_ref().unwrap_or(&self.data).clone();
-                match self.solve_from_coarse(&data, soft, &mut attempts, budget)? {
+                // The data is cloned only for the coarse start (it needs `self` mutably).
+                let from_coarse = match self.coarse {
+                    Some(_) => {
+                        let data = softened.as_ref().unwrap_or(&self.data).clone();
+                        self.solve_from_coarse(&data, soft, &mut attempts, budget)?
+                    }
+                    None => None,
+                };
+                match from_coarse {
                     Some(sol) => sol,
                     None => {
-                        self.transcription.fresh_guess(&data);
+                        self.transcription
+                            .fresh_guess(softened.as_ref().unwrap_or(&self.data));
                         let sol = self.run(Start::Cold, false, budget)?;
                         attempts.push(Attempt {
                             softened: soft,

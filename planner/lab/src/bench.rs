@@ -424,7 +424,7 @@ impl std::fmt::Display for BenchReport {
                 0 => "cold solves from the fresh guess".to_owned(),
                 c => format!(
                     "cold solves at N >= {} start from one at degree {c}, included",
-                    2 * c
+                    planner::planner::COARSE_START_MIN_RATIO * c as usize
                 ),
             }
         )?;
