@@ -234,6 +234,7 @@ impl NlpBuilder {
             groups: self.groups,
             cache,
             mode: HessianMode::Exact,
+            eager_hessian: false,
         })
     }
 }

@@ -28,6 +28,8 @@ pub struct Nlp {
     pub(crate) groups: Vec<Box<dyn GroupOps>>,
     pub(crate) cache: Cache,
     pub(crate) mode: HessianMode,
+    /// See [`Nlp::set_eager_hessian`].
+    pub(crate) eager_hessian: bool,
 }
 
 impl Clone for Nlp {
@@ -48,6 +50,7 @@ impl Clone for Nlp {
             groups: self.groups.iter().map(|g| g.clone_box()).collect(),
             cache: self.cache.clone(),
             mode: self.mode,
+            eager_hessian: self.eager_hessian,
         }
     }
 }
@@ -65,6 +68,7 @@ impl fmt::Debug for Nlp {
                 &self.groups.iter().map(|g| g.len()).sum::<usize>(),
             )
             .field("hessian_mode", &self.mode)
+            .field("eager_hessian", &self.eager_hessian)
             .finish()
     }
 }
@@ -193,6 +197,24 @@ impl Nlp {
         self.mode
     }
 
+    /// Whether a first-derivative request (`∇f` or `J`) at a new point computes the second tier
+    /// at once (default `false`; ignored in [`HessianMode::LimitedMemory`]).
+    ///
+    /// Ipopt asks for `∇f` and `J` at every accepted point and, with the exact Hessian, for `H` at
+    /// the same point right after (all but the last point of a solve). When the elements' second
+    /// orders are closed forms ([`Element::second_order`] overridden) rather than `Dual2` types,
+    /// one pass of them costs about as much as a pass of first-order duals, so computing both in
+    /// that one pass saves the first-order pass at the price of one unused Hessian per solve.
+    /// Whether that wins depends on the elements: measure (the planner does).
+    pub fn set_eager_hessian(&mut self, on: bool) {
+        self.eager_hessian = on;
+    }
+
+    /// See [`Nlp::set_eager_hessian`].
+    pub fn eager_hessian(&self) -> bool {
+        self.eager_hessian
+    }
+
     /// The Ipopt options this problem's [`HessianMode`] needs ([`hessian_options`]).
     pub fn solver_options(&self) -> Options {
         hessian_options(self.mode)
@@ -263,6 +285,11 @@ impl Nlp {
 
     /// Brings the cache to `x` and to at least `tier`.
     fn ensure(&mut self, tier: Tier, x: &[f64], new_x: bool) {
+        let tier = if tier == Tier::First && self.eager_hessian && self.mode == HessianMode::Exact {
+            Tier::Second
+        } else {
+            tier
+        };
         self.cache.move_to(x, new_x);
         let have = self.cache.tier;
         if have >= tier {
@@ -284,9 +311,7 @@ impl Nlp {
                 cache.f += c * x[col];
             }
             cache.g.copy_from_slice(con_const);
-            for &(row, col, c) in &structure.con_linear {
-                cache.g[row] += c * x[col];
-            }
+            structure.con_linear_rows.add_into(x, &mut cache.g);
         }
         let first = have < Tier::First && tier >= Tier::First;
         if first {

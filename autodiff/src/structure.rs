@@ -54,12 +54,73 @@ pub(crate) struct Structure {
     pub hessian: Pattern,
     /// Merged linear objective terms `(col, coef)`, sorted by column.
     pub obj_linear: Vec<(usize, f64)>,
-    /// Merged linear constraint terms `(row, col, coef)`, sorted row-major.
-    pub con_linear: Vec<(usize, usize, f64)>,
+    /// Merged linear constraint terms, row by row, for the values pass
+    /// ([`LinearRows::add_into`]).
+    pub con_linear_rows: LinearRows,
     /// The objective gradient's constant part (the linear objective coefficients).
     pub grad_base: Vec<f64>,
     /// The Jacobian values' constant part (the linear coefficients at their positions).
     pub jac_base: Vec<f64>,
+}
+
+/// Linear constraint terms in compressed rows: row `rows[k]` is the sum of `coefs[j] x[cols[j]]`
+/// over `j` in `starts[k]..starts[k + 1]`.
+///
+/// The collocation rows of a pseudospectral transcription are dense in their phase's nodes (the
+/// differentiation matrix), so at degree 16 these terms are most of a values pass. Added term by
+/// term into `g[row]`, each term waits for the previous one's store to `g[row]`; summed per row
+/// in four independent partial sums, they do not wait on each other.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct LinearRows {
+    rows: Vec<usize>,
+    starts: Vec<usize>,
+    cols: Vec<usize>,
+    coefs: Vec<f64>,
+}
+
+impl LinearRows {
+    /// From terms sorted row-major.
+    fn new(terms: &[(usize, usize, f64)]) -> Self {
+        let mut out = Self {
+            starts: vec![0],
+            ..Self::default()
+        };
+        for &(row, col, c) in terms {
+            if out.rows.last() != Some(&row) {
+                if !out.rows.is_empty() {
+                    out.starts.push(out.cols.len());
+                }
+                out.rows.push(row);
+            }
+            out.cols.push(col);
+            out.coefs.push(c);
+        }
+        if !out.rows.is_empty() {
+            out.starts.push(out.cols.len());
+        }
+        out
+    }
+
+    /// `g[row] += Σ coef x[col]` for every row.
+    pub(crate) fn add_into(&self, x: &[f64], g: &mut [f64]) {
+        for (k, &row) in self.rows.iter().enumerate() {
+            let range = self.starts[k]..self.starts[k + 1];
+            let (cols, coefs) = (&self.cols[range.clone()], &self.coefs[range]);
+            let mut partial = [0.0; 4];
+            let mut col_chunks = cols.chunks_exact(4);
+            let mut coef_chunks = coefs.chunks_exact(4);
+            for (cs, ws) in (&mut col_chunks).zip(&mut coef_chunks) {
+                for i in 0..4 {
+                    partial[i] += ws[i] * x[cs[i]];
+                }
+            }
+            let mut sum = (partial[0] + partial[1]) + (partial[2] + partial[3]);
+            for (&c, &w) in col_chunks.remainder().iter().zip(coef_chunks.remainder()) {
+                sum += w * x[c];
+            }
+            g[row] += sum;
+        }
+    }
 }
 
 /// Sums the coefficients of equal keys (the input in any order, the output sorted by key).
@@ -137,7 +198,7 @@ impl Structure {
             jacobian,
             hessian,
             obj_linear,
-            con_linear,
+            con_linear_rows: LinearRows::new(&con_linear),
             grad_base,
             jac_base,
         })
@@ -152,6 +213,38 @@ mod tests {
     fn merge_sums_equal_keys_and_sorts() {
         let m = merge(vec![(3, 1.0), (1, 2.0), (3, 0.5), (2, -1.0), (1, 1.0)]);
         assert_eq!(m, vec![(1, 3.0), (2, -1.0), (3, 1.5)]);
+    }
+
+    /// Rows of 1 to 9 terms (the four-wide chunks and their remainders), rows with no terms
+    /// between them, and a `g` that already holds values: each row gets its plain dot product.
+    #[test]
+    fn linear_rows_add_each_rows_dot_product() {
+        let x: Vec<f64> = (0..12).map(|i| 0.37 * i as f64 - 1.1).collect();
+        let mut terms = Vec::new();
+        for (k, len) in (1..=9).enumerate() {
+            let row = 2 * k + 1;
+            for j in 0..len {
+                terms.push((
+                    row,
+                    (3 * j + k) % 12,
+                    0.5 + 0.25 * j as f64 - 0.1 * k as f64,
+                ));
+            }
+        }
+        let rows = LinearRows::new(&terms);
+        let mut g: Vec<f64> = (0..20).map(|i| i as f64).collect();
+        let mut want = g.clone();
+        for &(row, col, c) in &terms {
+            want[row] += c * x[col];
+        }
+        rows.add_into(&x, &mut g);
+        for (r, (a, b)) in g.iter().zip(&want).enumerate() {
+            assert!((a - b).abs() < 1e-13, "row {r}: {a} against {b}");
+        }
+        assert_eq!(g[0], 0.0, "rows without terms stay as they were");
+        assert_eq!(g[18], 18.0);
+        let empty = LinearRows::new(&[]);
+        empty.add_into(&x, &mut g);
     }
 
     #[test]

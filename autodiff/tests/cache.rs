@@ -71,6 +71,17 @@ impl Fixture {
         h
     }
 
+    /// `∇f` and `J` at `x`, gradient first (as Ipopt asks for them at an accepted point).
+    fn derivatives(&mut self, x: &[f64], new_x: bool) -> (Vec<f64>, Vec<f64>) {
+        let mut grad = vec![0.0; 3];
+        self.nlp
+            .objective_gradient(x, new_x, &mut grad)
+            .expect("grad");
+        let mut jac = vec![0.0; self.nlp.jacobian_nonzeros()];
+        self.nlp.jacobian_values(x, false, &mut jac).expect("J");
+        (grad, jac)
+    }
+
     /// `(f, g, ∇f, J)` through the `Problem` methods.
     fn first(&mut self, x: &[f64], new_x: bool) -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
         let f = self.nlp.objective(x, new_x).expect("f");
@@ -158,6 +169,39 @@ fn the_hessian_tier_first_fills_the_others() {
     t.hessian(&X, false, 1.0, 1.0);
     t.first(&X, false);
     assert_eq!(t.take(), [3, 3, 3]);
+}
+
+#[test]
+fn an_eager_hessian_comes_with_the_first_derivatives() {
+    let mut t = Fixture::new();
+    assert!(!t.nlp.eager_hessian(), "off by default");
+    t.nlp.set_eager_hessian(true);
+    t.nlp.objective(&X, true).expect("f");
+    assert_eq!(t.take(), [3, 0, 0], "values alone stay a plain pass");
+    let (grad, jac) = t.derivatives(&X, false);
+    let h = t.hessian(&X, false, 1.0, 1.0);
+    assert_eq!(
+        t.take(),
+        [0, 0, 3],
+        "one second-order pass for ∇f, J and H, no first-order one"
+    );
+    // The closed forms of f = x₀²x₁ + x₂ and g = 2 x₁² x₂ − x₂² x₀ + x₁ at X = (1.5, −0.5, 2).
+    let [x0, x1, x2] = X;
+    let expected_grad = [2.0 * x0 * x1, x0 * x0, 1.0];
+    for (a, b) in grad.iter().zip(&expected_grad) {
+        assert!((a - b).abs() < 1e-14, "{grad:?} {expected_grad:?}");
+    }
+    assert!(jac.iter().any(|&v| (v + x2 * x2).abs() < 1e-14), "{jac:?}");
+    // The lazy order gives the same numbers.
+    let mut lazy = Fixture::new();
+    let (_, jac_lazy) = lazy.derivatives(&X, true);
+    assert_eq!(lazy.take(), [0, 3, 0]);
+    assert_eq!(jac, jac_lazy);
+    assert_eq!(h, lazy.hessian(&X, false, 1.0, 1.0));
+    // Without an exact Hessian nothing would ask for it: the first-order pass again.
+    t.nlp.set_hessian_mode(autodiff::HessianMode::LimitedMemory);
+    t.derivatives(&Y, true);
+    assert_eq!(t.take(), [0, 3, 0]);
 }
 
 #[test]

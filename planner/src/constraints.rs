@@ -201,18 +201,28 @@ impl SegmentConstraint {
         if elastic {
             q[3] = x[8];
         }
-        let qd: [Dual2SVec64<KP>; KP] =
-            std::array::from_fn(|j| Dual2SVec64::from_re(q[j]).derivative(j));
-        let f = segment_value_of_products(
-            self.variant,
-            [qd[0], qd[1], qd[2]],
-            self.radius,
-            elastic.then(|| qd[KP - 1]),
-            self.delta,
-            self.eps,
-        );
-        let fq: [f64; KP] = f.v1.0.map_or([0.0; KP], |v| std::array::from_fn(|j| v[j]));
-        let fqq = |i: usize, j: usize| f.v2.0.map_or(0.0, |v| v[(i.max(j), i.min(j))]);
+        let (value, fq, fqq) = match self.linear_in_products::<KP>(q) {
+            Some(linear) => linear,
+            None => {
+                let qd: [Dual2SVec64<KP>; KP] =
+                    std::array::from_fn(|j| Dual2SVec64::from_re(q[j]).derivative(j));
+                let f = segment_value_of_products(
+                    self.variant,
+                    [qd[0], qd[1], qd[2]],
+                    self.radius,
+                    elastic.then(|| qd[KP - 1]),
+                    self.delta,
+                    self.eps,
+                );
+                let fq: [f64; KP] = f.v1.0.map_or([0.0; KP], |v| std::array::from_fn(|j| v[j]));
+                let fqq: Option<[[f64; KP]; KP]> = f.v2.0.map(|v| {
+                    std::array::from_fn(|i| std::array::from_fn(|j| v[(i.max(j), i.min(j))]))
+                });
+                (f.re, fq, fqq)
+            }
+        };
+        let curved = fqq.is_some();
+        let fqq = |i: usize, j: usize| fqq.map_or(0.0, |v| v[i][j]);
         // Step 2a: to y (and σ, as index 6). ∂P/∂y: |a|² → (2a, 0), a·b → (b, a), |b|² → (0, 2b).
         let dq = |j: usize, m: usize| -> f64 {
             match (j, m < 3) {
@@ -230,9 +240,11 @@ impl SegmentConstraint {
             gy[m] = (0..3).map(|j| fq[j] * dq(j, m)).sum();
             for n in 0..=m {
                 let mut v = 0.0;
-                for i in 0..3 {
-                    for j in 0..3 {
-                        v += fqq(i, j) * dq(i, m) * dq(j, n);
+                if curved {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            v += fqq(i, j) * dq(i, m) * dq(j, n);
+                        }
                     }
                 }
                 // The products' own curvature: 2 on |a|² and |b|², 1 between a_k and b_k.
@@ -292,7 +304,46 @@ impl SegmentConstraint {
                 hess[packed_index(r, c)] = full[r][c];
             }
         }
-        f.re
+        value
+    }
+
+    /// The segment constraint where the obstacle's projection falls outside the segment
+    /// (`s < 0` or `s > 1`, the same test on the same rounding as [`segment_value_of_products`]):
+    /// there it is `ρ² − |a|²` or `ρ² − |b|²`, linear in the products, so value, `∂f/∂P` and
+    /// `∂²f/∂P²` (`None`: zero, except `∂²/∂σ² = 2` when elastic) need no dual numbers. Most
+    /// segments of a plan are of this kind, since only those beside an obstacle project it inside.
+    /// `None` for the other variants and for the segments that project it inside.
+    #[allow(clippy::type_complexity)]
+    fn linear_in_products<const KP: usize>(
+        &self,
+        q: [f64; 4],
+    ) -> Option<(f64, [f64; KP], Option<[[f64; KP]; KP]>)> {
+        if self.variant != ConstraintVariant::Segment {
+            return None;
+        }
+        let [aa, ab, bb, sigma] = q;
+        let ae = ab - aa;
+        let ee = aa - ab * 2.0 + bb;
+        let s = -ae / (ee + self.eps * self.eps);
+        let (d2, slot) = if s < 0.0 {
+            (aa, 0)
+        } else if s > 1.0 {
+            (bb, 2)
+        } else {
+            return None;
+        };
+        let mut fq = [0.0; KP];
+        fq[slot] = -1.0;
+        if KP == 4 {
+            // (R − σ)² − d²: ∂/∂σ = −2 (R − σ), ∂²/∂σ² = 2.
+            let r = -sigma + self.radius;
+            fq[KP - 1] = -2.0 * r;
+            let mut fqq = [[0.0; KP]; KP];
+            fqq[KP - 1][KP - 1] = 2.0;
+            Some((r * r - d2, fq, Some(fqq)))
+        } else {
+            Some((-d2 + self.radius * self.radius, fq, None))
+        }
     }
 }
 

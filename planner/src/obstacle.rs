@@ -71,9 +71,10 @@ fn turn_integrals<D: DualNum<Primitive = f64> + Copy>(omega: f64, dt: D) -> (D, 
         let c = dt * theta * (D::from(0.5) - t2 * (1.0 / 24.0) + t2 * t2 * (1.0 / 720.0));
         (s, c)
     } else {
-        let theta = dt * omega;
-        let half = (theta * 0.5).sin();
-        (theta.sin() / omega, half * half * (2.0 / omega))
+        // One sin_cos of θ/2 for both: sin θ = 2 sin(θ/2) cos(θ/2).
+        let (sin_half, cos_half) = (dt * (0.5 * omega)).sin_cos();
+        let scale = 2.0 / omega;
+        (sin_half * cos_half * scale, sin_half * sin_half * scale)
     }
 }
 

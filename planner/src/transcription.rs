@@ -433,9 +433,12 @@ impl Transcription {
                 nodes: b.add_group(node_elems),
             },
         };
-        let nlp = b
+        let mut nlp = b
             .build()
             .map_err(|e| PlanError::Internal(format!("NLP assembly failed: {e}")))?;
+        // Every element of this NLP has a closed-form second order, so a gradient
+        // request computes the Hessian tier in the same pass (see `Nlp::set_eager_hessian`).
+        nlp.set_eager_hessian(true);
         let mut t = Self {
             layout,
             cgl,

@@ -37,13 +37,41 @@ pub(crate) struct Context<'a, 'p, 'o> {
     pub callback_time: Duration,
     pub counts: EvalCounts,
     pub last: Option<IterationInfo>,
-    /// `max_cpu_time`, enforced here against the thread's clock: (clock at the start, limit).
-    pub cpu_limit: Option<(Duration, Duration)>,
+    /// `max_cpu_time`, enforced here against the thread's clock.
+    pub cpu_limit: Option<CpuLimit>,
     /// Set when the solve was stopped by `cpu_limit`.
     pub cpu_exceeded: bool,
 }
 
+/// `max_cpu_time` of one solve, against the solving thread's CPU clock.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CpuLimit {
+    /// The thread's CPU clock at the start.
+    pub cpu_start: Duration,
+    /// The wall clock at the start, read after `cpu_start`.
+    pub wall_start: Instant,
+    /// The limit.
+    pub limit: Duration,
+}
+
+impl CpuLimit {
+    /// Whether the thread has used `limit` of CPU time since the start. The thread's CPU clock is
+    /// a system call (about 0.24 µs on the 2-core machine, once per iteration), while a thread's CPU time cannot run
+    /// ahead of the wall clock; so it is read only once the wall clock has passed the limit.
+    fn exceeded(&self) -> bool {
+        self.wall_start.elapsed() >= self.limit
+            && thread_cpu_time().is_some_and(|now| now.saturating_sub(self.cpu_start) >= self.limit)
+    }
+}
+
 fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
+    // Counting without an early exit compiles to a vector loop; `find` walks value by value, and
+    // every evaluation's output passes through here (2 175 values per iteration of the lab problem
+    // at degree 16: f, g, ∇f, and the Jacobian's 1 279 and the Hessian's 657 nonzeros). The
+    // index is looked up only when something is wrong.
+    if values.iter().filter(|v| !v.is_finite()).count() == 0 {
+        return None;
+    }
     values
         .iter()
         .copied()
@@ -321,11 +349,9 @@ pub(crate) unsafe extern "C" fn intermediate(
     if ctx.failure.is_some() {
         return FALSE;
     }
-    if let Some((start, limit)) = ctx.cpu_limit {
-        if thread_cpu_time().is_some_and(|now| now.saturating_sub(start) >= limit) {
-            ctx.cpu_exceeded = true;
-            return FALSE;
-        }
+    if ctx.cpu_limit.is_some_and(|limit| limit.exceeded()) {
+        ctx.cpu_exceeded = true;
+        return FALSE;
     }
     let Some(observer) = ctx.observer.as_mut() else {
         return TRUE;

@@ -1,4 +1,4 @@
-use crate::callbacks::{self, Context, Failure};
+use crate::callbacks::{self, Context, CpuLimit, Failure};
 use crate::cpu_time::thread_cpu_time;
 use crate::error::SolveError;
 use crate::linear_solver::LinearSolver;
@@ -243,10 +243,14 @@ impl Solver {
         // callback instead (see `cpu_time`).
         let cpu_start = thread_cpu_time();
         let cpu_limit = match (options.get("max_cpu_time"), cpu_start) {
-            (Some(OptionValue::Num(limit)), Some(start)) => {
+            (Some(OptionValue::Num(limit)), Some(cpu_start)) => {
                 let limit = Duration::try_from_secs_f64(*limit).unwrap_or(Duration::MAX);
                 options.set("max_cpu_time", 1e20);
-                Some((start, limit))
+                Some(CpuLimit {
+                    cpu_start,
+                    wall_start: Instant::now(),
+                    limit,
+                })
             }
             _ => None,
         };
