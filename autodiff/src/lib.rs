@@ -40,6 +40,10 @@
 //! 3. **second derivatives**: second-order duals give value, gradient and Hessian of every instance
 //!    together; if this tier comes first it fills the other two as well.
 //!
+//! With [`Nlp::set_eager_hessian`] a first-derivative request runs the third tier at once, for
+//! elements whose second orders are closed forms: the planner's transcription does, since Ipopt
+//! asks for the Hessian at every accepted point right after the gradient.
+//!
 //! The point counts as unchanged only if Ipopt says `new_x == false` *and* `x` equals the cached
 //! point bit for bit. `σ` and `λ` are not cached (they change between calls), but the per-instance
 //! element Hessians are, so a second Hessian call at the same point with other multipliers is only
