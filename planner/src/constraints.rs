@@ -310,9 +310,11 @@ impl SegmentConstraint {
     /// The segment constraint where the obstacle's projection falls outside the segment
     /// (`s < 0` or `s > 1`, the same test on the same rounding as [`segment_value_of_products`]):
     /// there it is `ρ² − |a|²` or `ρ² − |b|²`, linear in the products, so value, `∂f/∂P` and
-    /// `∂²f/∂P²` (`None`: zero, except `∂²/∂σ² = 2` when elastic) need no dual numbers. Most
-    /// segments of a plan are of this kind, since only those beside an obstacle project it inside.
-    /// `None` for the other variants and for the segments that project it inside.
+    /// `∂²f/∂P²` (`None`: zero, except `∂²/∂σ² = 2` when elastic) need no dual numbers. Only the
+    /// segments beside an obstacle project it inside: 199 of the 2752 segment evaluations of the
+    /// 21 solves of `cargo run -p planner --example receding -- 16 segment linear=builtin`
+    /// (counted with a temporary print, 2026-12-24). `None` for the other variants and for the
+    /// segments that project it inside.
     #[allow(clippy::type_complexity)]
     fn linear_in_products<const KP: usize>(
         &self,

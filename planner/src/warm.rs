@@ -102,8 +102,8 @@ pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> O
 /// velocity rows at its own nodes only, and the start's relaxation above adds the speed of
 /// taking the offset back: at a plan that flies at the speed bound the shifted start broke the
 /// box by 0.1–0.30 m/s in 562 of the 150 s lab's 1484 warm solves (a throw-away diagnostic that
-/// evaluated each start's rows), and the longest of them began in Ipopt's restoration phase. In the box the start leaves the collocation rows a residual
-/// instead, which costs Ipopt less: `uavtraj run scenarios/lab.toml` took 10 342 Ipopt
+/// evaluated each start's rows), and the longest of them began in Ipopt's restoration phase. In
+/// the box the start leaves the collocation rows a residual instead, which costs Ipopt less: `uavtraj run scenarios/lab.toml` took 10 342 Ipopt
 /// iterations instead of 11 034 (the same 16 legs and mean leg time, the smallest clearance
 /// 0.24444 → 0.24436 m), and 30 s at N = 8 and 32 1560 and 3826 instead of 1721 and 4019
 /// (2026-12-23, README *Performance*, twelfth step).

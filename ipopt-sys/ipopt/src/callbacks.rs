@@ -48,7 +48,7 @@ pub(crate) struct Context<'a, 'p, 'o> {
 pub(crate) struct CpuLimit {
     /// The thread's CPU clock at the start.
     pub cpu_start: Duration,
-    /// The wall clock at the start, read after `cpu_start`.
+    /// The wall clock at the start, read before `cpu_start`.
     pub wall_start: Instant,
     /// The limit.
     pub limit: Duration,
@@ -56,8 +56,9 @@ pub(crate) struct CpuLimit {
 
 impl CpuLimit {
     /// Whether the thread has used `limit` of CPU time since the start. The thread's CPU clock is
-    /// a system call (about 0.24 µs on the 2-core machine, once per iteration), while a thread's CPU time cannot run
-    /// ahead of the wall clock; so it is read only once the wall clock has passed the limit.
+    /// a system call (about 0.24 µs on the 2-core machine, once per iteration), while a thread's
+    /// CPU time cannot run ahead of the wall clock (read first, so its interval is the longer);
+    /// so the CPU clock is read only once the wall clock has passed the limit.
     fn exceeded(&self) -> bool {
         self.wall_start.elapsed() >= self.limit
             && thread_cpu_time().is_some_and(|now| now.saturating_sub(self.cpu_start) >= self.limit)
@@ -66,9 +67,9 @@ impl CpuLimit {
 
 fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
     // Counting without an early exit compiles to a vector loop; `find` walks value by value, and
-    // every evaluation's output passes through here (2 175 values per iteration of the lab problem
-    // at degree 16: f, g, ∇f, and the Jacobian's 1 279 and the Hessian's 657 nonzeros). The
-    // index is looked up only when something is wrong.
+    // every evaluation's output passes through here (2 175 values at each accepted point of the
+    // lab problem at degree 16: f, g, ∇f, and the Jacobian's 1 279 and the Hessian's 657
+    // nonzeros). The index is looked up only when something is wrong.
     if values.iter().filter(|v| !v.is_finite()).count() == 0 {
         return None;
     }

@@ -241,6 +241,9 @@ impl Solver {
         // Ipopt's own `max_cpu_time` reads the process's CPU clock, which parallel solves and
         // other threads advance too; the limit is enforced per thread in the intermediate
         // callback instead (see `cpu_time`).
+        // The wall clock first: the wall time since `wall_start` then bounds the CPU time since
+        // `cpu_start` from above (see `CpuLimit::exceeded`).
+        let wall_start = Instant::now();
         let cpu_start = thread_cpu_time();
         let cpu_limit = match (options.get("max_cpu_time"), cpu_start) {
             (Some(OptionValue::Num(limit)), Some(cpu_start)) => {
@@ -248,7 +251,7 @@ impl Solver {
                 options.set("max_cpu_time", 1e20);
                 Some(CpuLimit {
                     cpu_start,
-                    wall_start: Instant::now(),
+                    wall_start,
                     limit,
                 })
             }
