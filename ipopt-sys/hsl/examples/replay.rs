@@ -15,12 +15,15 @@
 //! deferred fronts per call (and how many fronts took their deferred children's updates group
 //! by group), and the largest componentwise backward error of a solve with the
 //! pivoted factors, and a digest of the pivoted factors' bits (equal digests: the same factors,
-//! bit for bit). `--inertia OUT` writes the negative-eigenvalue count of every call, one per
+//! bit for bit). Last, the unpivoted attempt alone with each of its two kernels (supernodal and
+//! up-looking, whichever `ma27bd_` would pick), per successful and per failed call, and how far
+//! apart their factors are. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
 //! line, to compare two builds.
 
 use hsl::multifrontal::{self, Supernodes};
 use hsl::record::Call;
 use hsl::sparse::{self, UpperCsc};
+use hsl::supernodal;
 use std::time::Instant;
 
 /// What only depends on a call's pattern and pivot order.
@@ -155,9 +158,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     for (k, p) in patterns.iter().enumerate() {
         let (nnz, longest, squares) = p.shape;
+        let blocks = supernodal::Blocks::of(&p.mat, &sparse::symbolic(&p.mat), &p.lower);
         println!(
-            "pattern {k}: n {}, nnz(L) {nnz}, longest column of L {longest}, sum of squared column counts {squares:.3e}",
-            p.mat.n
+            "pattern {k}: n {}, nnz(L) {nnz}, longest column of L {longest}, sum of squared column counts {squares:.3e}, {} fundamental supernodes, the widest of {} columns",
+            p.mat.n,
+            blocks.count(),
+            blocks.widest()
         );
     }
 
@@ -247,6 +253,93 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mean(two),
         mean(deferred),
         mean(grouped),
+    );
+
+    // The unpivoted attempt alone, by kernel (the supernodal one `ma27bd_` runs, and the
+    // up-looking one of `sparse` as a reference), split by outcome, with where the failed ones
+    // stopped and how far the two kernels' factors are apart.
+    let mut up_scratch = sparse::Scratch::default();
+    let mut sn_scratch = supernodal::Scratch::default();
+    let (mut ok_n, mut bad_n, mut stop) = (0usize, 0usize, 0.0);
+    let (mut up_ok, mut up_bad, mut sn_ok, mut sn_bad) = (0.0, 0.0, 0.0, 0.0);
+    let (mut apart, mut disagree) = (0.0f64, 0usize);
+    for (c, &k) in calls.iter().zip(&which) {
+        let p = &mut patterns[k];
+        let tol = p.load(c);
+        let sym = sparse::symbolic(&p.mat);
+        let blocks = supernodal::Blocks::of(&p.mat, &sym, &p.lower);
+        let n = p.mat.n;
+        let u = c.u.clamp(hsl::MIN_PIVOT_THRESHOLD, 0.5);
+        let mut run = |supernodes: bool| {
+            let (mut d, mut colptr) = (vec![0.0; n], vec![0i32; n + 1]);
+            let (mut li, mut lx) = (vec![0i32; sym.nnz], vec![0.0; sym.nnz]);
+            let (mut result, mut seconds) = (Ok(0), 0.0);
+            for pass in 0..=repeat {
+                let started = Instant::now();
+                result = if supernodes {
+                    supernodal::factor_in(
+                        &p.mat,
+                        &blocks,
+                        &tol,
+                        1.0 / u,
+                        &mut d,
+                        &mut colptr,
+                        &mut li,
+                        &mut lx,
+                        &mut sn_scratch,
+                    )
+                } else {
+                    sparse::factor_in(
+                        &p.mat,
+                        &sym,
+                        &tol,
+                        1.0 / u,
+                        &mut d,
+                        &mut colptr,
+                        &mut li,
+                        &mut lx,
+                        &mut up_scratch,
+                    )
+                };
+                if pass > 0 {
+                    seconds += started.elapsed().as_secs_f64();
+                }
+            }
+            (result, seconds, d, li, lx)
+        };
+        let (r_up, s_up, d_up, li_up, lx_up) = run(false);
+        let (r_sn, s_sn, d_sn, li_sn, lx_sn) = run(true);
+        disagree += usize::from(r_up.is_ok() != r_sn.is_ok());
+        match r_up {
+            Ok(_) => {
+                ok_n += 1;
+                up_ok += s_up;
+                sn_ok += s_sn;
+                if r_sn.is_ok() {
+                    if li_up != li_sn {
+                        apart = f64::INFINITY;
+                    }
+                    for (x, y) in d_up.iter().chain(&lx_up).zip(d_sn.iter().chain(&lx_sn)) {
+                        apart = apart.max((x - y).abs() / x.abs().max(1.0));
+                    }
+                }
+            }
+            Err(sparse::Breakdown::Pivot(at) | sparse::Breakdown::Growth(at)) => {
+                bad_n += 1;
+                up_bad += s_up;
+                sn_bad += s_sn;
+                stop += at as f64 / n as f64;
+            }
+        }
+    }
+    let us = |s: f64, n: usize| s / (repeat.max(1) * n.max(1)) as f64 * 1e6;
+    println!(
+        "unpivoted alone:  supernodal {:.1} us per success ({ok_n}), {:.1} us per failure ({bad_n}); up-looking {:.1} and {:.1} us, stopping at {:.0} % of the order on average; outcomes differ on {disagree}, factors apart by up to {apart:.1e} (relative)",
+        us(sn_ok, ok_n),
+        us(sn_bad, bad_n),
+        us(up_ok, ok_n),
+        us(up_bad, bad_n),
+        100.0 * stop / bad_n.max(1) as f64,
     );
     if let Some(out) = inertia_out {
         let text: String = negative.iter().map(|v| format!("{v}\n")).collect();

@@ -82,6 +82,7 @@ pub mod multifrontal;
 pub mod ordering;
 pub mod record;
 pub mod sparse;
+pub mod supernodal;
 
 use multifrontal::Supernodes;
 use sparse::UpperCsc;
@@ -133,6 +134,17 @@ pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 /// path alone): 155 against 198 µs at N = 16 (static, two-obstacles and moving-obstacle alike),
 /// 290 against 263 at N = 20, 865 against 604 at N = 32, 5539 against 2460 at N = 64.
 pub const SIMPLICIAL_MAX_COLUMN: usize = 52;
+
+/// The unpivoted attempt runs on supernodes ([`supernodal::factor_in`]) when the pattern's widest
+/// fundamental supernode has at least this many columns, and column by column
+/// ([`sparse::factor_in`]) otherwise: the supernodal kernel pays a fixed cost per supernode and
+/// per update that only long dense columns repay. Recorded cold lab solves replayed
+/// (`cargo run --release -p hsl --example replay -- FILE`, mean per successful unpivoted
+/// factorization, supernodal against up-looking, 2026-12-24, 2-core machine), with the widest
+/// supernode: N = 8 (23 columns) 22.0 against 16.8 µs, N = 10 (29) 29.2 against 26.4, N = 12
+/// (35) 42.9 against 44.1, N = 14 (41) 86.4 against 91.2, N = 16 (47) 64.5 against 84.0,
+/// N = 20 (59) 100.5 against 150.6, N = 24 (71) 144.3 against 235.0.
+pub const SUPERNODAL_MIN_WIDTH: usize = 40;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
 /// `CNTL(1)` asks for.
@@ -373,6 +385,10 @@ pub struct Plan {
     sym: sparse::Symbolic,
     sn: Option<Supernodes>,
     lower: Option<multifrontal::Lower>,
+    /// The kernel of the unpivoted path, chosen when it first runs: `Some` (the pattern's
+    /// fundamental supernodes) for [`supernodal::factor_in`], `None` for the up-looking
+    /// [`sparse::factor_in`] (see [`SUPERNODAL_MIN_WIDTH`]).
+    kernel: Option<Option<supernodal::Blocks>>,
     /// Whether the unpivoted attempt runs first: only when `L`'s longest column is shorter than
     /// [`SIMPLICIAL_MAX_COLUMN`].
     simplicial_first: bool,
@@ -399,6 +415,7 @@ impl Plan {
             sym,
             sn: None,
             lower: None,
+            kernel: None,
             simplicial_first: longest < SIMPLICIAL_MAX_COLUMN,
         })
     }
@@ -410,6 +427,7 @@ impl Plan {
 pub struct Scratch {
     tol: Vec<f64>,
     simplicial: sparse::Scratch,
+    supernodal: supernodal::Scratch,
     pivoted: multifrontal::Workspace,
 }
 
@@ -502,7 +520,7 @@ fn write_order(head: &mut [i32], iperm: &[usize]) {
 /// passes the threshold test it is the cheapest way to the factors. `None` when it fails or
 /// does not fit.
 fn simplicial(
-    plan: &Plan,
+    plan: &mut Plan,
     scratch: &mut Scratch,
     a: &mut [f64],
     iw: &mut [i32],
@@ -515,22 +533,42 @@ fn simplicial(
     if iw.len() < liw_simplicial || a.len() < la_simplicial {
         return None;
     }
+    let kernel = plan.kernel.get_or_insert_with(|| {
+        let lower = multifrontal::Lower::of(mat);
+        let blocks = supernodal::Blocks::of(mat, sym, &lower);
+        (blocks.widest() >= SUPERNODAL_MIN_WIDTH).then_some(blocks)
+    });
     let (head, rest) = iw.split_at_mut(HEADER + n);
     let (colptr, rest) = rest.split_at_mut(n + 1);
     let li = &mut rest[..sym.nnz];
     let (d, rest) = a.split_at_mut(n);
     let lx = &mut rest[..sym.nnz];
-    let factored = sparse::factor_in(
-        mat,
-        sym,
-        &scratch.tol,
-        1.0 / u,
-        d,
-        colptr,
-        li,
-        lx,
-        &mut scratch.simplicial,
-    );
+    let max_l = 1.0 / u;
+    let tol = &scratch.tol;
+    let factored = match kernel {
+        Some(blocks) => supernodal::factor_in(
+            mat,
+            blocks,
+            tol,
+            max_l,
+            d,
+            colptr,
+            li,
+            lx,
+            &mut scratch.supernodal,
+        ),
+        None => sparse::factor_in(
+            mat,
+            sym,
+            tol,
+            max_l,
+            d,
+            colptr,
+            li,
+            lx,
+            &mut scratch.simplicial,
+        ),
+    };
     trace.simplicial = Some(factored.is_ok());
     let negative = factored.ok()?;
     head[1] = n as i32;

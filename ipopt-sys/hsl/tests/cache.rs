@@ -7,6 +7,8 @@
 //! Every test runs its calls on a fresh thread, so that the cache (and the counters) start empty
 //! and other tests cannot disturb them.
 
+mod common;
+use common::Rng;
 use hsl::counters::{current, current_reuse};
 use hsl::{ma27ad_, ma27bd_, ma27cd_, ma27id_, CNTL_LEN, ICNTL_LEN, INFO_LEN};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
@@ -215,19 +217,6 @@ fn assert_matches_dense(t: &Triplets, s: &Solved, b: &[f64], what: &str) {
             (got - want).abs() <= 1e-9 * scale,
             "{what}: x[{i}] = {got}, dense {want}"
         );
-    }
-}
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn sym(&mut self) -> f64 {
-        2.0 * self.next() - 1.0
     }
 }
 

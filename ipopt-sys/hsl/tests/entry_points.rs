@@ -1,6 +1,8 @@
 //! The four MA27 entry points called directly, as Ipopt calls them, on matrices with known
 //! factors and inertia, and on random KKT-shaped matrices checked against a dense eigensolver.
 
+mod common;
+use common::Rng;
 use hsl::{ma27ad_, ma27bd_, ma27cd_, ma27id_, CNTL_LEN, ICNTL_LEN, INFO_LEN};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
@@ -405,19 +407,6 @@ fn small_workspaces_get_minus_three_and_minus_four_with_the_size_needed() {
     assert!(f.info[0] == 0 || f.info[0] == -4, "{:?}", f.info);
     let f = factor(&t, &an, 1.0);
     assert_eq!(f.info[0], 0);
-}
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn sym(&mut self) -> f64 {
-        2.0 * self.next() - 1.0
-    }
 }
 
 #[derive(Clone, Copy, PartialEq)]
