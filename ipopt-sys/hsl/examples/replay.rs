@@ -16,8 +16,8 @@
 //! by group), and the largest componentwise backward error of a solve with the
 //! pivoted factors, and a digest of the pivoted factors' bits (equal digests: the same factors,
 //! bit for bit). Last, the unpivoted attempt alone with each of its two kernels (supernodal and
-//! up-looking, whichever `ma27bd_` would pick), per successful and per failed call, and how far
-//! apart their factors are. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
+//! up-looking, whichever `ma27bd_` would pick), per successful and per failed call (the fastest of
+//! the `K` passes of each call), and how far apart their factors are. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
 //! line, to compare two builds.
 
 use hsl::multifrontal::{self, Supernodes};
@@ -273,7 +273,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut run = |supernodes: bool| {
             let (mut d, mut colptr) = (vec![0.0; n], vec![0i32; n + 1]);
             let (mut li, mut lx) = (vec![0i32; sym.nnz], vec![0.0; sym.nnz]);
-            let (mut result, mut seconds) = (Ok(0), 0.0);
+            // The fastest of the passes: this machine's noise only ever adds time.
+            let (mut result, mut seconds) = (Ok(0), f64::INFINITY);
             for pass in 0..=repeat {
                 let started = Instant::now();
                 result = if supernodes {
@@ -301,8 +302,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         &mut up_scratch,
                     )
                 };
-                if pass > 0 {
-                    seconds += started.elapsed().as_secs_f64();
+                if pass > 0 || repeat == 0 {
+                    seconds = seconds.min(started.elapsed().as_secs_f64());
                 }
             }
             (result, seconds, d, li, lx)
@@ -332,9 +333,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     }
-    let us = |s: f64, n: usize| s / (repeat.max(1) * n.max(1)) as f64 * 1e6;
+    let us = |s: f64, n: usize| s / n.max(1) as f64 * 1e6;
     println!(
-        "unpivoted alone:  supernodal {:.1} us per success ({ok_n}), {:.1} us per failure ({bad_n}); up-looking {:.1} and {:.1} us, stopping at {:.0} % of the order on average; outcomes differ on {disagree}, factors apart by up to {apart:.1e} (relative)",
+        "unpivoted alone (fastest pass of each call):  supernodal {:.1} us per success ({ok_n}), {:.1} us per failure ({bad_n}); up-looking {:.1} and {:.1} us, stopping at {:.0} % of the order on average; outcomes differ on {disagree}, factors apart by up to {apart:.1e} (relative)",
         us(sn_ok, ok_n),
         us(sn_bad, bad_n),
         us(up_ok, ok_n),

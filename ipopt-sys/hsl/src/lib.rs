@@ -139,12 +139,12 @@ pub const SIMPLICIAL_MAX_COLUMN: usize = 52;
 /// fundamental supernode has at least this many columns, and column by column
 /// ([`sparse::factor_in`]) otherwise: the supernodal kernel pays a fixed cost per supernode and
 /// per update that only long dense columns repay. Recorded cold lab solves replayed
-/// (`cargo run --release -p hsl --example replay -- FILE`, mean per successful unpivoted
-/// factorization, supernodal against up-looking, 2026-12-24, 2-core machine), with the widest
-/// supernode: N = 8 (23 columns) 22.0 against 16.8 µs, N = 10 (29) 29.2 against 26.4, N = 12
-/// (35) 42.9 against 44.1, N = 14 (41) 86.4 against 91.2, N = 16 (47) 64.5 against 84.0,
-/// N = 20 (59) 100.5 against 150.6, N = 24 (71) 144.3 against 235.0.
-pub const SUPERNODAL_MIN_WIDTH: usize = 40;
+/// (`cargo run --release -p hsl --example replay -- FILE --repeat 10`, the fastest pass of each
+/// successful unpivoted factorization, supernodal over up-looking time in the same run, two runs
+/// each, 2026-12-24, 2-core machine), by degree and widest supernode: N = 8 (23 columns)
+/// 1.19–1.23, N = 10 (29) 1.06–1.14, N = 12 (35) 0.93–0.94, N = 14 (41) 0.82–0.84, N = 16 (47)
+/// 0.73–0.77, N = 20 (59) 0.66–0.67.
+pub const SUPERNODAL_MIN_WIDTH: usize = 32;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
 /// `CNTL(1)` asks for.

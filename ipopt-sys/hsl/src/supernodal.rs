@@ -278,11 +278,22 @@ pub fn factor_in(
             let m = ldd - wd - up.p1;
             let rel = &blocks.rel[up.rel..up.rel + m];
             let columns = up.p2 - up.p1;
-            // Each of the descendant's columns goes once into a dense column of the target's
-            // rows, and updates each target column it touches with one contiguous axpy: one
-            // scattered store per entry of L_d instead of one per multiply-add.
+            // Into one target column, each entry goes straight to its row. Into several, each
+            // of the descendant's columns goes once into a dense column of the target's rows and
+            // updates each target column with one contiguous axpy: one scattered store per entry
+            // of L_d instead of one per multiply-add.
             for (t, &dt) in d[fd..fd + wd].iter().enumerate() {
                 let lt = &pd[t * ldd + wd + up.p1..(t + 1) * ldd];
+                if columns == 1 {
+                    let lc = rel[0] as usize;
+                    let coef = dt * lt[0];
+                    terms[lc] += (coef * lt[0]).abs();
+                    let target = &mut panel[lc * ld..(lc + 1) * ld];
+                    for (&r, &l) in rel.iter().zip(lt) {
+                        target[r as usize] -= l * coef;
+                    }
+                    continue;
+                }
                 for (&r, &l) in rel.iter().zip(lt) {
                     column[r as usize] = l;
                 }
