@@ -199,7 +199,8 @@ class Nlp:
                 r = _sub(node(i), pos(S + T * tau[i]))
                 yield radius * radius - _dot(r, r), -math.inf, 0.0
 
-    def __init__(self, scn, degree: int, warm_options: dict | None = None):
+    def __init__(self, scn, degree: int, warm_options: dict | None = None,
+                 cold_options: dict | None = None):
         X, P = self._symbols(scn, degree)
         lay = self.layout
         nn = lay.nodes
@@ -263,7 +264,8 @@ class Nlp:
         self.g_fun = ca.Function("g", [X, P], [G])
         nlp = {"x": X, "p": P, "f": f, "g": G}
         quiet = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
-        self.cold = ca.nlpsol("cold", "ipopt", nlp, dict(quiet))
+        cold = {f"ipopt.{k}": v for k, v in (cold_options or {}).items()}
+        self.cold = ca.nlpsol("cold", "ipopt", nlp, {**quiet, **cold})
         warm = {"ipopt.warm_start_init_point": "yes"}
         warm.update({f"ipopt.{k}": v for k, v in (warm_options or {}).items()})
         self.warm = ca.nlpsol("warm", "ipopt", nlp, {**quiet, **warm})

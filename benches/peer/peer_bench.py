@@ -54,6 +54,9 @@ OUR_WARM_OPTIONS = {
     "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-9, "tol": 1e-7,
     "min_refinement_steps": 0,
 }
+# `planner::planner::COLD_MU_INIT`: where our cold solves start the barrier. Only with
+# --casadi-cold ours (a diagnostic: how much of the cold ratio is that option, not the code).
+OUR_COLD_OPTIONS = {"mu_init": 0.01}
 QUICK_CASES = ["lab/paper/time", "lab/segment/reg", "static", "two-obstacles",
                "box (no obstacle)"]
 
@@ -130,9 +133,10 @@ def models_diff(ours: list[dict], mine: list[ObstacleModel]) -> float:
 class Peer:
     """CasADi's side of one case at one degree."""
 
-    def __init__(self, scn: Scenario, degree: int, warm_options: dict | None = None):
+    def __init__(self, scn: Scenario, degree: int, warm_options: dict | None = None,
+                 cold_options: dict | None = None):
         t = time.perf_counter()
-        self.nlp = Nlp(scn, degree, warm_options)
+        self.nlp = Nlp(scn, degree, warm_options, cold_options)
         self.build_s = time.perf_counter() - t
         self.scn = scn
 
@@ -192,7 +196,7 @@ def check_ok(chk: dict) -> bool:
 
 
 def cold_case(uavtraj, name, path, over, n, extra, warm_options,
-              repeats=1) -> tuple[dict, Peer]:
+              repeats=1, cold_options=None) -> tuple[dict, Peer]:
     cmd = [uavtraj, "solve", os.path.join(ROOT, path), "--nodes", str(n), "--json",
            "--emit-iterates"] + case_flags(over) + extra
     ours = run_ours(cmd)
@@ -212,7 +216,7 @@ def cold_case(uavtraj, name, path, over, n, extra, warm_options,
     it = ours["iterates"]
     degree = len(it["tau"]) - 1
     scn = Scenario(os.path.join(ROOT, path), {**over, "nodes": n})
-    peer = Peer(scn, degree, warm_options)
+    peer = Peer(scn, degree, warm_options, cold_options)
     start, t0 = it["problem"]["start"], it["problem"]["t0"]
     models, par, lbx, ubx = peer.problem(start, t0)
     chk = check_against_ours(peer, it, start, t0, models, lbx, ubx)
@@ -529,6 +533,9 @@ def main(argv=None) -> int:
                     help="CasADi's warm options: its defaults + warm_start_init_point (default), "
                          "or ours (mu_init 1e-9, tol 1e-7, pushes 1e-9, min_refinement_steps 0), "
                          "a diagnostic")
+    ap.add_argument("--casadi-cold", choices=["default", "ours"], default="default",
+                    help="CasADi's cold options: its defaults (default), or our mu_init 0.01 "
+                         "(planner::planner::COLD_MU_INIT), a diagnostic")
     ap.add_argument("--cold-repeats", type=int, default=1, metavar="K",
                     help="solve each cold case K times on each side and compare medians "
                          "(default 1; 3 on a busy or virtual machine)")
@@ -562,6 +569,7 @@ def main(argv=None) -> int:
     if a.our_max_time is not None:
         extra += ["--max-time", str(a.our_max_time)]
     warm_options = OUR_WARM_OPTIONS if a.casadi_warm == "ours" else None
+    cold_options = OUR_COLD_OPTIONS if a.casadi_cold == "ours" else None
     if not os.access(a.uavtraj, os.X_OK):
         print(f"{a.uavtraj} is not executable; build it with "
               "`cargo build --release -p cli --bin uavtraj`", file=sys.stderr)
@@ -579,6 +587,7 @@ def main(argv=None) -> int:
         "python": platform.python_version(), "casadi": ca.__version__,
         "casadi_ipopt": casadi_ipopt_version(), "numpy": np.__version__,
         "nodes": nodes, "steps": steps, "casadi_warm_options": warm_options or "default",
+        "casadi_cold_options": cold_options or "default",
         "cases": [c[0] for c in cases],
         "argv": sys.argv[1:], "our_max_time_s": a.our_max_time,
         "cold_repeats": a.cold_repeats,
@@ -590,7 +599,7 @@ def main(argv=None) -> int:
                   flush=True)
             try:
                 row, peer = cold_case(a.uavtraj, name, path, over, n, extra, warm_options,
-                                      a.cold_repeats)
+                                      a.cold_repeats, cold_options)
             except Exception as e:  # a failed case is reported, the run goes on
                 cold_rows.append({"case": name, "N": n, "error": str(e)})
                 continue
@@ -616,7 +625,8 @@ def main(argv=None) -> int:
     out(f"peer benchmark, {meta['date_utc']}, {meta['machine']}")
     out(f"ours: uavtraj, Ipopt {meta['ours_ipopt']}, linear solver {meta['ours_linear_solver']}"
         f" | CasADi {meta['casadi']}, {meta['casadi_ipopt']}, "
-        + ("defaults" if warm_options is None else "OUR warm options (diagnostic)"))
+        + ("defaults" if warm_options is None else "OUR warm options (diagnostic)")
+        + ("" if cold_options is None else ", OUR cold mu_init (diagnostic)"))
     out("")
     print_cold(cold_rows, out)
     diag = [r for r in cold_rows if "diagnosis" in r]

@@ -80,7 +80,8 @@ pub struct SolverConfig {
     pub max_time_s: f64,
     /// Raw Ipopt options merged last into every solve (advanced; names and types are checked).
     /// A linear solver chosen here with [`Options::with_linear_solver`] wins over
-    /// [`Self::linear_solver`].
+    /// [`Self::linear_solver`], and a `mu_init` over [`COLD_MU_INIT`] (warm solves take theirs
+    /// from [`Self::warm_options`]).
     pub extra_options: Options,
     /// Raw Ipopt options merged into warm solves only, over [`ipopt::default_warm_options`].
     pub warm_options: Options,
@@ -103,7 +104,7 @@ pub struct SolverConfig {
     /// paper's steps 1–4 alone.
     pub lift_guess: bool,
     /// The coarse start of cold solves ([`COARSE_START_MU_INIT`], docs/design.md §4): a cold
-    /// solve of degree `N ≥ 2 c` first solves the same problem at degree `c` from the fresh
+    /// solve of degree `N ≥ 4 c` ([`COARSE_START_MIN_RATIO`]) first solves the same problem at degree `c` from the fresh
     /// guess, then the degree-`N` problem from that solution resampled on its nodes; if either
     /// fails, it solves from the fresh guess as before. `None`: every cold solve starts from
     /// the fresh guess. Default `Some(16)` (a scenario's `solver.coarse_degree`, 0 = off).
@@ -182,6 +183,20 @@ pub const ESCAPE_HORIZON_S: f64 = 2.0;
 /// [`ESCAPE_HORIZON_S`] is larger by more than this, metres.
 pub const ESCAPE_GAIN_M: f64 = 1e-3;
 
+/// Ipopt's `mu_init` of a cold solve (and of the coarse start's solve at the coarse degree),
+/// unless `SolverConfig::extra_options` sets one: Ipopt's default 0.1 holds a fresh guess so far
+/// inside the velocity and control boxes that a minimum-time plan, which flies on their bounds,
+/// gets slower before it gets faster (the lab at N = 16: T from 6.6 up to 8.2 s in the first
+/// six iterations, then back to 6.0). Cold iterations, `uavtraj solve SCENARIO --nodes N
+/// --json` with 0.1 → 0.01 (2026-12-24; N ≥ 32 with the coarse start at 16), the same T
+/// wherever both converge:
+/// lab 22 / 30 / 44 / 45 → 19 / 20 / 34 / 35 at N = 8 / 16 / 32 / 64, static 22 / 29 / 52 / 55
+/// → 16 / 20 / 43 / 46, two-obstacles 21 / 27 / 41 / 43 → 19 / 20 / 34 / 36, waypoints
+/// 53 / 62 / 81 / 83 → 25 / 21 / 40 / 42, moving-obstacle 23 / 26 / 72 / 58 → 20 / 27 / 73 / 59
+/// (at N = 8 to a lower T, 8.354 instead of 9.037 s). The peer benchmark's constraint and cost
+/// variants and what they do with it: README *Performance*, fourteenth step.
+pub const COLD_MU_INIT: f64 = 0.01;
+
 /// Ipopt's `mu_init` of the degree-`N` solve that starts from the coarse solution (see
 /// [`SolverConfig::coarse_degree`]): the point is near the optimum already, and the default
 /// 0.1 pushes it back into the interior. On the lab at N = 64 (coarse degree 16, `cargo run
@@ -190,8 +205,15 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 pub const COARSE_START_MU_INIT: f64 = 1e-4;
 
 /// A cold solve takes the coarse start (see [`SolverConfig::coarse_degree`]) when its degree is
-/// at least this many times the coarse one.
-pub const COARSE_START_MIN_RATIO: usize = 2;
+/// at least this many times the coarse one. It was 2 until the cold solves started their
+/// barrier at [`COLD_MU_INIT`]; since then the direct solve is the faster one at N = 32 from the
+/// default coarse degree 16, and the coarse start still wins at N = 64. `uavtraj solve FILE
+/// --nodes N --json --coarse-degree 0|16`, the median of three (2026-12-24, 2-core machine),
+/// direct → coarse start at N = 32 and at N = 64: lab 34.6 → 38.1 and 211.4 → 102.9 ms, lab
+/// `--paper` 106.3 → 110.1 and 337.5 → 298.5, static 30.3 → 44.6 and 189.3 → 158.7,
+/// two-obstacles 31.3 → 38.9 and 143.8 → 106.6, waypoints 135.6 → 112.3 and 500.4 → 324.0,
+/// moving-obstacle 79.3 → 90.5 and 317.5 → 230.5, the same `T` in each pair.
+pub const COARSE_START_MIN_RATIO: usize = 4;
 
 /// The paper's planner as a re-solvable object (cloning it copies its NLP and last plan).
 #[derive(Debug, Clone)]
@@ -255,7 +277,11 @@ impl Planner {
             .linear_solver()
             .cloned()
             .unwrap_or_else(|| config.linear_solver.clone());
-        let cold = Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
+        let mut cold_options = base(config.max_iterations);
+        if config.extra_options.get("mu_init").is_none() {
+            cold_options.set("mu_init", COLD_MU_INIT);
+        }
+        let cold = Solver::new(cold_options)?.with_linear_solver(linear.clone())?;
         let elastic = if config.elastic {
             let solver =
                 Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
@@ -295,7 +321,7 @@ impl Planner {
 
     /// The degree of the coarse start of this planner's cold solves (see
     /// [`SolverConfig::coarse_degree`]): `None` when it is off or this planner's degree is below
-    /// twice it.
+    /// [`COARSE_START_MIN_RATIO`] times it.
     pub fn coarse_degree(&self) -> Option<Degree> {
         self.coarse.as_ref().map(|c| c.0)
     }

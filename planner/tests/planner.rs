@@ -566,19 +566,20 @@ fn the_lifted_guess_reaches_an_optimum_off_the_plane_in_fewer_iterations() {
     );
 }
 
-/// The coarse start (`SolverConfig::coarse_degree`) of a cold solve at N = 32: the degree-16
-/// solve, then N = 32 from its solution. The reference is the direct solve from the fresh guess
-/// (coarse start off): the same plan (the lab's N = 32 optimum is the one both reach; other
+/// The coarse start (`SolverConfig::coarse_degree`) of a cold solve at N = 64: the degree-16
+/// solve, then N = 64 from its solution. The reference is the direct solve from the fresh guess
+/// (coarse start off): the same plan or its mirror image (the lab's N = 64 optima; other
 /// scenarios can end in another local optimum), and the fine solve from the coarse solution
-/// takes under half the direct solve's iterations (14 against 44 when this was written), which
-/// a badly resampled start would not.
+/// takes under half the direct solve's iterations, which a badly resampled start would not:
+/// 15 against 40 at N = 64. (This test ran at N = 32, 14 against 44, until the cold solves' own
+/// `mu_init` ([`planner::planner::COLD_MU_INIT`]) cut the direct N = 32 solve to 22.)
 #[test]
 fn the_coarse_start_reaches_the_direct_plan_in_fewer_fine_iterations() {
     let mut s = Scenario::lab();
-    s.transcription.nodes = 32;
+    s.transcription.nodes = 64;
     s.solver.max_refinements = 0;
     let data = s.problem_data(0.0, s.effective_predictor());
-    let degree = planner::Degree::new(32).unwrap();
+    let degree = planner::Degree::new(64).unwrap();
     let with = s.solver_config();
     assert_eq!(with.coarse_degree.map(|d| d.get()), Some(16));
     let mut without = with.clone();
@@ -611,14 +612,25 @@ fn the_coarse_start_reaches_the_direct_plan_in_fewer_fine_iterations() {
         direct.iterations()
     );
     assert!((coarse.duration() - direct.duration()).abs() < 1e-6);
-    let apart = (0..=200)
-        .map(|k| {
-            let t = direct.duration() * k as f64 / 200.0;
-            let (a, b) = (coarse.trajectory.position(t), direct.trajectory.position(t));
-            (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max);
-    assert!(apart < 1e-2, "the plans are {apart} m apart");
+    // The lab is mirror-symmetric about the plane z = 0.75 (see the lifted-guess test above), so
+    // the two may fly the same plan over the obstacle and under it.
+    let apart = |mirror: bool| {
+        (0..=200)
+            .map(|k| {
+                let t = direct.duration() * k as f64 / 200.0;
+                let (a, mut b) = (coarse.trajectory.position(t), direct.trajectory.position(t));
+                if mirror {
+                    b[2] = 1.5 - b[2];
+                }
+                (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    };
+    let (same, mirrored) = (apart(false), apart(true));
+    assert!(
+        same.min(mirrored) < 1e-2,
+        "the plans are {same} m apart ({mirrored} m mirrored)"
+    );
 }
 
 /// A coarse solve that fails (here: stopped by the iteration budget) leaves the cold solve to
@@ -626,11 +638,11 @@ fn the_coarse_start_reaches_the_direct_plan_in_fewer_fine_iterations() {
 #[test]
 fn a_failed_coarse_start_falls_back_to_the_fresh_guess() {
     let mut s = Scenario::lab();
-    s.transcription.nodes = 32;
+    s.transcription.nodes = 64;
     s.solver.max_refinements = 0;
     s.solver.elastic = false;
     let data = s.problem_data(0.0, s.effective_predictor());
-    let degree = planner::Degree::new(32).unwrap();
+    let degree = planner::Degree::new(64).unwrap();
     let with = s.solver_config();
     let mut without = with.clone();
     without.coarse_degree = None;
@@ -714,4 +726,39 @@ fn a_resampled_guess_takes_the_coarse_polynomials_values_on_the_fine_nodes() {
     let mut two = trajectory.clone();
     two.phases.push(two.phases[0].clone());
     assert!(tr.resampled_guess(&data, &two).is_none());
+}
+
+/// A cold solve starts its barrier at [`planner::planner::COLD_MU_INIT`] unless the options say
+/// otherwise: the lab at N = 16 reaches the same `T` (6 s, the diagonal at the speed bound, see
+/// the lifted-guess test above) in fewer iterations than from Ipopt's default 0.1, which
+/// `extra_options` brings back (20 against 30 when this was written).
+#[test]
+fn cold_solves_start_the_barrier_lower_than_ipopts_default() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 16;
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let degree = planner::Degree::new(16).unwrap();
+    let ours = s.solver_config();
+    assert!(ours.extra_options.get("mu_init").is_none());
+    let mut ipopts = ours.clone();
+    ipopts.extra_options.set("mu_init", 0.1);
+    let mut iterations = Vec::new();
+    for config in [&ours, &ipopts] {
+        let mut p = Planner::new(degree, data.clone(), config).unwrap();
+        let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+        assert!(plan.converged(), "{}", plan.status);
+        assert!(
+            (plan.duration() - 6.0).abs() < 1e-3,
+            "T = {}",
+            plan.duration()
+        );
+        iterations.push(plan.total_iterations());
+    }
+    assert!(
+        iterations[0] < iterations[1],
+        "mu_init {}: {} iterations, 0.1: {}",
+        planner::planner::COLD_MU_INIT,
+        iterations[0],
+        iterations[1]
+    );
 }

@@ -124,7 +124,7 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub no_elastic: bool,
     /// Degree of the coarse start of cold solves, 0 = off (overrides solver.coarse_degree): a
-    /// cold solve of degree N >= 2C first solves at degree C, then at N from that solution.
+    /// cold solve of degree N >= 4C first solves at degree C, then at N from that solution.
     #[arg(long, value_name = "C")]
     pub coarse_degree: Option<u32>,
     /// Use the limited-memory (L-BFGS) Hessian instead of the exact one.

@@ -199,7 +199,7 @@ pub struct BenchReport {
     pub ipopt: String,
     /// The linear solver of every solve (the scenario default, `mumps` or `builtin`).
     pub linear_solver: String,
-    /// `solver.coarse_degree` of the solves at each N: a cold solve of degree `N ≥ 2c` starts
+    /// `solver.coarse_degree` of the solves at each N: a cold solve of degree `N ≥ 4c` starts
     /// from a solve at degree `c`, whose iterations and time its figures include; 0: off.
     pub coarse_degree: u32,
     /// Share of the machine's CPU time that its hypervisor gave to others while the report ran

@@ -389,7 +389,7 @@ pub struct SolverSettings {
     /// (docs/design.md §4 step 5, `planner::SolverConfig::lift_guess`); false starts from the
     /// paper's steps 1–4 alone. Default true.
     pub lift_guess: bool,
-    /// Degree `c` of the coarse start of cold solves: a cold solve of degree `N ≥ 2c` first
+    /// Degree `c` of the coarse start of cold solves: a cold solve of degree `N ≥ 4c` first
     /// solves the problem at degree `c`, then at `N` from that solution, and starts from the
     /// fresh guess only if either fails (`planner::SolverConfig::coarse_degree`). 0 turns it
     /// off; else in `2..=200`. Default 16.
