@@ -187,14 +187,15 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 /// unless `SolverConfig::extra_options` sets one: Ipopt's default 0.1 holds a fresh guess so far
 /// inside the velocity and control boxes that a minimum-time plan, which flies on their bounds,
 /// gets slower before it gets faster (the lab at N = 16: T from 6.6 up to 8.2 s in the first
-/// six iterations, then back to 6.0). Cold iterations, `uavtraj solve SCENARIO --nodes N
-/// --json` with 0.1 → 0.01 (2026-12-24; N ≥ 32 with the coarse start at 16), the same T
-/// wherever both converge:
-/// lab 22 / 30 / 44 / 45 → 19 / 20 / 34 / 35 at N = 8 / 16 / 32 / 64, static 22 / 29 / 52 / 55
-/// → 16 / 20 / 43 / 46, two-obstacles 21 / 27 / 41 / 43 → 19 / 20 / 34 / 36, waypoints
-/// 53 / 62 / 81 / 83 → 25 / 21 / 40 / 42, moving-obstacle 23 / 26 / 72 / 58 → 20 / 27 / 73 / 59
-/// (at N = 8 to a lower T, 8.354 instead of 9.037 s). The peer benchmark's constraint and cost
-/// variants and what they do with it: README *Performance*, fourteenth step.
+/// six iterations, then back to 6.0). Cold iterations of the planner's solve, `uavtraj solve
+/// SCENARIO --nodes N --json` at N = 8 / 16 / 32 / 64 (2026-12-24), before (0.1, the coarse
+/// start from N = 32) → after (0.01, the coarse start from N = 64, [`COARSE_START_MIN_RATIO`]),
+/// the same T wherever both converge:
+/// lab 22 / 30 / 44 / 45 → 19 / 20 / 22 / 35, static 22 / 29 / 52 / 55 → 16 / 20 / 23 / 46,
+/// two-obstacles 21 / 27 / 41 / 43 → 19 / 20 / 21 / 36, waypoints 53 / 62 / 81 / 83 →
+/// 25 / 21 / 35 / 42, moving-obstacle 23 / 26 / 72 / 58 → 20 / 27 / 51 / 59 (at N = 8 to a
+/// lower T, 8.354 instead of 9.037 s). The direct solves, the peer benchmark's constraint and
+/// cost variants and what they do with it: README *Performance*, fourteenth step.
 pub const COLD_MU_INIT: f64 = 0.01;
 
 /// Ipopt's `mu_init` of the degree-`N` solve that starts from the coarse solution (see
