@@ -16,9 +16,9 @@
 //! by group), and the largest componentwise backward error of a solve with the
 //! pivoted factors, and a digest of the pivoted factors' bits (equal digests: the same factors,
 //! bit for bit). Last, the unpivoted attempt alone with each of its two kernels (supernodal and
-//! up-looking, whichever `ma27bd_` would pick), per successful and per failed call (the fastest of
-//! the `K` passes of each call), and how far apart their factors are. `--inertia OUT` writes the negative-eigenvalue count of every call, one per
-//! line, to compare two builds.
+//! up-looking, whichever `ma27bd_` would pick), per successful and per failed call (the fastest
+//! of the `K` passes of each call), and how far apart their factors are. `--inertia OUT` writes
+//! the negative-eigenvalue count of every call, one per line, to compare two builds.
 
 use hsl::multifrontal::{self, Supernodes};
 use hsl::record::Call;
@@ -36,6 +36,9 @@ struct Pattern {
     slots: Vec<usize>,
     lower: multifrontal::Lower,
     sn: Supernodes,
+    /// The elimination tree and the fundamental supernodes of the unpivoted kernels.
+    sym: sparse::Symbolic,
+    blocks: supernodal::Blocks,
     /// Nonzeros of `L`, its longest column, and `Σ_j c_j²` (the simplicial path's
     /// multiply-adds, up to a factor) over its column counts `c_j`.
     shape: (usize, usize, f64),
@@ -51,6 +54,7 @@ impl Pattern {
         let lower = multifrontal::Lower::of(&mat);
         // As `ma27bd_` keeps them: the rows below each front worked out once.
         let sn = Supernodes::relaxed(&sym).with_rows_below(&lower);
+        let blocks = supernodal::Blocks::of(&mat, &sym, &lower);
         Some(Self {
             irn: c.irn.clone(),
             icn: c.icn.clone(),
@@ -63,6 +67,8 @@ impl Pattern {
                 sym.counts.iter().copied().max().unwrap_or(0),
                 sym.counts.iter().map(|&c| (c * c) as f64).sum(),
             ),
+            sym,
+            blocks,
             mat,
             slots,
         })
@@ -158,12 +164,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     for (k, p) in patterns.iter().enumerate() {
         let (nnz, longest, squares) = p.shape;
-        let blocks = supernodal::Blocks::of(&p.mat, &sparse::symbolic(&p.mat), &p.lower);
         println!(
             "pattern {k}: n {}, nnz(L) {nnz}, longest column of L {longest}, sum of squared column counts {squares:.3e}, {} fundamental supernodes, the widest of {} columns",
             p.mat.n,
-            blocks.count(),
-            blocks.widest()
+            p.blocks.count(),
+            p.blocks.widest()
         );
     }
 
@@ -266,8 +271,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (c, &k) in calls.iter().zip(&which) {
         let p = &mut patterns[k];
         let tol = p.load(c);
-        let sym = sparse::symbolic(&p.mat);
-        let blocks = supernodal::Blocks::of(&p.mat, &sym, &p.lower);
+        let (sym, blocks) = (&p.sym, &p.blocks);
         let n = p.mat.n;
         let u = c.u.clamp(hsl::MIN_PIVOT_THRESHOLD, 0.5);
         let mut run = |supernodes: bool| {
@@ -280,7 +284,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 result = if supernodes {
                     supernodal::factor_in(
                         &p.mat,
-                        &blocks,
+                        blocks,
                         &tol,
                         1.0 / u,
                         &mut d,
@@ -292,7 +296,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 } else {
                     sparse::factor_in(
                         &p.mat,
-                        &sym,
+                        sym,
                         &tol,
                         1.0 / u,
                         &mut d,

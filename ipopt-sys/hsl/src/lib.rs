@@ -533,10 +533,15 @@ fn simplicial(
     if iw.len() < liw_simplicial || a.len() < la_simplicial {
         return None;
     }
+    // The lower triangle is the pivoted path's too: built once per pattern, for whichever runs
+    // first; the supernodes only where they pay.
     let kernel = plan.kernel.get_or_insert_with(|| {
-        let lower = multifrontal::Lower::of(mat);
-        let blocks = supernodal::Blocks::of(mat, sym, &lower);
-        (blocks.widest() >= SUPERNODAL_MIN_WIDTH).then_some(blocks)
+        (supernodal::widest(sym) >= SUPERNODAL_MIN_WIDTH).then(|| {
+            let lower = plan
+                .lower
+                .get_or_insert_with(|| multifrontal::Lower::of(mat));
+            supernodal::Blocks::of(mat, sym, lower)
+        })
     });
     let (head, rest) = iw.split_at_mut(HEADER + n);
     let (colptr, rest) = rest.split_at_mut(n + 1);

@@ -13,12 +13,39 @@
 //! Only the fundamental supernodes are used, so `L` has exactly the structure of the elimination
 //! tree (no explicit zeros) and the factors are written into the same compressed columns as the
 //! up-looking kernel writes: the triangular solves do not know which kernel ran. The rounding
-//! differs (another order of the sums), the tests (`tests/entry_points.rs`) compare both with
-//! dense factorizations and eigenvalue counts.
+//! differs (another order of the sums); `tests/supernodal.rs` compares the factors with a dense
+//! LDLᵀ and with the up-looking kernel's.
 
 use crate::multifrontal::Lower;
 use crate::sparse::{reset, Breakdown, Symbolic, UpperCsc, NONE};
 use crate::ZERO_PIVOT_RELATIVE;
+
+/// The first column of each fundamental supernode of the elimination tree `sym`, and `n` at the
+/// end: column j joins j − 1's when it is its parent and has one entry fewer, which makes column
+/// j − 1's structure {j} ∪ column j's.
+fn fundamental_supernodes(sym: &Symbolic) -> Vec<usize> {
+    let n = sym.parent.len();
+    let mut first = vec![0usize];
+    for j in 1..n {
+        if !(sym.parent[j - 1] == j && sym.counts[j - 1] == sym.counts[j] + 1) {
+            first.push(j);
+        }
+    }
+    if n > 0 {
+        first.push(n);
+    }
+    first
+}
+
+/// Columns of the widest fundamental supernode of `sym`, without building the [`Blocks`]: what
+/// decides whether the supernodal kernel pays (`crate::SUPERNODAL_MIN_WIDTH`).
+pub fn widest(sym: &Symbolic) -> usize {
+    fundamental_supernodes(sym)
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .max()
+        .unwrap_or(0)
+}
 
 /// One update of a supernode's panel by a descendant: rows `p1..` of the descendant's rows below
 /// its block, of which `p1..p2` fall into the target's columns; `rel..` is where the local rows
@@ -58,6 +85,8 @@ pub struct Blocks {
     entries: Vec<(u32, u32)>,
     /// Rows of the tallest panel.
     tallest: usize,
+    /// Columns of the widest supernode.
+    widest: usize,
     /// Entries of `L` (below the diagonal), as [`Symbolic::nnz`].
     nnz: usize,
 }
@@ -87,21 +116,7 @@ impl Blocks {
                 }
             }
         }
-        // Fundamental supernodes: column j joins j − 1's when it is its parent and has one entry
-        // fewer, which makes column j − 1's structure {j} ∪ column j's.
-        let mut first = vec![0usize];
-        for j in 1..n {
-            let joins = sym.parent[j - 1] == j && sym.counts[j - 1] == sym.counts[j] + 1;
-            if !joins {
-                first.push(j);
-            }
-        }
-        if n > 0 {
-            first.push(n);
-        } else {
-            first.clear();
-            first.push(0);
-        }
+        let first = fundamental_supernodes(sym);
         let count = first.len() - 1;
         let mut below_ptr = vec![0usize; count + 1];
         let mut below = Vec::new();
@@ -138,11 +153,15 @@ impl Blocks {
                 p1 = p2;
             }
         }
-        // Local rows in the target panel: its block's columns first, then its rows below.
+        // Local rows in each target panel (its block's columns first, then its rows below): of
+        // the rows its updates bring, and of the matrix's entries, each entry (r, k), r ≤ k, of
+        // the upper triangle being entry (k, r) of the panel of column r.
         let mut local = vec![0usize; n];
         let mut update_ptr = vec![0usize; count + 1];
         let mut updates = Vec::new();
         let mut rel = Vec::new();
+        let mut entry_ptr = vec![0usize; count + 1];
+        let mut entries = Vec::with_capacity(a.rows.len());
         for (s, list) in by_target.into_iter().enumerate() {
             let (f, e) = (first[s], first[s + 1]);
             for (j, l) in local[f..e].iter_mut().enumerate() {
@@ -158,19 +177,6 @@ impl Blocks {
                 updates.push(up);
             }
             update_ptr[s + 1] = updates.len();
-        }
-        // Each entry (r, k), r ≤ k, of the upper triangle is entry (k, r) of column r of L's
-        // supernode: its place in that panel.
-        let mut entry_ptr = vec![0usize; count + 1];
-        let mut entries = Vec::with_capacity(a.rows.len());
-        for s in 0..count {
-            let (f, e) = (first[s], first[s + 1]);
-            for (j, l) in local[f..e].iter_mut().enumerate() {
-                *l = j;
-            }
-            for (i, &r) in below[below_ptr[s]..below_ptr[s + 1]].iter().enumerate() {
-                local[r] = e - f + i;
-            }
             let ld = e - f + below_ptr[s + 1] - below_ptr[s];
             for j in f..e {
                 for p in lower.ptr[j]..lower.ptr[j + 1] {
@@ -184,6 +190,7 @@ impl Blocks {
             .map(|s| first[s + 1] - first[s] + below_ptr[s + 1] - below_ptr[s])
             .max()
             .unwrap_or(0);
+        let widest = first.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         Self {
             first,
             below_ptr,
@@ -195,6 +202,7 @@ impl Blocks {
             entry_ptr,
             entries,
             tallest,
+            widest,
             nnz: sym.nnz,
         }
     }
@@ -206,11 +214,7 @@ impl Blocks {
 
     /// Number of columns of the largest supernode.
     pub fn widest(&self) -> usize {
-        self.first
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .max()
-            .unwrap_or(0)
+        self.widest
     }
 }
 
@@ -252,8 +256,8 @@ pub fn factor_in(
         panels.resize(blocks.panel_ptr[count], 0.0);
     }
     reset(column, blocks.tallest, 0.0);
-    reset(pivot_row, blocks.widest(), 0.0);
-    reset(terms, blocks.widest(), 0.0);
+    reset(pivot_row, blocks.widest, 0.0);
+    reset(terms, blocks.widest, 0.0);
     let mut negative = 0;
     for s in 0..count {
         let (f, e) = (blocks.first[s], blocks.first[s + 1]);
