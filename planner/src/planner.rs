@@ -104,10 +104,11 @@ pub struct SolverConfig {
     /// paper's steps 1–4 alone.
     pub lift_guess: bool,
     /// The coarse start of cold solves ([`COARSE_START_MU_INIT`], docs/design.md §4): a cold
-    /// solve of degree `N ≥ 4 c` ([`COARSE_START_MIN_RATIO`]) first solves the same problem at degree `c` from the fresh
-    /// guess, then the degree-`N` problem from that solution resampled on its nodes; if either
-    /// fails, it solves from the fresh guess as before. `None`: every cold solve starts from
-    /// the fresh guess. Default `Some(16)` (a scenario's `solver.coarse_degree`, 0 = off).
+    /// solve of degree `N ≥ 4 c` ([`COARSE_START_MIN_RATIO`]) first solves the same problem at
+    /// degree `c` from the fresh guess, then the degree-`N` problem from that solution resampled
+    /// on its nodes; if either fails, it solves from the fresh guess as before. `None`: every
+    /// cold solve starts from the fresh guess. Default `Some(16)` (a scenario's
+    /// `solver.coarse_degree`, 0 = off).
     pub coarse_degree: Option<Degree>,
 }
 

@@ -40,11 +40,12 @@ fn fundamental_supernodes(sym: &Symbolic) -> Vec<usize> {
 /// Columns of the widest fundamental supernode of `sym`, without building the [`Blocks`]: what
 /// decides whether the supernodal kernel pays (`crate::SUPERNODAL_MIN_WIDTH`).
 pub fn widest(sym: &Symbolic) -> usize {
-    fundamental_supernodes(sym)
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .max()
-        .unwrap_or(0)
+    widest_of(&fundamental_supernodes(sym))
+}
+
+/// Columns of the widest supernode of the partition `first` (first columns, then `n`).
+fn widest_of(first: &[usize]) -> usize {
+    first.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0)
 }
 
 /// One update of a supernode's panel by a descendant: rows `p1..` of the descendant's rows below
@@ -190,7 +191,7 @@ impl Blocks {
             .map(|s| first[s + 1] - first[s] + below_ptr[s + 1] - below_ptr[s])
             .max()
             .unwrap_or(0);
-        let widest = first.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        let widest = widest_of(&first);
         Self {
             first,
             below_ptr,
