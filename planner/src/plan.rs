@@ -28,6 +28,10 @@ pub struct Attempt {
     /// A re-solve with inflated obstacles that makes the certificate hold
     /// (see [`Plan::certified`]), warm from the previous attempt's solution.
     pub refinement: bool,
+    /// A warm solve with Ipopt's adaptive barrier (`mu_strategy adaptive`) instead of the
+    /// monotone one from `mu_init` 1e-9, after hard warm solves (see
+    /// [`ADAPTIVE_BARRIER_AFTER`](crate::planner::ADAPTIVE_BARRIER_AFTER)).
+    pub adaptive_barrier: bool,
     /// Ipopt's status.
     pub status: Status,
     /// Iterations.

@@ -80,8 +80,8 @@ pub struct SolverConfig {
     pub max_time_s: f64,
     /// Raw Ipopt options merged last into every solve (advanced; names and types are checked).
     /// A linear solver chosen here with [`Options::with_linear_solver`] wins over
-    /// [`Self::linear_solver`], and a `mu_init` over [`COLD_MU_INIT`] (warm solves take theirs
-    /// from [`Self::warm_options`]).
+    /// [`Self::linear_solver`], and a `mu_init` over [`COLD_MU_INIT`] and
+    /// [`COARSE_START_MU_INIT`] (warm solves take theirs from [`Self::warm_options`]).
     pub extra_options: Options,
     /// Raw Ipopt options merged into warm solves only, over [`ipopt::default_warm_options`].
     pub warm_options: Options,
@@ -199,6 +199,35 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 /// cost variants and what they do with it: README *Performance*, fourteenth step.
 pub const COLD_MU_INIT: f64 = 0.01;
 
+/// A warm solve runs Ipopt's adaptive barrier (`mu_strategy adaptive`, over
+/// [`SolverConfig::warm_options`]) instead of the monotone one from `mu_init` 1e-9 after a warm
+/// solve of more than this many iterations, and keeps it while its re-solves take more than
+/// [`ADAPTIVE_BARRIER_UNTIL`] (see [`Attempt::adaptive_barrier`](crate::plan::Attempt)). A cold
+/// solve, a solve without a warm attempt and [`Planner::reset`] return to the monotone barrier;
+/// a `mu_strategy` in [`SolverConfig::warm_options`] turns the rule off.
+///
+/// The monotone barrier from 1e-9 suits a re-solve whose shifted start is nearly optimal, and
+/// most are: the lab's take 2–6 iterations. Where the plan changes under the re-solves (a plan
+/// that rounds an obstacle on the speed bound, whose degree-N polynomial the shift evaluates
+/// between its old nodes), every re-solve of a sequence starts far off, and at `μ = 1e-9` the
+/// fraction-to-the-boundary rule cuts the steps to a few per cent of the Newton step for dozens
+/// of iterations. The adaptive barrier keeps μ up until the iterate is centred, but costs about
+/// a quarter more per iteration (the lab's 20 re-solves at N = 16, 100 iterations either way:
+/// 52 against 41 ms) and takes more iterations on easy re-solves, so it runs only in such a
+/// stretch. The 20 re-solves of the receding sequence, 0.1 s apart, with the peer benchmark's
+/// planner flags (no refinements, no elastic re-solve, no coarse start; a throw-away driver like
+/// `examples/receding.rs`, 2026-12-24), iterations without → with the rule: `static` 247 → 246,
+/// 539 → 404, 1438 → 516 at N = 16, 32, 64; `moving-obstacle` 241 → 239, 517 → 370,
+/// 1080 → 510; the lab (100, 60, 62), `waypoints` (60, 46, 53) unchanged. The limits 20 and 10
+/// were chosen there: entering after 15 also switched the lab's second re-solve at N = 16
+/// (17 iterations before it), and leaving at 20 made `static` at N = 64 swing between the two
+/// (660 iterations).
+pub const ADAPTIVE_BARRIER_AFTER: i32 = 20;
+
+/// The warm solves keep the adaptive barrier of [`ADAPTIVE_BARRIER_AFTER`] while each takes
+/// more than this many iterations; after an easier one the next returns to the monotone barrier.
+pub const ADAPTIVE_BARRIER_UNTIL: i32 = 10;
+
 /// Ipopt's `mu_init` of the degree-`N` solve that starts from the coarse solution (see
 /// [`SolverConfig::coarse_degree`]): the point is near the optimum already, and the default
 /// 0.1 pushes it back into the interior. On the lab at N = 64 (coarse degree 16, `cargo run
@@ -239,6 +268,11 @@ pub struct Planner {
     /// The last escape plan's trajectory (a start for the next escape).
     last_escape: Option<Trajectory>,
     last_good: Option<Plan>,
+    /// The warm solver with Ipopt's adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]); `None` when
+    /// [`SolverConfig::warm_options`] choose a `mu_strategy` themselves.
+    warm_adaptive: Option<Solver>,
+    /// Whether the next warm solve runs the adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]).
+    adaptive_next: bool,
     /// Extra radius per obstacle that the plain NLP keeps and the fallbacks give up (empty: none;
     /// see [`Planner::set_soft_margins`]).
     soft_margins: Vec<f64>,
@@ -294,10 +328,23 @@ impl Planner {
         let coarse = match config.coarse_degree {
             Some(c) if degree.get() >= COARSE_START_MIN_RATIO * c.get() => {
                 let mut o = base(config.max_iterations);
-                o.set("mu_init", COARSE_START_MU_INIT);
+                if config.extra_options.get("mu_init").is_none() {
+                    o.set("mu_init", COARSE_START_MU_INIT);
+                }
                 Some((c, Solver::new(o)?.with_linear_solver(linear.clone())?, None))
             }
             _ => None,
+        };
+        let warm_adaptive = match config.warm_options.get("mu_strategy") {
+            Some(_) => None,
+            None => {
+                let mut o = config.warm_options.clone();
+                o.set("mu_strategy", "adaptive");
+                let solver = Solver::new(base(config.warm_max_iterations))?
+                    .with_linear_solver(linear.clone())?
+                    .with_warm_options(o)?;
+                Some(solver)
+            }
         };
         let warm = Solver::new(base(config.warm_max_iterations))?
             .with_linear_solver(linear)?
@@ -316,6 +363,8 @@ impl Planner {
             escape: None,
             last_escape: None,
             last_good: None,
+            warm_adaptive,
+            adaptive_next: false,
             soft_margins: Vec::new(),
             carried: Vec::new(),
         })
@@ -500,10 +549,28 @@ impl Planner {
             .update(carried.as_ref().or(softened.as_ref()).unwrap_or(&self.data))?;
         let soft = softened.is_some();
         let mut failed_warm = None;
+        // The rule of `ADAPTIVE_BARRIER_AFTER` looks at the solve before this one only.
+        let adaptive = std::mem::take(&mut self.adaptive_next) && self.warm_adaptive.is_some();
         if let Some(iterate) = &warm_start {
-            let sol = self.run(Start::Warm(iterate), true, budget)?;
+            let solver = match (&self.warm_adaptive, adaptive) {
+                (Some(s), true) => s,
+                _ => &self.warm,
+            };
+            let sol = run_ipopt(
+                solver,
+                self.transcription.nlp_mut(),
+                Start::Warm(iterate),
+                budget,
+            )?;
+            let limit = if adaptive {
+                ADAPTIVE_BARRIER_UNTIL
+            } else {
+                ADAPTIVE_BARRIER_AFTER
+            };
+            self.adaptive_next = sol.stats.iterations > limit;
             attempts.push(Attempt {
                 softened: soft,
+                adaptive_barrier: adaptive,
                 ..attempt(&sol, true)
             });
             if sol.status.is_success() {
@@ -907,6 +974,7 @@ impl Planner {
         self.last_good = None;
         self.last_escape = None;
         self.carried.clear();
+        self.adaptive_next = false;
     }
 
     /// The extra radius per obstacle (m) that the next warm solve plans with (empty: none).
@@ -1146,6 +1214,7 @@ fn attempt(sol: &ipopt::Solution, warm: bool) -> Attempt {
         elastic: false,
         escape: false,
         refinement: false,
+        adaptive_barrier: false,
         status: sol.status,
         iterations: sol.stats.iterations,
         wall_time: sol.stats.wall_time,

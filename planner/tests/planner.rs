@@ -728,37 +728,153 @@ fn a_resampled_guess_takes_the_coarse_polynomials_values_on_the_fine_nodes() {
     assert!(tr.resampled_guess(&data, &two).is_none());
 }
 
+/// A cold solve of the lab at N = 16 with `config`, checked to converge to its `T` of 6 s (the
+/// diagonal at the speed bound, see the lifted-guess test above).
+fn lab16_cold(s: &Scenario, config: &planner::SolverConfig) -> planner::Plan {
+    let mut s = s.clone();
+    s.transcription.nodes = 16;
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let mut p = Planner::new(planner::Degree::new(16).unwrap(), data, config).unwrap();
+    let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.converged(), "{}", plan.status);
+    assert!(
+        (plan.duration() - 6.0).abs() < 1e-3,
+        "T = {}",
+        plan.duration()
+    );
+    plan
+}
+
 /// A cold solve starts its barrier at [`planner::planner::COLD_MU_INIT`] unless the options say
 /// otherwise: the lab at N = 16 reaches the same `T` (6 s, the diagonal at the speed bound, see
 /// the lifted-guess test above) in fewer iterations than from Ipopt's default 0.1, which
 /// `extra_options` brings back (20 against 30 when this was written).
 #[test]
 fn cold_solves_start_the_barrier_lower_than_ipopts_default() {
-    let mut s = Scenario::lab();
-    s.transcription.nodes = 16;
-    let data = s.problem_data(0.0, s.effective_predictor());
-    let degree = planner::Degree::new(16).unwrap();
+    let s = Scenario::lab();
     let ours = s.solver_config();
     assert!(ours.extra_options.get("mu_init").is_none());
     let mut ipopts = ours.clone();
     ipopts.extra_options.set("mu_init", 0.1);
-    let mut iterations = Vec::new();
-    for config in [&ours, &ipopts] {
-        let mut p = Planner::new(degree, data.clone(), config).unwrap();
-        let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
-        assert!(plan.converged(), "{}", plan.status);
-        assert!(
-            (plan.duration() - 6.0).abs() < 1e-3,
-            "T = {}",
-            plan.duration()
-        );
-        iterations.push(plan.total_iterations());
-    }
+    let iterations: Vec<i32> = [&ours, &ipopts]
+        .into_iter()
+        .map(|config| lab16_cold(&s, config).total_iterations())
+        .collect();
     assert!(
         iterations[0] < iterations[1],
         "mu_init {}: {} iterations, 0.1: {}",
         planner::planner::COLD_MU_INIT,
         iterations[0],
         iterations[1]
+    );
+}
+
+/// A `mu_init` in `extra_options` reaches the fine solve of the coarse start too, as the doc of
+/// `SolverConfig::extra_options` says ("merged last into every solve"): until 2026-12-24 the
+/// coarse start's solver set [`planner::planner::COARSE_START_MU_INIT`] over it, and both
+/// planners below took the same iterations. Ipopt's default 0.1 pushes the resampled coarse
+/// solution back into the interior, so the fine solve takes more iterations than at 1e-4.
+#[test]
+fn a_users_mu_init_reaches_the_coarse_starts_fine_solve() {
+    let s = Scenario::lab();
+    let mut ours = s.solver_config();
+    ours.coarse_degree = Some(planner::Degree::new(4).unwrap());
+    let mut users = ours.clone();
+    users.extra_options.set("mu_init", 0.1);
+    let mut fine = Vec::new();
+    for config in [&ours, &users] {
+        let plan = lab16_cold(&s, config);
+        // The coarse attempt, then the fine one from its solution.
+        assert_eq!(plan.attempts.len(), 2, "{:?}", plan.attempts);
+        assert!(plan.attempts[0].coarse && !plan.attempts[1].coarse);
+        fine.push(plan.attempts[1].iterations);
+    }
+    assert!(
+        fine[0] < fine[1],
+        "fine solve from the coarse start: {} iterations at mu_init {}, {} at the user's 0.1",
+        fine[0],
+        planner::planner::COARSE_START_MU_INIT,
+        fine[1]
+    );
+}
+
+/// The warm solves of one planner's receding sequence on `scenario` at degree `n`: per re-solve
+/// (each 0.1 s later, the UAV advanced along its plan, the obstacles predicted anew), the warm
+/// attempt's iterations, whether it ran the adaptive barrier, and the plan's duration.
+fn receding(
+    s: &Scenario,
+    n: usize,
+    config: &planner::SolverConfig,
+    steps: usize,
+) -> Vec<(i32, bool, f64)> {
+    let data = s.problem_data(0.0, s.effective_predictor());
+    let mut p = Planner::new(planner::Degree::new(n).unwrap(), data, config).unwrap();
+    let mut plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+    assert!(plan.converged(), "cold: {}", plan.status);
+    let mut out = Vec::new();
+    for k in 1..=steps {
+        let t = 0.1 * k as f64;
+        p.set_start(plan.trajectory.position(t), t).unwrap();
+        let obstacles = (0..s.obstacles.len())
+            .map(|i| s.prediction_at(i, t, s.effective_predictor()))
+            .collect();
+        p.set_obstacles(obstacles).unwrap();
+        plan = p.solve(SolveMode::Warm, &Budget::default()).unwrap();
+        assert!(plan.converged(), "re-solve {k}: {}", plan.status);
+        let first = plan.attempts[0];
+        assert!(first.warm, "re-solve {k} started cold");
+        out.push((first.iterations, first.adaptive_barrier, plan.duration()));
+    }
+    out
+}
+
+/// The adaptive barrier after a hard warm solve (`planner::planner::ADAPTIVE_BARRIER_AFTER`): on
+/// the `static` scenario at N = 32, whose re-solves start far from their optimum, it runs exactly
+/// after a monotone re-solve of more than 20 iterations or an adaptive one of more than 10, the
+/// sequence takes fewer iterations than with the monotone barrier alone (`mu_strategy
+/// monotone` in the warm options turns the rule off), and every re-solve reaches the same `T` as
+/// the monotone planner's.
+#[test]
+fn a_hard_warm_solve_hands_the_next_one_the_adaptive_barrier() {
+    let s = Scenario::from_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/static.toml"
+    ))
+    .unwrap();
+    let ours = s.solver_config();
+    let mut monotone = ours.clone();
+    monotone.warm_options.set("mu_strategy", "monotone");
+    // Nine re-solves: the rule enters after the third (21 iterations when this was written),
+    // stays while they take 11–26 and leaves after the eighth (10).
+    let steps = 9;
+    let rule = receding(&s, 32, &ours, steps);
+    let plain = receding(&s, 32, &monotone, steps);
+    let (after, until) = (
+        planner::planner::ADAPTIVE_BARRIER_AFTER,
+        planner::planner::ADAPTIVE_BARRIER_UNTIL,
+    );
+    for k in 0..steps {
+        let expected = k > 0 && rule[k - 1].0 > if rule[k - 1].1 { until } else { after };
+        assert_eq!(rule[k].1, expected, "re-solve {}: {rule:?}", k + 1);
+        assert!(!plain[k].1, "re-solve {}: {plain:?}", k + 1);
+        assert!(
+            (rule[k].2 - plain[k].2).abs() < 1e-4,
+            "re-solve {}: T {} against {}",
+            k + 1,
+            rule[k].2,
+            plain[k].2
+        );
+    }
+    assert!(rule.iter().any(|r| r.1), "{rule:?}");
+    assert!(
+        rule.windows(2).any(|w| w[0].1 && !w[1].1),
+        "the adaptive barrier never handed back: {rule:?}"
+    );
+    let total = |v: &[(i32, bool, f64)]| v.iter().map(|r| r.0).sum::<i32>();
+    assert!(
+        total(&rule) < total(&plain),
+        "{} iterations with the rule, {} without: {rule:?} {plain:?}",
+        total(&rule),
+        total(&plain)
     );
 }
