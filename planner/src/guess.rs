@@ -342,7 +342,7 @@ pub fn initial_guess(
 /// equal), at most the largest radius (also when that side is unbounded). Nothing happens when
 /// a node or a centre is off the plane (by more than 1e-9 (1 + |z₀|)), when there are no
 /// spheres, or when the box leaves no room. Measured on the lab's first solve (`uavtraj solve
-/// scenarios/lab.toml --nodes N`) and in the README (*Performance*, eighth step).
+/// scenarios/lab.toml --nodes N`) and in docs/performance-log.md (eighth step).
 pub fn lift_off_common_plane(
     x: &mut [[f64; 3]],
     tau: &[f64],

@@ -196,7 +196,7 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 /// two-obstacles 21 / 27 / 41 / 43 → 19 / 20 / 21 / 36, waypoints 53 / 62 / 81 / 83 →
 /// 25 / 21 / 35 / 42, moving-obstacle 23 / 26 / 72 / 58 → 20 / 27 / 51 / 59 (at N = 8 to a
 /// lower T, 8.354 instead of 9.037 s). The direct solves, the peer benchmark's constraint and
-/// cost variants and what they do with it: README *Performance*, fourteenth step.
+/// cost variants and what they do with it: docs/performance-log.md, fourteenth step.
 pub const COLD_MU_INIT: f64 = 0.01;
 
 /// A warm solve runs Ipopt's adaptive barrier (`mu_strategy adaptive`, over
@@ -994,8 +994,8 @@ impl Planner {
     /// measured against the true radii, and a plan that still dips is refined as before.
     ///
     /// The carried plan is about the one the refinement would have produced, with the dip of a
-    /// tenth of a second earlier: in the 150 s lab (`uavtraj run scenarios/lab.toml`, README
-    /// *Performance*, sixth step) the refinements fell from 368 to 156 and the loop's Ipopt
+    /// tenth of a second earlier: in the 150 s lab (`uavtraj run scenarios/lab.toml`,
+    /// docs/performance-log.md, sixth step) the refinements fell from 368 to 156 and the loop's Ipopt
     /// iterations by 14 % (15 327 → 13 162), with the same goal times and the smallest
     /// clearance 1.8 mm smaller.
     pub fn carried_inflation(&self) -> &[f64] {

@@ -42,8 +42,8 @@ pub fn default_options() -> Options {
 /// e^{−K T}) / (1 − e^{−K T})`, so that the start satisfies the collocation rows instead of
 /// leaving them a residual of `D_i0 δ`. With `δ = 0` (a UAV that flies its plan exactly, as in
 /// `uavtraj bench`'s receding sequence) nothing changes. Measured on the lab loop, `uavtraj run
-/// scenarios/lab.toml [--nodes N --duration 30]`, 2026-12-22, 2-core machine (README
-/// *Performance*, seventh step): 150 s, Ipopt iterations 13 154 → 11 079, wall 5.04 / 5.77 /
+/// scenarios/lab.toml [--nodes N --duration 30]`, 2026-12-22, 2-core machine
+/// (docs/performance-log.md, seventh step): 150 s, Ipopt iterations 13 154 → 11 079, wall 5.04 / 5.77 /
 /// 6.16 → 4.27 / 4.83 / 5.49 s (three alternating runs of each build), the same 16 legs and goal
 /// times; 30 s at N = 8 / 16 / 32 / 64, 2332 / 2655 / 4445 / 8206 → 1769 / 2303 / 4043 / 7844
 /// iterations.
@@ -106,7 +106,7 @@ pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> O
 /// the box the start leaves the collocation rows a residual instead, which costs Ipopt less: `uavtraj run scenarios/lab.toml` took 10 342 Ipopt
 /// iterations instead of 11 034 (the same 16 legs and mean leg time, the smallest clearance
 /// 0.24444 → 0.24436 m), and 30 s at N = 8 and 32 1560 and 3826 instead of 1721 and 4019
-/// (2026-12-23, README *Performance*, twelfth step).
+/// (2026-12-23, docs/performance-log.md, twelfth step).
 fn commands_into_the_velocity_box(
     x: &mut [f64],
     data: &ProblemData,

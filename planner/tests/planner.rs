@@ -245,8 +245,8 @@ fn a_predicted_moving_obstacle_is_avoided_where_a_frozen_one_is_hit() {
 /// than that cold solve, and all of them together at most two thirds. (This test used to compare
 /// with the first cold solve, 74 iterations from the paper's guess; with the lifted guess that
 /// solve takes 30, and the first warm re-solve, as the contact with the obstacle changes, 16.
-/// Here: warm 16, 4, 3, 18, 6 against cold 32, 25, 25, 24, 25. README *Performance*, eighth
-/// step.)
+/// Here: warm 16, 4, 3, 18, 6 against cold 32, 25, 25, 24, 25. docs/performance-log.md,
+/// eighth step.)
 #[test]
 fn warm_re_solves_take_fewer_iterations_than_cold_solves_of_the_same_state() {
     let s = Scenario::lab();
@@ -526,8 +526,8 @@ fn the_derivatives_of_the_whole_lab_problem_pass_the_checker() {
 /// so both are optimal) and keeps the straight diagonal, whose `T` is `max_a |Δ_a| / v_a =
 /// 3 / 0.5 = 6` s: the change of height is free, `x` and `y` fly at their speed bound and `z`
 /// idles. The paper's guess lies on that plane, which the NLP is mirror-symmetric about; the
-/// lifted guess starts off it and reaches an optimum of the same `T` in fewer iterations (README
-/// *Performance*, eighth step: 74 → 30 at N = 16).
+/// lifted guess starts off it and reaches an optimum of the same `T` in fewer iterations
+/// (docs/performance-log.md, eighth step: 74 → 30 at N = 16).
 #[test]
 fn the_lifted_guess_reaches_an_optimum_off_the_plane_in_fewer_iterations() {
     let mut s = Scenario::lab();

@@ -30,7 +30,7 @@
 //! 190 × 190 (each computed, copied to the stack and added into the root front entry by entry);
 //! replaying the 176 factorizations of a cold solve, the pivoted factorization went from
 //! 6.12 to 2.40 ms (fastest of 3 alternating runs against the build before, `examples/replay.rs`,
-//! 2026-12-15; the README's Performance section has the other degrees).
+//! 2026-12-15; docs/performance-log.md has the other degrees).
 //!
 //! The parent subtracts its deferred children's updates as products of dense blocks (faer's
 //! kernels, one thread). On the lab's KKT matrices each child's `L₂₁` column is dense in
@@ -1325,7 +1325,7 @@ fn partial_factor(
 /// target column is read and written once per run, not once per pivot); longer runs, up to
 /// [`WIDE_RUN`], go through faer's products. Replaying the record of a cold lab solve at N = 64 (`examples/replay.rs`,
 /// 10 alternating rounds, 2026-12-23), runs of 8 took as long as runs of 4 (fastest round 1325
-/// against 1296 µs per call); the README's Performance section (eleventh step) has runs of 4
+/// against 1296 µs per call); docs/performance-log.md (eleventh step) has runs of 4
 /// against single pivots.
 pub const PIVOT_RUN: usize = 4;
 

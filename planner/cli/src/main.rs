@@ -25,8 +25,8 @@ mod solve;
 /// it `malloc` and `free` as well, and Ipopt allocates and frees its vectors at every iteration.
 /// With glibc's allocator `malloc`/`free` were about 9 % of `perf record` samples of `uavtraj run
 /// --duration 30`; `uavtraj bench --quick` measured Ipopt's own part of a cold N = 16 solve at
-/// 19.0 ms with glibc's and 11.4 ms with this one (medians of 4 alternating runs, README
-/// *Performance*). The v2 line because v3 kept 31 MiB resident in that run against v2's 20 MiB
+/// 19.0 ms with glibc's and 11.4 ms with this one (medians of 4 alternating runs,
+/// docs/performance-log.md, fifth step). The v2 line because v3 kept 31 MiB resident in that run against v2's 20 MiB
 /// (glibc: 14 MiB) at the same speed. Only the program does this; the libraries leave the
 /// allocator to whoever links them.
 #[global_allocator]
