@@ -207,7 +207,7 @@ pub const COLD_MU_INIT: f64 = 0.01;
 /// a `mu_strategy` in [`SolverConfig::warm_options`] turns the rule off.
 ///
 /// The monotone barrier from 1e-9 suits a re-solve whose shifted start is nearly optimal, and
-/// most are: the lab's take 2–6 iterations. Where the plan changes under the re-solves (a plan
+/// most are: 18 of the lab's 20 at N = 16 take 2–6 iterations. Where the plan changes under the re-solves (a plan
 /// that rounds an obstacle on the speed bound, whose degree-N polynomial the shift evaluates
 /// between its old nodes), every re-solve of a sequence starts far off, and at `μ = 1e-9` the
 /// fraction-to-the-boundary rule cuts the steps to a few per cent of the Newton step for dozens
@@ -271,7 +271,8 @@ pub struct Planner {
     /// The warm solver with Ipopt's adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]); `None` when
     /// [`SolverConfig::warm_options`] choose a `mu_strategy` themselves.
     warm_adaptive: Option<Solver>,
-    /// Whether the next warm solve runs the adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]).
+    /// Whether the next warm solve runs the adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]); never
+    /// set without [`Self::warm_adaptive`].
     adaptive_next: bool,
     /// Extra radius per obstacle that the plain NLP keeps and the fallbacks give up (empty: none;
     /// see [`Planner::set_soft_margins`]).
@@ -335,20 +336,20 @@ impl Planner {
             }
             _ => None,
         };
+        let warm_solver = |warm_options: Options| {
+            Solver::new(base(config.warm_max_iterations))?
+                .with_linear_solver(linear.clone())?
+                .with_warm_options(warm_options)
+        };
         let warm_adaptive = match config.warm_options.get("mu_strategy") {
             Some(_) => None,
             None => {
                 let mut o = config.warm_options.clone();
                 o.set("mu_strategy", "adaptive");
-                let solver = Solver::new(base(config.warm_max_iterations))?
-                    .with_linear_solver(linear.clone())?
-                    .with_warm_options(o)?;
-                Some(solver)
+                Some(warm_solver(o)?)
             }
         };
-        let warm = Solver::new(base(config.warm_max_iterations))?
-            .with_linear_solver(linear)?
-            .with_warm_options(config.warm_options.clone())?;
+        let warm = warm_solver(config.warm_options.clone())?;
         Ok(Self {
             degree,
             max_refinements: config.max_refinements,
@@ -550,10 +551,10 @@ impl Planner {
         let soft = softened.is_some();
         let mut failed_warm = None;
         // The rule of `ADAPTIVE_BARRIER_AFTER` looks at the solve before this one only.
-        let adaptive = std::mem::take(&mut self.adaptive_next) && self.warm_adaptive.is_some();
+        let adaptive = std::mem::take(&mut self.adaptive_next);
         if let Some(iterate) = &warm_start {
-            let solver = match (&self.warm_adaptive, adaptive) {
-                (Some(s), true) => s,
+            let solver = match &self.warm_adaptive {
+                Some(s) if adaptive => s,
                 _ => &self.warm,
             };
             let sol = run_ipopt(
@@ -567,7 +568,7 @@ impl Planner {
             } else {
                 ADAPTIVE_BARRIER_AFTER
             };
-            self.adaptive_next = sol.stats.iterations > limit;
+            self.adaptive_next = self.warm_adaptive.is_some() && sol.stats.iterations > limit;
             attempts.push(Attempt {
                 softened: soft,
                 adaptive_barrier: adaptive,
@@ -995,8 +996,8 @@ impl Planner {
     ///
     /// The carried plan is about the one the refinement would have produced, with the dip of a
     /// tenth of a second earlier: in the 150 s lab (`uavtraj run scenarios/lab.toml`,
-    /// docs/performance-log.md, sixth step) the refinements fell from 368 to 156 and the loop's Ipopt
-    /// iterations by 14 % (15 327 → 13 162), with the same goal times and the smallest
+    /// docs/performance-log.md, sixth step) the refinements fell from 368 to 156 and the loop's
+    /// Ipopt iterations by 14 % (15 327 → 13 162), with the same goal times and the smallest
     /// clearance 1.8 mm smaller.
     pub fn carried_inflation(&self) -> &[f64] {
         &self.carried

@@ -43,9 +43,9 @@ pub fn default_options() -> Options {
 /// leaving them a residual of `D_i0 δ`. With `δ = 0` (a UAV that flies its plan exactly, as in
 /// `uavtraj bench`'s receding sequence) nothing changes. Measured on the lab loop, `uavtraj run
 /// scenarios/lab.toml [--nodes N --duration 30]`, 2026-12-22, 2-core machine
-/// (docs/performance-log.md, seventh step): 150 s, Ipopt iterations 13 154 → 11 079, wall 5.04 / 5.77 /
-/// 6.16 → 4.27 / 4.83 / 5.49 s (three alternating runs of each build), the same 16 legs and goal
-/// times; 30 s at N = 8 / 16 / 32 / 64, 2332 / 2655 / 4445 / 8206 → 1769 / 2303 / 4043 / 7844
+/// (docs/performance-log.md, seventh step): 150 s, Ipopt iterations 13 154 → 11 079, wall
+/// 5.04 / 5.77 / 6.16 → 4.27 / 4.83 / 5.49 s (three alternating runs of each build), the same
+/// 16 legs and goal times; 30 s at N = 8 / 16 / 32 / 64, 2332 / 2655 / 4445 / 8206 → 1769 / 2303 / 4043 / 7844
 /// iterations.
 pub fn shifted_start(prev: &Plan, data: &ProblemData, l: Layout, cgl: &Cgl) -> Option<Iterate> {
     if prev.goal != data.goal || prev.trajectory.phases.len() != data.phases() {

@@ -26,8 +26,8 @@ mod solve;
 /// With glibc's allocator `malloc`/`free` were about 9 % of `perf record` samples of `uavtraj run
 /// --duration 30`; `uavtraj bench --quick` measured Ipopt's own part of a cold N = 16 solve at
 /// 19.0 ms with glibc's and 11.4 ms with this one (medians of 4 alternating runs,
-/// docs/performance-log.md, fifth step). The v2 line because v3 kept 31 MiB resident in that run against v2's 20 MiB
-/// (glibc: 14 MiB) at the same speed. Only the program does this; the libraries leave the
+/// docs/performance-log.md, fifth step). The v2 line because v3 kept 31 MiB resident in that
+/// run against v2's 20 MiB (glibc: 14 MiB) at the same speed. Only the program does this; the libraries leave the
 /// allocator to whoever links them.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
