@@ -57,6 +57,10 @@ OUR_WARM_OPTIONS = {
 # `planner::planner::COLD_MU_INIT`: where our cold solves start the barrier. Only with
 # --casadi-cold ours (a diagnostic: how much of the cold ratio is that option, not the code).
 OUR_COLD_OPTIONS = {"mu_init": 0.01}
+# Ipopt's defaults of `max_iter` and `max_cpu_time` (3.11 and 3.14 alike), the limits CasADi's
+# side runs with; `--our-limits ipopt` gives them to ours.
+IPOPT_MAX_ITER = 3000
+IPOPT_MAX_CPU_TIME = 1e6
 QUICK_CASES = ["lab/paper/time", "lab/segment/reg", "static", "two-obstacles",
                "box (no obstacle)"]
 
@@ -529,6 +533,11 @@ def main(argv=None) -> int:
                     help="our side's linear solver (default: the scenario's)")
     ap.add_argument("--our-max-time", type=float, metavar="S",
                     help="our side's CPU-time cap per solve (default: the scenario's, 1 s)")
+    ap.add_argument("--our-limits", choices=["scenario", "ipopt"], default="scenario",
+                    help="our side's iteration and CPU-time caps: the scenario's real-time ones "
+                         "(default; the lab's: 500 cold, 100 warm, 1 s), or Ipopt's defaults, "
+                         "the limits CasADi runs with (max_iter 3000, max_cpu_time 1e6 s) "
+                         "(--our-max-time still wins over either)")
     ap.add_argument("--casadi-warm", choices=["default", "ours"], default="default",
                     help="CasADi's warm options: its defaults + warm_start_init_point (default), "
                          "or ours (mu_init 1e-9, tol 1e-7, pushes 1e-9, min_refinement_steps 0), "
@@ -566,6 +575,10 @@ def main(argv=None) -> int:
     extra = ["--max-refinements", "0", "--no-elastic", "--coarse-degree", "0"]
     if a.linear_solver:
         extra += ["--linear-solver", a.linear_solver]
+    if a.our_limits == "ipopt":
+        extra += ["--max-iterations", str(IPOPT_MAX_ITER),
+                  "--warm-max-iterations", str(IPOPT_MAX_ITER),
+                  "--max-time", str(IPOPT_MAX_CPU_TIME)]
     if a.our_max_time is not None:
         extra += ["--max-time", str(a.our_max_time)]
     warm_options = OUR_WARM_OPTIONS if a.casadi_warm == "ours" else None
@@ -589,7 +602,7 @@ def main(argv=None) -> int:
         "nodes": nodes, "steps": steps, "casadi_warm_options": warm_options or "default",
         "casadi_cold_options": cold_options or "default",
         "cases": [c[0] for c in cases],
-        "argv": sys.argv[1:], "our_max_time_s": a.our_max_time,
+        "argv": sys.argv[1:], "our_max_time_s": a.our_max_time, "our_limits": a.our_limits,
         "cold_repeats": a.cold_repeats,
     }
     cold_rows, warm_rows = [], []
@@ -623,8 +636,10 @@ def main(argv=None) -> int:
         if ticks_before and ticks_after and ticks_after[0] > ticks_before[0] else None)
 
     out(f"peer benchmark, {meta['date_utc']}, {meta['machine']}")
+    limits = ("Ipopt's default limits" if a.our_limits == "ipopt"
+              else "the scenario's iteration and time caps")
     out(f"ours: uavtraj, Ipopt {meta['ours_ipopt']}, linear solver {meta['ours_linear_solver']}"
-        f" | CasADi {meta['casadi']}, {meta['casadi_ipopt']}, "
+        f", {limits} | CasADi {meta['casadi']}, {meta['casadi_ipopt']}, "
         + ("defaults" if warm_options is None else "OUR warm options (diagnostic)")
         + ("" if cold_options is None else ", OUR cold mu_init (diagnostic)"))
     out("")

@@ -204,7 +204,8 @@ pub const COLD_MU_INIT: f64 = 0.01;
 /// solve of more than this many iterations, and keeps it while its re-solves take more than
 /// [`ADAPTIVE_BARRIER_UNTIL`] (see [`Attempt::adaptive_barrier`](crate::plan::Attempt)). A cold
 /// solve, a solve without a warm attempt and [`Planner::reset`] return to the monotone barrier;
-/// a `mu_strategy` in [`SolverConfig::warm_options`] turns the rule off.
+/// a `mu_strategy` in [`SolverConfig::warm_options`] or [`SolverConfig::extra_options`] turns
+/// the rule off.
 ///
 /// The monotone barrier from 1e-9 suits a re-solve whose shifted start is nearly optimal, and
 /// most are: 18 of the lab's 20 at N = 16 take 2–6 iterations. Where the plan changes under the re-solves (a plan
@@ -269,7 +270,7 @@ pub struct Planner {
     last_escape: Option<Trajectory>,
     last_good: Option<Plan>,
     /// The warm solver with Ipopt's adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]); `None` when
-    /// [`SolverConfig::warm_options`] choose a `mu_strategy` themselves.
+    /// [`SolverConfig::warm_options`] or [`SolverConfig::extra_options`] choose a `mu_strategy`.
     warm_adaptive: Option<Solver>,
     /// Whether the next warm solve runs the adaptive barrier ([`ADAPTIVE_BARRIER_AFTER`]); never
     /// set without [`Self::warm_adaptive`].
@@ -341,9 +342,12 @@ impl Planner {
                 .with_linear_solver(linear.clone())?
                 .with_warm_options(warm_options)
         };
-        let warm_adaptive = match config.warm_options.get("mu_strategy") {
-            Some(_) => None,
-            None => {
+        // A barrier strategy the user chose, for warm solves or for every solve, is theirs.
+        let chosen = config.warm_options.get("mu_strategy").is_some()
+            || config.extra_options.get("mu_strategy").is_some();
+        let warm_adaptive = match chosen {
+            true => None,
+            false => {
                 let mut o = config.warm_options.clone();
                 o.set("mu_strategy", "adaptive");
                 Some(warm_solver(o)?)

@@ -878,3 +878,29 @@ fn a_hard_warm_solve_hands_the_next_one_the_adaptive_barrier() {
         total(&plain)
     );
 }
+
+/// A `mu_strategy` the user put in `extra_options` (every solve's options) is theirs too: the
+/// planner never switches those warm solves to the adaptive barrier, and they take exactly the
+/// iterations of the same choice made in `warm_options`. On `static` at N = 32 the default
+/// rule does switch (checked here too), so a planner that ignored `extra_options` here would run
+/// adaptive attempts and a different number of iterations.
+#[test]
+fn a_barrier_strategy_in_the_extra_options_turns_the_adaptive_rule_off() {
+    let s = Scenario::from_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/static.toml"
+    ))
+    .unwrap();
+    let mut extra = s.solver_config();
+    extra.extra_options.set("mu_strategy", "monotone");
+    let mut warm = s.solver_config();
+    warm.warm_options.set("mu_strategy", "monotone");
+    let steps = 5;
+    let by_extra = receding(&s, 32, &extra, steps);
+    let by_warm = receding(&s, 32, &warm, steps);
+    let by_default = receding(&s, 32, &s.solver_config(), steps);
+    assert!(by_default.iter().any(|r| r.1), "{by_default:?}");
+    assert!(by_extra.iter().all(|r| !r.1), "{by_extra:?}");
+    let its = |v: &[(i32, bool, f64)]| v.iter().map(|r| r.0).collect::<Vec<_>>();
+    assert_eq!(its(&by_extra), its(&by_warm));
+}

@@ -114,6 +114,12 @@ pub struct ScenarioArgs {
     /// CPU-time cap of each solve, seconds (overrides solver.max_time_s).
     #[arg(long, allow_negative_numbers = true)]
     pub max_time: Option<f64>,
+    /// Iteration cap of a cold solve, each attempt (overrides solver.max_iterations).
+    #[arg(long, value_name = "N")]
+    pub max_iterations: Option<u32>,
+    /// Iteration cap of a warm re-solve (overrides solver.warm_max_iterations).
+    #[arg(long, value_name = "N")]
+    pub warm_max_iterations: Option<u32>,
     /// Re-solves with inflated obstacles that make a plan's clearance certificate hold, 0..=10
     /// (overrides solver.max_refinements; 0 solves the plain NLP and only reports the
     /// certificate).
@@ -188,6 +194,12 @@ impl ScenarioArgs {
         }
         if let Some(t) = self.max_time {
             s.solver.max_time_s = t;
+        }
+        if let Some(n) = self.max_iterations {
+            s.solver.max_iterations = n;
+        }
+        if let Some(n) = self.warm_max_iterations {
+            s.solver.warm_max_iterations = n;
         }
         if let Some(r) = self.max_refinements {
             s.solver.max_refinements = r;
