@@ -112,6 +112,44 @@ pub struct TimeSplit {
     pub pivoted_share: f64,
     /// The linear solver's counters were available (built-in solver).
     pub counted: bool,
+    /// [`Self::ipopt_ms`] of each solve against its iterations, fitted by least squares over
+    /// the solves: what a solve costs in Ipopt's own work however few its iterations, and what
+    /// each iteration adds. `None` where the solves do not take at least two different
+    /// numbers of iterations (the cold repeats of one problem).
+    pub ipopt_fit: Option<IterationFit>,
+}
+
+/// A straight line `ms = per_solve_ms + per_iteration_ms × iterations`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IterationFit {
+    /// The intercept: time of a solve that takes no iteration, ms.
+    pub per_solve_ms: f64,
+    /// The slope: time each iteration adds, ms.
+    pub per_iteration_ms: f64,
+}
+
+impl IterationFit {
+    /// The least-squares line through `(iterations, ms)` points; `None` with fewer than two
+    /// different iteration counts (no slope to fit) or a non-finite point.
+    pub fn least_squares(points: &[(f64, f64)]) -> Option<Self> {
+        if points.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
+            return None;
+        }
+        let n = points.len() as f64;
+        let mean_x = points.iter().map(|p| p.0).sum::<f64>() / n;
+        let mean_y = points.iter().map(|p| p.1).sum::<f64>() / n;
+        // Centred sums: the textbook `n Σxy − Σx Σy` loses digits when the counts are large.
+        let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
+        let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
+        if points.len() < 2 || sxx == 0.0 {
+            return None;
+        }
+        let slope = sxy / sxx;
+        Some(IterationFit {
+            per_solve_ms: mean_y - slope * mean_x,
+            per_iteration_ms: slope,
+        })
+    }
 }
 
 /// Sums solves into a [`TimeSplit`].
@@ -122,6 +160,9 @@ struct SplitSum {
     callbacks: f64,
     iterations: f64,
     kkt: Option<ipopt::KktCounters>,
+    /// Per solve: (iterations, Ipopt's own ms, whether the KKT counters were read), for
+    /// [`TimeSplit::ipopt_fit`].
+    own: Vec<(f64, f64, bool)>,
 }
 
 impl SplitSum {
@@ -136,10 +177,19 @@ impl SplitSum {
         self.iterations += f64::from(plan.total_iterations());
         // The library is loaded by the first built-in solve: count from then on (its analysis
         // and first factorizations happened before `before` could be read, so skip that solve).
+        let mut own = plan.solve_time().as_secs_f64() - plan.callback_time().as_secs_f64();
+        let counted = before.is_some() && after.is_some();
         if let (Some(b), Some(a)) = (before, after) {
+            let d = a.since(&b);
             let sum = self.kkt.get_or_insert_with(Default::default);
-            *sum = sum.plus(&a.since(&b));
+            *sum = sum.plus(&d);
+            own -= (d.factorization_ns + d.solve_ns + d.analysis_ns) as f64 * 1e-9;
         }
+        self.own.push((
+            f64::from(plan.total_iterations()),
+            own.max(0.0) * 1e3,
+            counted,
+        ));
         Ok(plan)
     }
 
@@ -148,6 +198,14 @@ impl SplitSum {
         let ms = |ns: u64| ns as f64 * 1e-6 / n;
         let (total, callbacks) = (self.total * 1e3 / n, self.callbacks * 1e3 / n);
         let iterations = self.iterations / n;
+        // With the counters, only the solves whose KKT time could be taken out.
+        let points: Vec<(f64, f64)> = self
+            .own
+            .iter()
+            .filter(|p| p.2 || self.kkt.is_none())
+            .map(|p| (p.0, p.1))
+            .collect();
+        let ipopt_fit = IterationFit::least_squares(&points);
         match self.kkt {
             Some(k) => {
                 let (fact, tri, an) = (ms(k.factorization_ns), ms(k.solve_ns), ms(k.analysis_ns));
@@ -163,6 +221,7 @@ impl SplitSum {
                         / (iterations * n).max(1.0),
                     pivoted_share: k.pivoted as f64 / (k.factorizations as f64).max(1.0),
                     counted: true,
+                    ipopt_fit,
                 }
             }
             None => TimeSplit {
@@ -170,6 +229,7 @@ impl SplitSum {
                 callbacks_ms: callbacks,
                 ipopt_ms: (total - callbacks).max(0.0),
                 iterations,
+                ipopt_fit,
                 ..TimeSplit::default()
             },
         }
@@ -515,6 +575,25 @@ impl std::fmt::Display for BenchReport {
                 )?;
             }
         }
+        let fits: Vec<String> = self
+            .solves
+            .iter()
+            .filter_map(|r| {
+                r.warm_split.ipopt_fit.map(|fit| {
+                    format!(
+                        "N = {} {:.2} + {:.3}",
+                        r.degree, fit.per_solve_ms, fit.per_iteration_ms
+                    )
+                })
+            })
+            .collect();
+        if !fits.is_empty() {
+            writeln!(
+                f,
+                "  ipopt per warm solve, ms per solve + ms per iteration (least squares): {}",
+                fits.join(", ")
+            )?;
+        }
         writeln!(
             f,
             "  optimizer rate (warm, N = 16): {:8.0} Hz   paper: {:.0} Hz   ({:.0}x)",
@@ -551,7 +630,33 @@ impl std::fmt::Display for BenchReport {
 
 #[cfg(test)]
 mod tests {
-    use super::CpuTicks;
+    use super::{CpuTicks, IterationFit};
+
+    /// Points on a known line give it back (intercept and slope computed by hand), and points
+    /// off it give the line of the normal equations, here worked out in closed form.
+    #[test]
+    fn the_fit_of_ipopts_work_is_the_least_squares_line() {
+        let on = [
+            (3.0, 0.29 + 0.144 * 3.0),
+            (17.0, 0.29 + 0.144 * 17.0),
+            (5.0, 1.01),
+        ];
+        let fit = IterationFit::least_squares(&on).unwrap();
+        assert!((fit.per_iteration_ms - 0.144).abs() < 1e-12, "{fit:?}");
+        assert!((fit.per_solve_ms - 0.29).abs() < 1e-12, "{fit:?}");
+        // (0, 0), (1, 1), (2, 1): x̄ = 1, ȳ = 2/3, Sxx = 2, Sxy = 1 → slope 1/2, intercept 1/6.
+        let fit = IterationFit::least_squares(&[(0.0, 0.0), (1.0, 1.0), (2.0, 1.0)]).unwrap();
+        assert!((fit.per_iteration_ms - 0.5).abs() < 1e-15, "{fit:?}");
+        assert!((fit.per_solve_ms - 1.0 / 6.0).abs() < 1e-15, "{fit:?}");
+        // No slope without two different iteration counts; no line through a NaN.
+        assert_eq!(IterationFit::least_squares(&[(4.0, 1.0), (4.0, 2.0)]), None);
+        assert_eq!(IterationFit::least_squares(&[(4.0, 1.0)]), None);
+        assert_eq!(IterationFit::least_squares(&[]), None);
+        assert_eq!(
+            IterationFit::least_squares(&[(1.0, f64::NAN), (2.0, 1.0)]),
+            None
+        );
+    }
 
     #[test]
     fn steal_is_read_from_the_machines_cpu_line() {
