@@ -273,7 +273,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let tol = p.load(c);
         let (sym, blocks) = (&p.sym, &p.blocks);
         let n = p.mat.n;
-        let u = c.u.clamp(hsl::MIN_PIVOT_THRESHOLD, 0.5);
+        let max_l = hsl::unpivoted_growth_limit(c.u);
         let mut run = |supernodes: bool| {
             let (mut d, mut colptr) = (vec![0.0; n], vec![0i32; n + 1]);
             let (mut li, mut lx) = (vec![0i32; sym.nnz], vec![0.0; sym.nnz]);
@@ -286,7 +286,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         &p.mat,
                         blocks,
                         &tol,
-                        1.0 / u,
+                        max_l,
                         &mut d,
                         &mut colptr,
                         &mut li,
@@ -298,7 +298,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         &p.mat,
                         sym,
                         &tol,
-                        1.0 / u,
+                        max_l,
                         &mut d,
                         &mut colptr,
                         &mut li,

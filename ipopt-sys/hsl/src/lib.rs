@@ -8,12 +8,13 @@
 //!   postordered along its elimination tree, the supernodes (fronts) and the exact storage the
 //!   factors need without delayed pivots (`INFO(5)`, `INFO(6)`).
 //! * [`ma27bd_`] — factorization: first a simplicial LDLᵀ in the analysed order without
-//!   pivoting, accepted when every pivot passes MA27's threshold test (`|L| ≤ 1/u`, `u =
-//!   CNTL(1)` clamped to `[1e-6, ½]`) and is neither tiny nor non-finite: the cheapest route
-//!   for small fronts, which most factorizations of a cold lab solve at N = 16 take (35 of 44);
-//!   near a solution (every warm re-solve) the multipliers grow past `1/u` and it fails, but
-//!   trying it first costs little (on matrices recorded from the lab at N = 16, going straight
-//!   to the pivoted path was no faster overall). It only runs when `L`'s longest column is
+//!   pivoting, accepted when no pivot is tiny or non-finite and, at `u = CNTL(1)` above
+//!   Ipopt's default `1e-8`, every entry passes MA27's threshold test (`|L| ≤ 1/u`, `u`
+//!   clamped to `[1e-6, ½]`); at `u ≤ 1e-8` it accepts any growth
+//!   ([`UNBOUNDED_GROWTH_UP_TO`]: Ipopt refines every solve and raises `CNTL(1)` where
+//!   refinement fails). It is the cheapest route for small fronts; with the growth test every
+//!   warm lab factorization near a solution failed it (multipliers past `1/u`), without it
+//!   2326 of 2336 calls of a 30 s lab record at N = 16 take it. It only runs when `L`'s longest column is
 //!   shorter than [`SIMPLICIAL_MAX_COLUMN`]: above that (the lab from N = 20) the multifrontal
 //!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the
 //!   supernodes with threshold pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the
@@ -147,8 +148,37 @@ pub const SIMPLICIAL_MAX_COLUMN: usize = 52;
 pub const SUPERNODAL_MIN_WIDTH: usize = 32;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
-/// `CNTL(1)` asks for.
+/// `CNTL(1)` asks for above [`UNBOUNDED_GROWTH_UP_TO`].
 pub const MIN_PIVOT_THRESHOLD: f64 = 1e-6;
+
+/// At `CNTL(1)` up to this (Ipopt's default `ma27_pivtol`), the unpivoted attempt accepts any
+/// growth of `L`: only its zero-pivot tests stop it ([`unpivoted_growth_limit`]).
+///
+/// Near a solution every warm KKT matrix of the lab failed the growth test `|L| ≤ 1/u` (at
+/// `u = 1e-6` and at Ipopt's `1e-8` alike) and went to the pivoted path, twice as slow as the
+/// unpivoted kernel, though the unpivoted factors were good for Ipopt: on the 234 sampled calls
+/// of a 30 s lab record at N = 16, largest `|L|` 1e9–3e12, the normwise residual of a solve
+/// `‖Ax − b‖∞ / (‖A‖ ‖x‖ + ‖b‖)` was at most 3.2e-13 (median 2.6e-19), and the negative
+/// pivots counted the pivoted path's inertia in all 233 that factored. The componentwise
+/// backward error of one solve is larger (median 2.6e-7): rows small beside the barrier terms
+/// are solved less accurately. Ipopt refines every solve until its residual ratio is below
+/// `residual_ratio_max` (1e-10), and where refinement fails it asks for more quality by
+/// raising `CNTL(1)` (to 1e-6, then 3.2e-5 and 1e-4); from then on the growth test holds as
+/// before. Measured (docs/performance-log.md, eighteenth step): the same iterations, 1.5 instead
+/// of 1.06 solves per factorization, and the 150 s lab 21 % faster.
+pub const UNBOUNDED_GROWTH_UP_TO: f64 = 1e-8;
+
+/// The largest `|L|` the unpivoted attempt accepts at pivot threshold `u` (`CNTL(1)`): any at
+/// `u ≤ UNBOUNDED_GROWTH_UP_TO` (and at a `u` that is not a number), else `1/u` with `u`
+/// clamped to [`MIN_PIVOT_THRESHOLD`]`..=0.5`.
+pub fn unpivoted_growth_limit(u: f64) -> f64 {
+    if u > UNBOUNDED_GROWTH_UP_TO {
+        1.0 / u.clamp(MIN_PIVOT_THRESHOLD, 0.5)
+    } else {
+        // Also a `u` that is not a number: no comparison holds for it.
+        f64::INFINITY
+    }
+}
 
 /// Smallest pivot threshold `u` of the pivoted (multifrontal) factorization, Ipopt's largest
 /// (`ma27_pivtolmax`). The pivoted path only runs once the unpivoted attempt has failed, so it
@@ -460,13 +490,13 @@ pub fn factorize_planned(
         return (Err(fail(flag::SINGULAR, 0)), trace);
     }
     zero_pivot_tolerances(mat, zero, &mut scratch.tol);
+    let max_l = unpivoted_growth_limit(u);
     let u = if u.is_finite() { u } else { 0.0 };
     let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
-    let u = u.clamp(MIN_PIVOT_THRESHOLD, 0.5);
     // First the unpivoted attempt where it is the cheaper path; if a pivot fails the test, the
     // pivoted factorization.
     let unpivoted = if plan.simplicial_first {
-        simplicial(plan, scratch, a, iw, u, &mut trace)
+        simplicial(plan, scratch, a, iw, max_l, &mut trace)
     } else {
         None
     };
@@ -516,15 +546,15 @@ fn write_order(head: &mut [i32], iperm: &[usize]) {
     }
 }
 
-/// The simplicial factorization without pivoting, in the analysed order: when every pivot
-/// passes the threshold test it is the cheapest way to the factors. `None` when it fails or
-/// does not fit.
+/// The simplicial factorization without pivoting, in the analysed order: when no pivot is zero
+/// and no entry of `L` exceeds `max_l` ([`unpivoted_growth_limit`]) it is the cheapest way to
+/// the factors. `None` when it fails or does not fit.
 fn simplicial(
     plan: &mut Plan,
     scratch: &mut Scratch,
     a: &mut [f64],
     iw: &mut [i32],
-    u: f64,
+    max_l: f64,
     trace: &mut Trace,
 ) -> Option<Factorization> {
     let (mat, sym, n) = (&plan.mat, &plan.sym, plan.mat.n);
@@ -548,7 +578,6 @@ fn simplicial(
     let li = &mut rest[..sym.nnz];
     let (d, rest) = a.split_at_mut(n);
     let lx = &mut rest[..sym.nnz];
-    let max_l = 1.0 / u;
     let tol = &scratch.tol;
     let factored = match kernel {
         Some(blocks) => supernodal::factor_in(
@@ -1050,4 +1079,23 @@ pub extern "C" fn uavtraj_kkt_version() -> *const std::ffi::c_char {
     concat!("uavtraj-kkt ", env!("CARGO_PKG_VERSION"), "\0")
         .as_ptr()
         .cast()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{unpivoted_growth_limit, MIN_PIVOT_THRESHOLD};
+
+    /// Any growth at and below Ipopt's `ma27_pivtol`, and where `CNTL(1)` is no number; `1/u`
+    /// above it, with `u` clamped as before.
+    #[test]
+    fn the_growth_limit_is_unbounded_only_at_ipopts_pivot_tolerance_and_below() {
+        for u in [1e-8, 1e-12, 0.0, -1.0, f64::NAN] {
+            assert_eq!(unpivoted_growth_limit(u), f64::INFINITY, "u = {u}");
+        }
+        assert_eq!(unpivoted_growth_limit(2e-8), 1.0 / MIN_PIVOT_THRESHOLD);
+        assert_eq!(unpivoted_growth_limit(1e-6), 1e6);
+        assert_eq!(unpivoted_growth_limit(1e-4), 1e4);
+        assert_eq!(unpivoted_growth_limit(0.9), 2.0);
+        assert_eq!(unpivoted_growth_limit(f64::INFINITY), 2.0);
+    }
 }

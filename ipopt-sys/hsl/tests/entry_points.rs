@@ -465,7 +465,10 @@ fn random_kkt(rng: &mut Rng, n: usize, m: usize, delta: f64, eps: f64, s: Singul
 #[test]
 fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
-    let mut pivoted = 0;
+    // At Ipopt's `ma27_pivtol` (1e-8) the unpivoted attempt keeps any growth
+    // (`hsl::UNBOUNDED_GROWTH_UP_TO`) and a solve is accurate after Ipopt's refinement; at 1e-6,
+    // the tolerance Ipopt asks for when refinement fails, one solve is.
+    let (mut pivoted, mut relaxed, mut most_steps) = (0, 0, 0);
     for case in 0..300 {
         let n = 2 + case % 23;
         let m = 1 + (case * 7) % n.max(2);
@@ -474,21 +477,10 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
         let t = random_kkt(&mut rng, n, m.min(n), delta, eps, Singular::No);
         let mat = t.dense();
         let (neg, zero, _) = eigen_inertia(&mat, 1e-10);
-        let an = analyse(&t);
-        let f = factor(&t, &an, 5.0);
         if zero > 0 {
-            // Numerically singular or close: either answer is acceptable, but if the solver
-            // claims nonsingular its inertia must still be a valid count.
+            // Numerically singular or close: either answer is acceptable.
             continue;
         }
-        assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
-        assert_eq!(f.info[14] as usize, neg, "case {case} (n {n}, m {m})");
-        if f.info[13] > 0 || f.info[15] > 0 {
-            pivoted += 1;
-        }
-        let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
-        let mut x = b.clone();
-        solve(&f, &an, &mut x);
         let cond = {
             let e = SymmetricEigen::new(mat.clone()).eigenvalues;
             let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(l, h), v| {
@@ -496,14 +488,69 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
             });
             hi / lo
         };
-        assert!(
-            residual(&mat, &x, &b) < 1e-10 * cond.max(1.0),
-            "case {case}: residual {} cond {cond:e} layout {}",
-            residual(&mat, &x, &b),
-            f.iw[0]
-        );
+        let mut strict_pivoted = false;
+        for u in [1e-6, 1e-8] {
+            let mut an = analyse(&t);
+            an.cntl[0] = u;
+            let f = factor(&t, &an, 5.0);
+            assert_eq!(f.info[0], 0, "case {case}, u {u}: {:?}", &f.info[..2]);
+            assert_eq!(
+                f.info[14] as usize, neg,
+                "case {case} (n {n}, m {m}), u {u}"
+            );
+            let took_pivots = f.info[13] > 0 || f.info[15] > 0;
+            let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
+            let mut x = b.clone();
+            solve(&f, &an, &mut x);
+            let good = |x: &[f64]| residual(&mat, x, &b) < 1e-10 * cond.max(1.0);
+            if u == 1e-6 {
+                strict_pivoted = took_pivots;
+                pivoted += usize::from(took_pivots);
+            } else {
+                relaxed += usize::from(strict_pivoted && !took_pivots);
+                most_steps = most_steps.max(refine(&f, &an, &mat, &b, &mut x, good));
+            }
+            assert!(
+                good(&x),
+                "case {case}, u {u}: residual {} cond {cond:e} layout {}",
+                residual(&mat, &x, &b),
+                f.iw[0]
+            );
+        }
     }
-    assert!(pivoted > 0, "some cases must need 2×2 or delayed pivots");
+    assert!(
+        pivoted > 0,
+        "some cases must need 2×2 or delayed pivots at u = 1e-6"
+    );
+    assert!(
+        relaxed > 0,
+        "some cases must factor unpivoted at u = 1e-8 where u = 1e-6 needed pivots"
+    );
+    assert!(most_steps > 0, "some relaxed solves must need refinement");
+}
+
+/// Ipopt's iterative refinement with our factors: `x += A⁻¹ (b − A x)` until `good(x)`, at
+/// most 10 times (Ipopt's `max_refinement_steps`). Returns the steps taken.
+fn refine(
+    f: &Factors,
+    an: &Analysed,
+    mat: &DMatrix<f64>,
+    b: &[f64],
+    x: &mut [f64],
+    good: impl Fn(&[f64]) -> bool,
+) -> usize {
+    for step in 0..10 {
+        if good(x) {
+            return step;
+        }
+        let r = DVector::from_column_slice(b) - mat * DVector::from_column_slice(x);
+        let mut dx: Vec<f64> = r.iter().copied().collect();
+        solve(f, an, &mut dx);
+        for (xi, d) in x.iter_mut().zip(&dx) {
+            *xi += d;
+        }
+    }
+    10
 }
 
 #[test]
@@ -814,22 +861,28 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
             zero, 0,
             "case {case}: the generator makes nonsingular matrices"
         );
-        // Through the MA27 interface, as Ipopt calls it (u = 1e-8 is Ipopt's ma27_pivtol).
-        let an = analyse(&t);
-        let mut an8 = analyse(&t);
-        an8.cntl[0] = 1e-8;
-        for an in [&an, &an8] {
-            let f = factor(&t, an, 5.0);
+        // Through the MA27 interface, as Ipopt calls it: at its ma27_pivtol (1e-8) the
+        // unpivoted attempt keeps any growth and a solve is accurate after Ipopt's refinement
+        // (`hsl::UNBOUNDED_GROWTH_UP_TO`); at 1e-6, where Ipopt goes when refinement fails, one
+        // solve is.
+        for u in [1e-8, 1e-6] {
+            let mut an = analyse(&t);
+            an.cntl[0] = u;
+            let f = factor(&t, &an, 5.0);
             assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
             assert_eq!(
                 f.info[14] as usize, neg,
-                "case {case}: negative eigenvalues"
+                "case {case}, u {u}: negative eigenvalues"
             );
             let b: Vec<f64> = (0..t.n).map(|_| rng.sym()).collect();
             let mut x_sol = b.clone();
-            solve(&f, an, &mut x_sol);
+            solve(&f, &an, &mut x_sol);
+            let good = |x: &[f64]| componentwise_error(&mat, x, &b) < 1e-10;
+            if u == 1e-8 {
+                refine(&f, &an, &mat, &b, &mut x_sol, good);
+            }
             let r = componentwise_error(&mat, &x_sol, &b);
-            assert!(r < 1e-10, "case {case}: backward error {r:e}");
+            assert!(r < 1e-10, "case {case}, u {u}: backward error {r:e}");
         }
         // The multifrontal path alone, which defers the updates.
         let (a, iperm) = analysed(&t);
