@@ -564,3 +564,47 @@ fn the_builtin_counters_describe_a_solve() {
     .join()
     .unwrap();
 }
+
+/// Solves that do not start warm keep the built-in solver's growth test
+/// (`planner::planner::COLD_MA27_PIVTOL`), warm ones do not (`hsl::UNBOUNDED_GROWTH_UP_TO` at
+/// Ipopt's default `ma27_pivtol`): the lab's cold solve at N = 16 sends some factorizations to
+/// the pivoted path (the growth test fails on them), the same cold solve at `ma27_pivtol` 1e-8
+/// none, and the warm re-solve after it none either.
+#[test]
+fn cold_solves_keep_the_growth_test_and_warm_ones_accept_any_growth() {
+    let mut s = Scenario::lab();
+    s.transcription.nodes = 16;
+    s.solver.coarse_degree = 0;
+    // Loads the library (its counters are readable from then on).
+    cold_plan(&s, &LinearSolver::Builtin);
+    std::thread::spawn(move || {
+        let run = |pivtol: Option<f64>| {
+            let mut config = s.solver_config();
+            config.extra_options = Options::new().with_linear_solver(LinearSolver::Builtin);
+            if let Some(u) = pivtol {
+                config.extra_options.set("ma27_pivtol", u);
+            }
+            let data = s.problem_data(0.0, s.effective_predictor());
+            let mut p = Planner::new(Degree::new(16).unwrap(), data, &config).unwrap();
+            let before = ipopt::builtin_counters().expect("the built-in solver is loaded");
+            let plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
+            let cold = ipopt::builtin_counters().unwrap().since(&before);
+            assert!(plan.converged(), "{}", plan.status);
+            p.set_start(plan.trajectory.position(0.1), 0.1).unwrap();
+            p.set_obstacles(vec![s.prediction_at(0, 0.1, s.effective_predictor())])
+                .unwrap();
+            let before = ipopt::builtin_counters().unwrap();
+            let next = p.solve(SolveMode::Warm, &Budget::default()).unwrap();
+            let warm = ipopt::builtin_counters().unwrap().since(&before);
+            assert!(next.converged() && next.attempts[0].warm, "{}", next.status);
+            (cold, warm)
+        };
+        let (cold, warm) = run(None);
+        assert!(cold.pivoted > 0, "{cold:?}");
+        assert!(warm.factorizations > 0 && warm.pivoted == 0, "{warm:?}");
+        let (cold, _) = run(Some(1e-8));
+        assert!(cold.factorizations > 0 && cold.pivoted == 0, "{cold:?}");
+    })
+    .join()
+    .unwrap();
+}

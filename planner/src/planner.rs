@@ -199,6 +199,17 @@ pub const ESCAPE_GAIN_M: f64 = 1e-3;
 /// cost variants and what they do with it: docs/performance-log.md, fourteenth step.
 pub const COLD_MU_INIT: f64 = 0.01;
 
+/// `ma27_pivtol` of every solve that does not start warm (cold solves and their coarse starts,
+/// the elastic and escape solves) with the built-in linear solver: MA27's threshold test on the
+/// unpivoted attempt, `|L| ≤ 1/u` with `u` = 1e-6. Warm solves keep Ipopt's default 1e-8, at
+/// which the built-in solver accepts any growth (`hsl::UNBOUNDED_GROWTH_UP_TO`); a solve far from
+/// its solution is where an inaccurate factorization costs most. On the stress batch's shards
+/// 1–5 (`uavtraj batch scenarios/stress.batch.toml --jobs 2 --shard K/10`, 500 runs) any growth
+/// in every solve left 1273 slots whose plain NLP failed against 1235 before it, and the
+/// growth test kept where a solve does not start warm 1224 (docs/performance-log.md, eighteenth
+/// step). An `ma27_pivtol` in [`SolverConfig::extra_options`] wins.
+pub const COLD_MA27_PIVTOL: f64 = 1e-6;
+
 /// A warm solve runs Ipopt's adaptive barrier (`mu_strategy adaptive`, over
 /// [`SolverConfig::warm_options`]) instead of the monotone one from `mu_init` 1e-9 after a warm
 /// solve of more than this many iterations, and keeps it while its re-solves take more than
@@ -308,6 +319,14 @@ impl Planner {
             o.merge(&config.extra_options);
             o
         };
+        // The solves that do not start warm keep the built-in solver's growth test.
+        let base_cold = |max_iter: i32| {
+            let mut o = base(max_iter);
+            if config.extra_options.get("ma27_pivtol").is_none() {
+                o.set("ma27_pivtol", COLD_MA27_PIVTOL);
+            }
+            o
+        };
         // `extra_options` are merged last, so a linear solver chosen there wins over
         // `linear_solver` (which would otherwise silently replace it).
         let linear = config
@@ -315,21 +334,21 @@ impl Planner {
             .linear_solver()
             .cloned()
             .unwrap_or_else(|| config.linear_solver.clone());
-        let mut cold_options = base(config.max_iterations);
+        let mut cold_options = base_cold(config.max_iterations);
         if config.extra_options.get("mu_init").is_none() {
             cold_options.set("mu_init", COLD_MU_INIT);
         }
         let cold = Solver::new(cold_options)?.with_linear_solver(linear.clone())?;
         let elastic = if config.elastic {
-            let solver =
-                Solver::new(base(config.max_iterations))?.with_linear_solver(linear.clone())?;
+            let solver = Solver::new(base_cold(config.max_iterations))?
+                .with_linear_solver(linear.clone())?;
             Some((solver, None))
         } else {
             None
         };
         let coarse = match config.coarse_degree {
             Some(c) if degree.get() >= COARSE_START_MIN_RATIO * c.get() => {
-                let mut o = base(config.max_iterations);
+                let mut o = base_cold(config.max_iterations);
                 if config.extra_options.get("mu_init").is_none() {
                     o.set("mu_init", COARSE_START_MU_INIT);
                 }
