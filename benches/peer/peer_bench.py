@@ -575,12 +575,14 @@ def main(argv=None) -> int:
     extra = ["--max-refinements", "0", "--no-elastic", "--coarse-degree", "0"]
     if a.linear_solver:
         extra += ["--linear-solver", a.linear_solver]
+    # uavtraj takes each flag once: --our-max-time replaces the CPU cap of --our-limits ipopt.
     if a.our_limits == "ipopt":
         extra += ["--max-iterations", str(IPOPT_MAX_ITER),
-                  "--warm-max-iterations", str(IPOPT_MAX_ITER),
-                  "--max-time", str(IPOPT_MAX_CPU_TIME)]
-    if a.our_max_time is not None:
-        extra += ["--max-time", str(a.our_max_time)]
+                  "--warm-max-iterations", str(IPOPT_MAX_ITER)]
+    max_time = a.our_max_time if a.our_max_time is not None else (
+        IPOPT_MAX_CPU_TIME if a.our_limits == "ipopt" else None)
+    if max_time is not None:
+        extra += ["--max-time", str(max_time)]
     warm_options = OUR_WARM_OPTIONS if a.casadi_warm == "ours" else None
     cold_options = OUR_COLD_OPTIONS if a.casadi_cold == "ours" else None
     if not os.access(a.uavtraj, os.X_OK):

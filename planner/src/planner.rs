@@ -364,13 +364,12 @@ impl Planner {
         // A barrier strategy the user chose, for warm solves or for every solve, is theirs.
         let chosen = config.warm_options.get("mu_strategy").is_some()
             || config.extra_options.get("mu_strategy").is_some();
-        let warm_adaptive = match chosen {
-            true => None,
-            false => {
-                let mut o = config.warm_options.clone();
-                o.set("mu_strategy", "adaptive");
-                Some(warm_solver(o)?)
-            }
+        let warm_adaptive = if chosen {
+            None
+        } else {
+            let mut o = config.warm_options.clone();
+            o.set("mu_strategy", "adaptive");
+            Some(warm_solver(o)?)
         };
         let warm = warm_solver(config.warm_options.clone())?;
         Ok(Self {

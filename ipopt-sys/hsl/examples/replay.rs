@@ -96,32 +96,16 @@ impl Pattern {
 fn backward_error(a: &UpperCsc, f: &multifrontal::Factors) -> f64 {
     let n = a.n;
     let want: Vec<f64> = (0..n).map(|i| 1.0 + (i % 7) as f64 * 0.1).collect();
-    let product = |x: &[f64], out: &mut [f64], abs: bool| {
-        for k in 0..n {
-            for p in a.colptr[k]..a.colptr[k + 1] {
-                let (i, v) = (a.rows[p], if abs { a.values[p].abs() } else { a.values[p] });
-                let (xk, xi) = if abs {
-                    (x[k].abs(), x[i].abs())
-                } else {
-                    (x[k], x[i])
-                };
-                out[i] += v * xk;
-                if i != k {
-                    out[k] += v * xi;
-                }
-            }
-        }
-    };
     let mut b = vec![0.0; n];
-    product(&want, &mut b, false);
+    a.product_into(&want, &mut b, false);
     let mut x = b.clone();
     if !multifrontal::solve(f.fronts, &f.ints, &f.reals, &mut x) {
         return f64::INFINITY;
     }
     let mut ax = vec![0.0; n];
-    product(&x, &mut ax, false);
+    a.product_into(&x, &mut ax, false);
     let mut scale = vec![0.0; n];
-    product(&x, &mut scale, true);
+    a.product_into(&x, &mut scale, true);
     (0..n)
         .map(|i| (b[i] - ax[i]).abs() / (scale[i] + b[i].abs()).max(f64::MIN_POSITIVE))
         .fold(0.0, f64::max)

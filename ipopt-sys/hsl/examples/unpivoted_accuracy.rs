@@ -16,26 +16,6 @@ use hsl::multifrontal::{self, Supernodes};
 use hsl::sparse::{self, UpperCsc};
 use hsl::supernodal;
 
-/// `out = A x` for the symmetric `a` (upper triangle), or `|A| |x|` with `abs`.
-fn product(a: &UpperCsc, x: &[f64], out: &mut [f64], abs: bool) {
-    out.fill(0.0);
-    for k in 0..a.n {
-        for p in a.colptr[k]..a.colptr[k + 1] {
-            let i = a.rows[p];
-            let v = if abs { a.values[p].abs() } else { a.values[p] };
-            let (xk, xi) = if abs {
-                (x[k].abs(), x[i].abs())
-            } else {
-                (x[k], x[i])
-            };
-            out[i] += v * xk;
-            if i != k {
-                out[k] += v * xi;
-            }
-        }
-    }
-}
-
 fn amax(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
@@ -43,7 +23,7 @@ fn amax(v: &[f64]) -> f64 {
 /// `‖A x − b‖∞ / (‖A‖ ‖x‖∞ + ‖b‖∞)`.
 fn normwise(a: &UpperCsc, x: &[f64], b: &[f64]) -> f64 {
     let mut ax = vec![0.0; a.n];
-    product(a, x, &mut ax, false);
+    a.product_into(x, &mut ax, false);
     let r = ax
         .iter()
         .zip(b)
@@ -110,8 +90,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sparse::solve(&d, &colptr, &li, &lx, &mut x);
         ours.push(normwise(&mat, &x, &b));
         let (mut ax, mut scale) = (vec![0.0; n], vec![0.0; n]);
-        product(&mat, &x, &mut ax, false);
-        product(&mat, &x, &mut scale, true);
+        mat.product_into(&x, &mut ax, false);
+        mat.product_into(&x, &mut scale, true);
         componentwise.push(
             (0..n)
                 .map(|i| (b[i] - ax[i]).abs() / (scale[i] + b[i].abs()))

@@ -66,6 +66,24 @@ impl UpperCsc {
 }
 
 impl UpperCsc {
+    /// `out = A x` for the symmetric matrix whose upper triangle this is, or `out = |A| |x|`
+    /// with `absolute` (the scale of a componentwise backward error).
+    pub fn product_into(&self, x: &[f64], out: &mut [f64], absolute: bool) {
+        out.fill(0.0);
+        let abs = |v: f64| if absolute { v.abs() } else { v };
+        for k in 0..self.n {
+            for p in self.colptr[k]..self.colptr[k + 1] {
+                let (i, v) = (self.rows[p], abs(self.values[p]));
+                out[i] += v * abs(x[k]);
+                if i != k {
+                    out[k] += v * abs(x[i]);
+                }
+            }
+        }
+    }
+}
+
+impl UpperCsc {
     /// The pattern of [`UpperCsc::from_triplets`] (no values) and, for each triplet, the
     /// position its value takes in `values`: filling `values[slot[k]] = value[k]` gives the
     /// matrix `from_triplets` builds.

@@ -490,10 +490,7 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
         };
         let mut strict_pivoted = false;
         for u in [1e-6, 1e-8] {
-            let mut an = analyse(&t);
-            an.cntl[0] = u;
-            let f = factor(&t, &an, 5.0);
-            assert_eq!(f.info[0], 0, "case {case}, u {u}: {:?}", &f.info[..2]);
+            let (an, f) = factor_at(&t, u, case);
             assert_eq!(
                 f.info[14] as usize, neg,
                 "case {case} (n {n}, m {m}), u {u}"
@@ -527,6 +524,15 @@ fn inertia_matches_a_dense_eigenvalue_count_on_random_kkt_matrices() {
         "some cases must factor unpivoted at u = 1e-8 where u = 1e-6 needed pivots"
     );
     assert!(most_steps > 0, "some relaxed solves must need refinement");
+}
+
+/// `t` analysed and factorized at pivot threshold `CNTL(1) = u`, which must succeed.
+fn factor_at(t: &Triplets, u: f64, case: usize) -> (Analysed, Factors) {
+    let mut an = analyse(t);
+    an.cntl[0] = u;
+    let f = factor(t, &an, 5.0);
+    assert_eq!(f.info[0], 0, "case {case}, u {u}: {:?}", &f.info[..2]);
+    (an, f)
 }
 
 /// Ipopt's iterative refinement with our factors: `x += A⁻¹ (b − A x)` until `good(x)`, at
@@ -866,10 +872,7 @@ fn pseudospectral_kkt_matrices_defer_updates_and_keep_the_exact_inertia() {
         // (`hsl::UNBOUNDED_GROWTH_UP_TO`); at 1e-6, where Ipopt goes when refinement fails, one
         // solve is.
         for u in [1e-8, 1e-6] {
-            let mut an = analyse(&t);
-            an.cntl[0] = u;
-            let f = factor(&t, &an, 5.0);
-            assert_eq!(f.info[0], 0, "case {case}: {:?}", &f.info[..2]);
+            let (an, f) = factor_at(&t, u, case);
             assert_eq!(
                 f.info[14] as usize, neg,
                 "case {case}, u {u}: negative eigenvalues"

@@ -132,7 +132,7 @@ impl IterationFit {
     /// The least-squares line through `(iterations, ms)` points; `None` with fewer than two
     /// different iteration counts (no slope to fit) or a non-finite point.
     pub fn least_squares(points: &[(f64, f64)]) -> Option<Self> {
-        if points.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
+        if points.len() < 2 || points.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
             return None;
         }
         let n = points.len() as f64;
@@ -141,7 +141,7 @@ impl IterationFit {
         // Centred sums: the textbook `n Σxy − Σx Σy` loses digits when the counts are large.
         let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
         let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
-        if points.len() < 2 || sxx == 0.0 {
+        if sxx == 0.0 {
             return None;
         }
         let slope = sxy / sxx;
