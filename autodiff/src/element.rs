@@ -35,6 +35,15 @@ pub trait Element<const K: usize>: Clone + Send + 'static {
     /// The element's value at `x` (the `K` variables the instance was given, in its order).
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; K]) -> D;
 
+    /// The value at `x` as a plain `f64`, for the values tier (`f` and `g` at a trial point).
+    ///
+    /// The default is [`Element::eval`] on `f64`. An element may override it with a cheaper path
+    /// to the same number (say, one that reuses work shared with other instances); it must agree
+    /// with [`Element::eval`] to rounding, and its tests compare the two.
+    fn value(&self, x: &[f64; K]) -> f64 {
+        self.eval(x)
+    }
+
     /// The value at `x`, its gradient (into `grad`) and its Hessian's packed lower triangle (into
     /// `hess`, length [`packed_len`]`(K)`, row-major: `(0,0) (1,0) (1,1) (2,0) …`).
     ///
@@ -68,9 +77,9 @@ pub const fn packed_index(a: usize, b: usize) -> usize {
     a * (a + 1) / 2 + b
 }
 
-/// The element's value at `x` (plain `f64` evaluation).
+/// The element's value at `x` (plain `f64` evaluation, [`Element::value`]).
 pub fn element_value<E: Element<K>, const K: usize>(element: &E, x: &[f64; K]) -> f64 {
-    element.eval(x)
+    element.value(x)
 }
 
 /// The element's value and exact gradient at `x` (forward mode, [`DualSVec64<K>`]).

@@ -222,7 +222,7 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
 
     fn add_values(&self, x: &[f64], f: &mut f64, g: &mut [f64]) {
         for ((e, v), &t) in self.elements.iter().zip(&self.vars).zip(&self.targets) {
-            let value = e.eval(&Self::gather(x, v));
+            let value = e.value(&Self::gather(x, v));
             match t {
                 Target::Objective => *f += value,
                 Target::Constraint(row) => g[row] += value,

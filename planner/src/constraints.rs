@@ -9,7 +9,7 @@
 use crate::obstacle::ObstacleModel;
 use crate::vec3::{dot, sub};
 use autodiff::{packed_index, Element};
-use num_dual::{Dual2SVec64, Dual2_64, DualNum};
+use num_dual::{Dual2SVec64, DualNum};
 use serde::{Deserialize, Serialize};
 
 /// Which collision constraint the transcription uses (docs/design.md §3).
@@ -114,13 +114,6 @@ fn node_time<D: DualNum<Primitive = f64> + Copy>(start: D, duration: D, tau: f64
     start + duration * tau
 }
 
-/// The predicted centre `p(t)` and its first and second time derivatives, from one second-order
-/// dual number in `t` (the closed-form and chain-rule Hessians need `p′` and `p″`).
-fn centre_jet(obstacle: &ObstacleModel, t: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
-    let p = obstacle.position_at(Dual2_64::from_re(t).derivative());
-    (p.map(|p| p.re), p.map(|p| p.v1), p.map(|p| p.v2))
-}
-
 /// The obstacle constraint on the segment between nodes `i` and `i + 1` of a phase.
 ///
 /// Variables: `[C_i (3), C_{i+1} (3), T, S]` (phase duration and start time).
@@ -142,7 +135,7 @@ pub struct SegmentConstraint {
 
 impl SegmentConstraint {
     /// The value for node positions and times `v = [C_i, C_{i+1}, T, S]` and a radius.
-    fn value<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
+    fn evaluate<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
         let (duration, start) = (v[6], v[7]);
         let pi = self
             .obstacle
@@ -150,6 +143,30 @@ impl SegmentConstraint {
         let pj = self
             .obstacle
             .position_at(node_time(start, duration, self.tau[1]));
+        self.of_centres(v, pi, pj, shrink)
+    }
+
+    /// [`SegmentConstraint::evaluate`] on `f64`, bitwise, with the centres from
+    /// [`ObstacleModel::position_at_remembered`].
+    fn plain(&self, v: &[f64], shrink: Option<f64>) -> f64 {
+        let (duration, start) = (v[6], v[7]);
+        let pi = self
+            .obstacle
+            .position_at_remembered(node_time(start, duration, self.tau[0]));
+        let pj = self
+            .obstacle
+            .position_at_remembered(node_time(start, duration, self.tau[1]));
+        self.of_centres(v, pi, pj, shrink)
+    }
+
+    /// The value once the centres `p(t_i)`, `p(t_{i+1})` are known.
+    fn of_centres<D: DualNum<Primitive = f64> + Copy>(
+        &self,
+        v: &[D],
+        pi: [D; 3],
+        pj: [D; 3],
+        shrink: Option<D>,
+    ) -> D {
         let a = sub([v[0], v[1], v[2]], pi);
         let b = sub([v[3], v[4], v[5]], pj);
         segment_value(
@@ -171,8 +188,8 @@ impl SegmentConstraint {
     ///    (see [`segment_value_of_products`]), and σ when elastic (`KP` = 4): `f` is
     ///    differentiated with `KP` dual directions, not 8 or 9.
     /// 2. `P` is quadratic in `y = (a, b)`, and `y` depends on the node positions linearly and on
-    ///    `T` and `S` only through the two predicted centres `p(S + τ T)` (one second-order dual
-    ///    in `t` each). With `J = ∂y/∂x = [I | D]`, `D` the two columns `−p′ τ` and `−p′`:
+    ///    `T` and `S` only through the two predicted centres `p(S + τ T)` (their time derivatives
+    ///    from [`ObstacleModel::jet_at`]). With `J = ∂y/∂x = [I | D]`, `D` the two columns `−p′ τ` and `−p′`:
     ///    `∇F = Jᵀ∇_y f` and `∇²F = Jᵀ ∇²_y f J + Σ_m ∂f/∂y_m ∇²y_m`, where `∇²y_m` is
     ///    `−p″_m [τ² τ; τ 1]` in the `(T, S)` block.
     ///
@@ -187,7 +204,7 @@ impl SegmentConstraint {
         let mut dp = [0.0; 6];
         let mut ddp = [0.0; 6];
         for (node, &tau) in self.tau.iter().enumerate() {
-            let (p, v, acc) = centre_jet(&self.obstacle, start + duration * tau);
+            let (p, v, acc) = self.obstacle.jet_at(start + duration * tau);
             for k in 0..3 {
                 let m = 3 * node + k;
                 y[m] = x[m] - p[k];
@@ -200,6 +217,8 @@ impl SegmentConstraint {
         let mut q = [dot(a, a), dot(a, b), dot(b, b), 0.0];
         if elastic {
             q[3] = x[8];
+        } else if let Some(node) = self.outside_end(q) {
+            return self.at_end(node, &y, &dp, &ddp, grad, hess);
         }
         let (value, fq, fqq) = match self.linear_in_products::<KP>(q) {
             Some(linear) => linear,
@@ -307,6 +326,64 @@ impl SegmentConstraint {
         value
     }
 
+    /// Which end of the segment is closest to the obstacle when its projection falls outside
+    /// the segment (`s < 0`: node 0, `s > 1`: node 1), for the `Segment` variant; the same test
+    /// on the same rounding as [`segment_value_of_products`]. `None` otherwise.
+    fn outside_end(&self, q: [f64; 4]) -> Option<usize> {
+        if self.variant != ConstraintVariant::Segment {
+            return None;
+        }
+        let [aa, ab, bb, _] = q;
+        let ae = ab - aa;
+        let ee = aa - ab * 2.0 + bb;
+        let s = -ae / (ee + self.eps * self.eps);
+        if s < 0.0 {
+            Some(0)
+        } else if s > 1.0 {
+            Some(1)
+        } else {
+            None
+        }
+    }
+
+    /// [`Element::second_order`] of the plain `Segment` variant where the closest point is the
+    /// end `node`: there the constraint is `R² − |r|²` with `r = C − p(S + τ T)` of that node
+    /// alone, the node constraint's closed form ([`NodeConstraint`]) on the end's variables, and
+    /// every other entry is zero. 2553 of the 2752 segment evaluations counted in
+    /// [`SegmentConstraint::linear_in_products`] are of this kind.
+    fn at_end(
+        &self,
+        node: usize,
+        y: &[f64; 6],
+        dp: &[f64; 6],
+        ddp: &[f64; 6],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> f64 {
+        let o = 3 * node;
+        let tau = self.tau[node];
+        let r = [y[o], y[o + 1], y[o + 2]];
+        let v = [dp[o], dp[o + 1], dp[o + 2]];
+        let acc = [ddp[o], ddp[o + 1], ddp[o + 2]];
+        let r_dp = dot(r, v);
+        let q = dot(r, acc) - dot(v, v);
+        grad.fill(0.0);
+        hess.fill(0.0);
+        for k in 0..3 {
+            grad[o + k] = -2.0 * r[k];
+            hess[packed_index(o + k, o + k)] = -2.0;
+            hess[packed_index(6, o + k)] = 2.0 * v[k] * tau;
+            hess[packed_index(7, o + k)] = 2.0 * v[k];
+        }
+        grad[6] = 2.0 * tau * r_dp;
+        grad[7] = 2.0 * r_dp;
+        hess[packed_index(6, 6)] = 2.0 * q * tau * tau;
+        hess[packed_index(7, 6)] = 2.0 * q * tau;
+        hess[packed_index(7, 7)] = 2.0 * q;
+        // `dot(r, r)` is `|a|²` or `|b|²` on the same rounding: the value of the generic path.
+        -dot(r, r) + self.radius * self.radius
+    }
+
     /// The segment constraint where the obstacle's projection falls outside the segment
     /// (`s < 0` or `s > 1`, the same test on the same rounding as [`segment_value_of_products`]):
     /// there it is `ρ² − |a|²` or `ρ² − |b|²`, linear in the products, so value, `∂f/∂P` and
@@ -314,7 +391,8 @@ impl SegmentConstraint {
     /// segments beside an obstacle project it inside: 199 of the 2752 segment evaluations of the
     /// 21 solves of `cargo run -p planner --example receding -- 16 segment linear=builtin`
     /// (counted with a temporary print, 2026-12-24). `None` for the other variants and for the
-    /// segments that project it inside.
+    /// segments that project it inside. The plain NLP's segments take [`SegmentConstraint::at_end`]
+    /// before this; the elastic ones come here.
     #[allow(clippy::type_complexity)]
     fn linear_in_products<const KP: usize>(
         &self,
@@ -351,7 +429,11 @@ impl SegmentConstraint {
 
 impl Element<8> for SegmentConstraint {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 8]) -> D {
-        self.value(v, None)
+        self.evaluate(v, None)
+    }
+
+    fn value(&self, v: &[f64; 8]) -> f64 {
+        self.plain(v, None)
     }
 
     fn second_order(&self, x: &[f64; 8], grad: &mut [f64; 8], hess: &mut [f64]) -> f64 {
@@ -370,7 +452,11 @@ pub struct ElasticSegment(pub SegmentConstraint);
 
 impl Element<9> for ElasticSegment {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 9]) -> D {
-        self.0.value(&v[..8], Some(v[8]))
+        self.0.evaluate(&v[..8], Some(v[8]))
+    }
+
+    fn value(&self, v: &[f64; 9]) -> f64 {
+        self.0.plain(&v[..8], Some(v[8]))
     }
 
     fn second_order(&self, x: &[f64; 9], grad: &mut [f64; 9], hess: &mut [f64]) -> f64 {
@@ -393,10 +479,28 @@ pub struct NodeConstraint {
 }
 
 impl NodeConstraint {
-    fn value<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
+    fn evaluate<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
         let p = self.obstacle.position_at(node_time(v[4], v[3], self.tau));
+        Self::of_centre(v, p, self.radius, shrink)
+    }
+
+    /// [`NodeConstraint::evaluate`] on `f64`, bitwise, with the centre from
+    /// [`ObstacleModel::position_at_remembered`].
+    fn plain(&self, v: &[f64], shrink: Option<f64>) -> f64 {
+        let p = self
+            .obstacle
+            .position_at_remembered(node_time(v[4], v[3], self.tau));
+        Self::of_centre(v, p, self.radius, shrink)
+    }
+
+    fn of_centre<D: DualNum<Primitive = f64> + Copy>(
+        v: &[D],
+        p: [D; 3],
+        radius: f64,
+        shrink: Option<D>,
+    ) -> D {
         let r = sub([v[0], v[1], v[2]], p);
-        squared_gap(self.radius, shrink, dot(r, r))
+        squared_gap(radius, shrink, dot(r, r))
     }
 }
 
@@ -408,7 +512,7 @@ impl NodeConstraint {
     /// Outer variables: `[C_i, T, S]`, then `σ` when `elastic`.
     fn closed_form(&self, x: &[f64], elastic: bool, grad: &mut [f64], hess: &mut [f64]) -> f64 {
         let tau = self.tau;
-        let (p, dp, ddp) = centre_jet(&self.obstacle, x[4] + x[3] * tau);
+        let (p, dp, ddp) = self.obstacle.jet_at(x[4] + x[3] * tau);
         let r = [0, 1, 2].map(|k| x[k] - p[k]);
         let rho = if elastic {
             self.radius - x[5]
@@ -439,7 +543,11 @@ impl NodeConstraint {
 
 impl Element<5> for NodeConstraint {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
-        self.value(v, None)
+        self.evaluate(v, None)
+    }
+
+    fn value(&self, v: &[f64; 5]) -> f64 {
+        self.plain(v, None)
     }
 
     fn second_order(&self, x: &[f64; 5], grad: &mut [f64; 5], hess: &mut [f64]) -> f64 {
@@ -455,7 +563,11 @@ pub struct ElasticNode(pub NodeConstraint);
 
 impl Element<6> for ElasticNode {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 6]) -> D {
-        self.0.value(&v[..5], Some(v[5]))
+        self.0.evaluate(&v[..5], Some(v[5]))
+    }
+
+    fn value(&self, v: &[f64; 6]) -> f64 {
+        self.0.plain(&v[..5], Some(v[5]))
     }
 
     fn second_order(&self, x: &[f64; 6], grad: &mut [f64; 6], hess: &mut [f64]) -> f64 {
@@ -513,7 +625,7 @@ impl Element<7> for VelocityRegularization {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::obstacle::Prediction;
+    use crate::obstacle::{sample_predictions, Prediction};
     use autodiff::{dual_second_order, packed_len};
 
     /// A small deterministic generator of uniform numbers in `[lo, hi)`.
@@ -566,6 +678,11 @@ mod tests {
         let (mut gd, mut hd) = ([0.0; K], vec![0.0; packed_len(K)]);
         let v = e.second_order(x, &mut g, &mut h);
         let vd = dual_second_order(e, x, &mut gd, &mut hd);
+        // The values tier's override is the generic code's number, bitwise; twice, so that the
+        // second call reads the remembered sines.
+        for _ in 0..2 {
+            assert_eq!(e.value(x).to_bits(), e.eval(x).to_bits(), "{e:?} at {x:?}");
+        }
         assert!(
             (v - vd).abs() <= tol_value * vd.abs().max(1.0),
             "{e:?}: {v} {vd}"
@@ -583,16 +700,7 @@ mod tests {
     /// points whose projection falls before, on and after the segment.
     #[test]
     fn the_chain_rule_hessian_of_a_segment_is_the_dual_numbers_one() {
-        let predictions = [
-            Prediction::Static,
-            Prediction::ConstantVelocity {
-                velocity: [0.3, -0.2, 0.05],
-            },
-            Prediction::ConstantTurnRate {
-                velocity: [0.4, 0.3, 0.02],
-                turn_rate: 1.3,
-            },
-        ];
+        let predictions = sample_predictions(1.3);
         let variants = [
             ConstraintVariant::Paper,
             ConstraintVariant::PaperSquared,
@@ -644,16 +752,7 @@ mod tests {
     #[test]
     fn the_closed_form_hessians_are_the_dual_numbers_ones() {
         let mut rng = Lcg(11);
-        for prediction in [
-            Prediction::Static,
-            Prediction::ConstantVelocity {
-                velocity: [0.3, -0.2, 0.05],
-            },
-            Prediction::ConstantTurnRate {
-                velocity: [0.4, 0.3, 0.02],
-                turn_rate: -0.9,
-            },
-        ] {
+        for prediction in sample_predictions(-0.9) {
             let node = NodeConstraint {
                 obstacle: segment(ConstraintVariant::Segment, prediction).obstacle,
                 radius: 0.53,

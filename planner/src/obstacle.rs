@@ -6,6 +6,7 @@
 
 use num_dual::DualNum;
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 
 /// Which motion model the planner fits to the observed obstacle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -144,6 +145,121 @@ impl ObstacleModel {
     pub fn velocity_at_f64(&self, t: f64) -> [f64; 3] {
         self.velocity_at::<f64>(t)
     }
+
+    /// [`ObstacleModel::position_at_f64`], bitwise, with the turn's sine and cosine taken from
+    /// [`remembered_sin_cos`]: the constraint elements evaluate the centre at the same node times
+    /// many times per point (see there).
+    pub fn position_at_remembered(&self, t: f64) -> [f64; 3] {
+        match self.prediction {
+            Prediction::ConstantTurnRate {
+                velocity: v,
+                turn_rate,
+            } if turn_rate.abs() >= TURN_RATE_EPSILON => {
+                let p = self.position;
+                let dt = t - self.t_ref;
+                // The same operations as `turn_integrals` and `position_at` on `f64`.
+                let (sin_half, cos_half) = remembered_sin_cos(dt * (0.5 * turn_rate));
+                let scale = 2.0 / turn_rate;
+                let (s, c) = (sin_half * cos_half * scale, sin_half * sin_half * scale);
+                [
+                    s * v[0] - c * v[1] + p[0],
+                    c * v[0] + s * v[1] + p[1],
+                    dt * v[2] + p[2],
+                ]
+            }
+            _ => self.position_at_f64(t),
+        }
+    }
+
+    /// The predicted centre `p(t)` and its first two time derivatives `p′(t)`, `p″(t)`, in
+    /// closed form (one remembered sine and cosine for a turn, see [`remembered_sin_cos`]). With
+    /// `θ = ω Δ`: `p′ = (cos θ v_x − sin θ v_y, sin θ v_x + cos θ v_y, v_z)` and
+    /// `p″ = ω (−sin θ v_x − cos θ v_y, cos θ v_x − sin θ v_y, 0)`. A turn rate below
+    /// [`TURN_RATE_EPSILON`] goes through the series of [`ObstacleModel::position_at`] with a
+    /// second-order dual number.
+    pub fn jet_at(&self, t: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        let dt = t - self.t_ref;
+        match self.prediction {
+            Prediction::Static => (self.position, [0.0; 3], [0.0; 3]),
+            Prediction::ConstantVelocity { velocity: v } => {
+                ([0, 1, 2].map(|k| dt * v[k] + self.position[k]), v, [0.0; 3])
+            }
+            Prediction::ConstantTurnRate {
+                velocity: v,
+                turn_rate: omega,
+            } if omega.abs() >= TURN_RATE_EPSILON => {
+                let p = self.position_at_remembered(t);
+                let (sin_half, cos_half) = remembered_sin_cos(dt * (0.5 * omega));
+                let sin = 2.0 * sin_half * cos_half;
+                let cos = 1.0 - 2.0 * sin_half * sin_half;
+                (
+                    p,
+                    [cos * v[0] - sin * v[1], sin * v[0] + cos * v[1], v[2]],
+                    [
+                        omega * (-sin * v[0] - cos * v[1]),
+                        omega * (cos * v[0] - sin * v[1]),
+                        0.0,
+                    ],
+                )
+            }
+            Prediction::ConstantTurnRate { .. } => {
+                let p = self.position_at(num_dual::Dual2_64::from_re(t).derivative());
+                (p.map(|p| p.re), p.map(|p| p.v1), p.map(|p| p.v2))
+            }
+        }
+    }
+}
+
+/// Entries of the per-thread table of [`remembered_sin_cos`] (a power of two).
+const REMEMBERED: usize = 128;
+
+thread_local! {
+    /// `(argument bits, sin, cos)`; the empty entries hold the bits of one NaN and a NaN sine and
+    /// cosine, which is what `sin_cos` of that NaN gives, so they need no flag.
+    static SIN_COS: [Cell<(u64, f64, f64)>; REMEMBERED] =
+        const { [const { Cell::new((u64::MAX, f64::NAN, f64::NAN)) }; REMEMBERED] };
+}
+
+/// `x.sin_cos()`, bitwise, remembered in a small per-thread table keyed by the bits of `x`.
+///
+/// At every point Ipopt evaluates, each node time of a phase is seen by the two segment
+/// constraints that share the node and by its node constraint, once for the values at a trial
+/// point and again for the derivatives when that point is accepted: about six evaluations of
+/// the same turn angle, each a `sincos` call of its own before. The table keeps the last
+/// argument per slot (direct-mapped, 128 slots), so a lookup costs a hash and a compare and a
+/// collision only costs a recomputation.
+pub fn remembered_sin_cos(x: f64) -> (f64, f64) {
+    let bits = x.to_bits();
+    // Fibonacci hashing: the top bits of the product mix every bit of the argument.
+    let slot =
+        (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - REMEMBERED.trailing_zeros())) as usize;
+    SIN_COS.with(|table| {
+        let entry = &table[slot];
+        let (key, s, c) = entry.get();
+        if key == bits {
+            (s, c)
+        } else {
+            let (s, c) = x.sin_cos();
+            entry.set((bits, s, c));
+            (s, c)
+        }
+    })
+}
+
+/// One prediction of each kind, the turn at `turn_rate`, for the tests of the elements that
+/// evaluate them.
+#[cfg(test)]
+pub(crate) fn sample_predictions(turn_rate: f64) -> [Prediction; 3] {
+    [
+        Prediction::Static,
+        Prediction::ConstantVelocity {
+            velocity: [0.3, -0.2, 0.05],
+        },
+        Prediction::ConstantTurnRate {
+            velocity: [0.4, 0.3, 0.02],
+            turn_rate,
+        },
+    ]
 }
 
 #[cfg(test)]
@@ -170,6 +286,70 @@ mod tests {
             },
             t_ref: t0,
         }
+    }
+
+    #[test]
+    fn remembered_sines_are_the_computed_ones_bitwise() {
+        // 1000 arguments in a few rounds, so that the 128 slots collide and are revisited, with
+        // repeats, a NaN (and the empty slots' own NaN bits), infinities and signed zeros.
+        let mut args: Vec<f64> = (0..1000)
+            .map(|k| (k as f64 * 0.7311).sin() * 40.0)
+            .collect();
+        args.extend([
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::from_bits(u64::MAX),
+            f64::INFINITY,
+            1e300,
+        ]);
+        for round in 0..3 {
+            for &x in args.iter().chain(args.iter().rev().take(200)) {
+                let (s, c) = remembered_sin_cos(x);
+                let (ws, wc) = x.sin_cos();
+                assert_eq!(
+                    (s.to_bits(), c.to_bits()),
+                    (ws.to_bits(), wc.to_bits()),
+                    "round {round}, x = {x:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_closed_form_jet_is_the_dual_numbers_one() {
+        let [fixed, straight, turn] = sample_predictions(-1.7);
+        let tiny_turn = sample_predictions(1e-12)[2];
+        let predictions = [fixed, straight, turn, tiny_turn];
+        let mut largest_acceleration: f64 = 0.0;
+        for prediction in predictions {
+            let m = ObstacleModel {
+                position: [0.2, -0.4, 0.75],
+                radius: 0.5,
+                prediction,
+                t_ref: 1.5,
+            };
+            for k in 0..200 {
+                let t = -3.0 + 0.061 * k as f64;
+                let (p, v, a) = m.jet_at(t);
+                let d = m.position_at(num_dual::Dual2_64::from_re(t).derivative());
+                for axis in 0..3 {
+                    assert!((p[axis] - d[axis].re).abs() < 1e-13, "{prediction:?} t={t}");
+                    assert!((v[axis] - d[axis].v1).abs() < 1e-13, "{prediction:?} t={t}");
+                    assert!((a[axis] - d[axis].v2).abs() < 1e-13, "{prediction:?} t={t}");
+                    largest_acceleration = largest_acceleration.max(a[axis].abs());
+                }
+                assert_eq!(
+                    m.position_at_remembered(t).map(f64::to_bits),
+                    m.position_at_f64(t).map(f64::to_bits)
+                );
+            }
+        }
+        // |p″| = |ω| |v_h| = 1.7 · 0.5 for the turn.
+        assert!(
+            (largest_acceleration - 0.85).abs() < 0.05,
+            "{largest_acceleration}"
+        );
     }
 
     #[test]
