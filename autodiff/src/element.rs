@@ -35,6 +35,18 @@ pub trait Element<const K: usize>: Clone + Send + 'static {
     /// The element's value at `x` (the `K` variables the instance was given, in its order).
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; K]) -> D;
 
+    /// Whether the entry `(a, b)`, `a ≥ b`, of this element type's Hessian is zero at every
+    /// point, for every instance and parameter value. Default: no entry is.
+    ///
+    /// The NLP leaves such pairs out of the Hessian structure (unless another element needs the
+    /// same pair of variables), so that the KKT matrix Ipopt factors has fewer nonzeros and its
+    /// elimination less fill. [`Element::second_order`] still writes the whole packed triangle;
+    /// the entries declared zero are not scattered (debug builds check that they are zero).
+    fn hessian_is_zero(a: usize, b: usize) -> bool {
+        let _ = (a, b);
+        false
+    }
+
     /// The value at `x` as a plain `f64`, for the values tier (`f` and `g` at a trial point).
     ///
     /// The default is [`Element::eval`] on `f64`. An element may override it with a cheaper path

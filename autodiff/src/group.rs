@@ -103,6 +103,8 @@ pub(crate) trait GroupOps: Send {
     fn len(&self) -> usize;
     /// Visits every instance's variable indices and target.
     fn visit(&self, f: &mut dyn FnMut(&[usize], Target));
+    /// [`Element::hessian_is_zero`] of the group's element type.
+    fn hessian_is_zero(&self, a: usize, b: usize) -> bool;
     /// Computes the scatter positions from the assembled structure: `jac(row, col)` is the
     /// position of a Jacobian nonzero, `hess(row, col)` (`row ≥ col`) of a Hessian nonzero.
     fn assign(&mut self, jac: &dyn Fn(usize, usize) -> usize, hess: &dyn Fn(usize, usize) -> usize);
@@ -133,7 +135,10 @@ pub(crate) struct Group<E, const K: usize> {
     /// Per instance: where each local gradient entry goes (into the objective gradient for
     /// objective instances, into the Jacobian values otherwise).
     first_pos: Vec<[usize; K]>,
-    /// Per instance, `packed_len(K)` Hessian-value positions of the packed local lower triangle.
+    /// The packed local entries that can be nonzero (not [`Element::hessian_is_zero`]), in
+    /// packed order: the ones scattered into the Hessian.
+    hess_local: Vec<usize>,
+    /// Per instance, `hess_local.len()` Hessian-value positions, one per entry of `hess_local`.
     hess_pos: Vec<usize>,
     /// `(index into hess_vals, Hessian position)` of local off-diagonal entries whose two
     /// variables are the same global variable: those land on a global diagonal twice.
@@ -158,6 +163,7 @@ impl<E: Element<K>, const K: usize> Group<E, K> {
             vars,
             targets,
             first_pos: Vec::new(),
+            hess_local: Vec::new(),
             hess_pos: Vec::new(),
             hess_twice: Vec::new(),
             hess_vals: vec![0.0; len * packed_len(K)],
@@ -189,6 +195,10 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
         }
     }
 
+    fn hessian_is_zero(&self, a: usize, b: usize) -> bool {
+        E::hessian_is_zero(a, b)
+    }
+
     fn assign(
         &mut self,
         jac: &dyn Fn(usize, usize) -> usize,
@@ -204,11 +214,19 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
                 Target::Constraint(row) => std::array::from_fn(|k| jac(row, v[k])),
             })
             .collect();
-        self.hess_pos = Vec::with_capacity(self.vars.len() * p);
+        self.hess_local = (0..K)
+            .flat_map(|a| (0..=a).map(move |b| (a, b)))
+            .filter(|&(a, b)| !E::hessian_is_zero(a, b))
+            .map(|(a, b)| packed_index(a, b))
+            .collect();
+        self.hess_pos = Vec::with_capacity(self.vars.len() * self.hess_local.len());
         self.hess_twice.clear();
         for (i, v) in self.vars.iter().enumerate() {
             for a in 0..K {
                 for b in 0..=a {
+                    if E::hessian_is_zero(a, b) {
+                        continue;
+                    }
                     let (r, c) = (v[a].max(v[b]), v[a].min(v[b]));
                     let pos = hess(r, c);
                     self.hess_pos.push(pos);
@@ -260,6 +278,17 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
         {
             let hess = &mut self.hess_vals[i * p..(i + 1) * p];
             let value = e.second_order(&Self::gather(x, v), &mut grad, hess);
+            #[cfg(debug_assertions)]
+            for a in 0..K {
+                for b in 0..=a {
+                    let h = hess[packed_index(a, b)];
+                    debug_assert!(
+                        !E::hessian_is_zero(a, b) || h == 0.0,
+                        "{}: Hessian entry ({a}, {b}) is declared zero but is {h}",
+                        std::any::type_name::<E>()
+                    );
+                }
+            }
             if sink.values {
                 sink.add_value(t, value);
             }
@@ -274,18 +303,28 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
         if p == 0 {
             return;
         }
+        let kept = self.hess_local.len();
+        if kept == 0 {
+            return;
+        }
         for ((&t, vals), pos) in self
             .targets
             .iter()
             .zip(self.hess_vals.chunks_exact(p))
-            .zip(self.hess_pos.chunks_exact(p))
+            .zip(self.hess_pos.chunks_exact(kept))
         {
             let w = weight(t, sigma, lambda);
             if w == 0.0 {
                 continue;
             }
-            for (&q, &v) in pos.iter().zip(vals) {
-                h[q] += w * v;
+            if kept == p {
+                for (&q, &v) in pos.iter().zip(vals) {
+                    h[q] += w * v;
+                }
+            } else {
+                for (&q, &k) in pos.iter().zip(&self.hess_local) {
+                    h[q] += w * vals[k];
+                }
             }
         }
         for &(k, q) in &self.hess_twice {

@@ -172,8 +172,10 @@ impl Structure {
                     jac_pairs.extend(vars.iter().map(|&v| (row, v)));
                 }
                 for (a, &va) in vars.iter().enumerate() {
-                    for &vb in &vars[..=a] {
-                        hess_pairs.push((va.max(vb), va.min(vb)));
+                    for (b, &vb) in vars[..=a].iter().enumerate() {
+                        if !group.hessian_is_zero(a, b) {
+                            hess_pairs.push((va.max(vb), va.min(vb)));
+                        }
                     }
                 }
             });

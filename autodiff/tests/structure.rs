@@ -226,3 +226,77 @@ fn an_empty_problem_builds() {
     assert_eq!(nlp.jacobian_structure().0.len(), 0);
     assert_eq!(nlp.hessian_structure().0.len(), 0);
 }
+
+/// `w (x₀² + x₁ x₂)`: the Hessian over `[x₀, x₁, x₂]` is `w [[2, 0, 0], [0, 0, 1], [0, 1, 0]]`,
+/// so `(1, 0)`, `(1, 1)`, `(2, 0)` and `(2, 2)` are zero everywhere; `WRONG` also declares the
+/// nonzero `(2, 1)` zero.
+#[derive(Clone)]
+struct SquarePlusProduct<const WRONG: bool> {
+    w: f64,
+}
+
+impl<const WRONG: bool> autodiff::Element<3> for SquarePlusProduct<WRONG> {
+    fn eval<D: autodiff::DualNum<Primitive = f64> + Copy>(&self, x: &[D; 3]) -> D {
+        (x[0] * x[0] + x[1] * x[2]) * self.w
+    }
+
+    fn hessian_is_zero(a: usize, b: usize) -> bool {
+        matches!((a, b), (1, 0) | (1, 1) | (2, 0) | (2, 2)) || WRONG && (a, b) == (2, 1)
+    }
+}
+
+fn declared_zeros<const WRONG: bool>() -> autodiff::Nlp {
+    let mut b = NlpBuilder::new(4);
+    let r0 = b.add_constraint(f64::NEG_INFINITY, 1.0);
+    b.add_group(vec![
+        (SquarePlusProduct::<WRONG> { w: 2.0 }, [0, 1, 2], Target::Objective),
+        // x₃ twice: the local (1, 0) pair, declared zero, would land on the diagonal (3, 3);
+        // the local (2, 1) pair (x₃ · x₁) is the only cross term.
+        (SquarePlusProduct::<WRONG> { w: -1.5 }, [3, 3, 1], Target::Constraint(r0)),
+    ]);
+    b.build().expect("builds")
+}
+
+/// Pairs an element declares zero ([`autodiff::Element::hessian_is_zero`]) are left out of the
+/// Hessian structure, and the Hessian is still exact on the whole lower triangle (the checker
+/// compares entries outside the structure too).
+#[test]
+fn pairs_declared_zero_are_left_out_of_the_hessian_structure() {
+    let mut nlp = declared_zeros::<false>();
+    let (hr, hc) = {
+        let (r, c) = nlp.hessian_structure();
+        (r.to_vec(), c.to_vec())
+    };
+    let hess: BTreeSet<(i32, i32)> = hr.iter().copied().zip(hc.iter().copied()).collect();
+    // Instance 1 on [0, 1, 2]: (0, 0) and (2, 1). Instance 2 on [3, 3, 1]: local (0, 0) and
+    // (1, 1) is (3, 3) (only (0, 0) kept), local (2, 1) is (3, 1).
+    let want: BTreeSet<(i32, i32)> = [(0, 0), (2, 1), (3, 3), (3, 1)].into_iter().collect();
+    assert_eq!(hess, want);
+    let x = [0.3, -1.2, 0.7, 2.1];
+    let report = check_derivatives(&mut nlp, &x, &CheckSettings::default()).expect("checks");
+    assert!(report.passes(1e-6), "{report}");
+    // The dense Hessian of the Lagrangian at σ = 1, λ = (0.8): 2·(x₀² + x₁ x₂) gives 4 at
+    // (0, 0) and 2 at (2, 1); 0.8 · (−1.5)·(x₃² + x₃ x₁) gives −2.4 at (3, 3), −1.2 at (3, 1).
+    let mut values = vec![0.0; hr.len()];
+    nlp.hessian_at(&x, 1.0, &[0.8], &mut values);
+    for ((r, c), v) in hr.iter().zip(&hc).zip(&values) {
+        let want = match (r, c) {
+            (0, 0) => 4.0,
+            (2, 1) => 2.0,
+            (3, 3) => -2.4,
+            (3, 1) => -1.2,
+            _ => unreachable!(),
+        };
+        assert!((v - want).abs() < 1e-12, "({r}, {c}): {v} against {want}");
+    }
+}
+
+/// A declaration that is wrong (a nonzero entry declared zero) fails loudly in debug builds.
+#[cfg(debug_assertions)]
+#[test]
+#[should_panic(expected = "is declared zero")]
+fn a_wrong_zero_declaration_fails_in_debug_builds() {
+    let mut nlp = declared_zeros::<true>();
+    let mut values = vec![0.0; nlp.hessian_structure().0.len()];
+    nlp.hessian_at(&[0.3, -1.2, 0.7, 2.1], 1.0, &[0.8], &mut values);
+}

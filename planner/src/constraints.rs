@@ -541,6 +541,12 @@ impl NodeConstraint {
     }
 }
 
+/// The node constraint's Hessian over `[C (3), T, S]` (see [`NodeConstraint::closed_form`]):
+/// `∂²f/∂C² = −2I`, so the three off-diagonal entries of the `C` block are zero.
+fn node_hessian_is_zero(a: usize, b: usize) -> bool {
+    a < 3 && b < a
+}
+
 impl Element<5> for NodeConstraint {
     fn eval<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D; 5]) -> D {
         self.evaluate(v, None)
@@ -548,6 +554,10 @@ impl Element<5> for NodeConstraint {
 
     fn value(&self, v: &[f64; 5]) -> f64 {
         self.plain(v, None)
+    }
+
+    fn hessian_is_zero(a: usize, b: usize) -> bool {
+        node_hessian_is_zero(a, b)
     }
 
     fn second_order(&self, x: &[f64; 5], grad: &mut [f64; 5], hess: &mut [f64]) -> f64 {
@@ -568,6 +578,15 @@ impl Element<6> for ElasticNode {
 
     fn value(&self, v: &[f64; 6]) -> f64 {
         self.0.plain(&v[..5], Some(v[5]))
+    }
+
+    /// σ (index 5) enters only through `(R − σ)²`: its row is zero but for `∂²f/∂σ² = 2`.
+    fn hessian_is_zero(a: usize, b: usize) -> bool {
+        if a == 5 {
+            b != 5
+        } else {
+            node_hessian_is_zero(a, b)
+        }
     }
 
     fn second_order(&self, x: &[f64; 6], grad: &mut [f64; 6], hess: &mut [f64]) -> f64 {
@@ -596,6 +615,14 @@ impl Element<7> for VelocityRegularization {
             sum += vel * vel;
         }
         v[0] * sum * self.weight
+    }
+
+    /// Over `[T, u (3), x (3)]` only `(u_a, T)`, `(x_a, T)`, `(u_a, u_a)`, `(x_a, x_a)` and
+    /// `(x_a, u_a)` are not zero (see [`Element::second_order`] below): `∂²f/∂T² = 0` and no
+    /// entry couples two axes.
+    fn hessian_is_zero(a: usize, b: usize) -> bool {
+        let axis = |k: usize| (k - 1) % 3;
+        b == 0 && a == 0 || b > 0 && axis(a) != axis(b)
     }
 
     /// Closed form: with `d_a = u_a − x_a`, `k_a = K_a²` and `Σ = Σ_a k_a d_a²`, `f = w T Σ`,
