@@ -249,10 +249,18 @@ fn declared_zeros<const WRONG: bool>() -> autodiff::Nlp {
     let mut b = NlpBuilder::new(4);
     let r0 = b.add_constraint(f64::NEG_INFINITY, 1.0);
     b.add_group(vec![
-        (SquarePlusProduct::<WRONG> { w: 2.0 }, [0, 1, 2], Target::Objective),
+        (
+            SquarePlusProduct::<WRONG> { w: 2.0 },
+            [0, 1, 2],
+            Target::Objective,
+        ),
         // x₃ twice: the local (1, 0) pair, declared zero, would land on the diagonal (3, 3);
         // the local (2, 1) pair (x₃ · x₁) is the only cross term.
-        (SquarePlusProduct::<WRONG> { w: -1.5 }, [3, 3, 1], Target::Constraint(r0)),
+        (
+            SquarePlusProduct::<WRONG> { w: -1.5 },
+            [3, 3, 1],
+            Target::Constraint(r0),
+        ),
     ]);
     b.build().expect("builds")
 }

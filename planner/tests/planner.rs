@@ -807,13 +807,25 @@ fn receding(
     config: &planner::SolverConfig,
     steps: usize,
 ) -> Vec<(i32, bool, f64)> {
+    receding_held(s, n, config, steps, steps)
+}
+
+/// [`receding`], but the clock stops after re-solve `held_after`: the re-solves after it solve
+/// the problem of that one again, from its own solution (easy re-solves).
+fn receding_held(
+    s: &Scenario,
+    n: usize,
+    config: &planner::SolverConfig,
+    steps: usize,
+    held_after: usize,
+) -> Vec<(i32, bool, f64)> {
     let data = s.problem_data(0.0, s.effective_predictor());
     let mut p = Planner::new(planner::Degree::new(n).unwrap(), data, config).unwrap();
     let mut plan = p.solve(SolveMode::Cold, &Budget::default()).unwrap();
     assert!(plan.converged(), "cold: {}", plan.status);
     let mut out = Vec::new();
     for k in 1..=steps {
-        let t = 0.1 * k as f64;
+        let t = 0.1 * k.min(held_after) as f64;
         p.set_start(plan.trajectory.position(t), t).unwrap();
         let obstacles = (0..s.obstacles.len())
             .map(|i| s.prediction_at(i, t, s.effective_predictor()))
@@ -844,11 +856,14 @@ fn a_hard_warm_solve_hands_the_next_one_the_adaptive_barrier() {
     let ours = s.solver_config();
     let mut monotone = ours.clone();
     monotone.warm_options.set("mu_strategy", "monotone");
-    // Nine re-solves: the rule enters after the third (21 iterations when this was written),
-    // stays while they take 11–26 and leaves after the eighth (10).
+    // Nine re-solves: the rule enters after the third (21 iterations when this was written) and
+    // stays while they take 11–27; the clock stops after the seventh, so the eighth solves the
+    // seventh's problem again (3 iterations) and the rule leaves. (Before the warm factorizations
+    // at N = 32 took the unpivoted path, the moving sequence itself had a re-solve of 10
+    // iterations at the eighth; now its adaptive re-solves take 11–27 for at least 16 steps.)
     let steps = 9;
-    let rule = receding(&s, 32, &ours, steps);
-    let plain = receding(&s, 32, &monotone, steps);
+    let rule = receding_held(&s, 32, &ours, steps, 7);
+    let plain = receding_held(&s, 32, &monotone, steps, 7);
     let (after, until) = (
         planner::planner::ADAPTIVE_BARRIER_AFTER,
         planner::planner::ADAPTIVE_BARRIER_UNTIL,

@@ -14,9 +14,11 @@
 //!   ([`UNBOUNDED_GROWTH_UP_TO`]: Ipopt refines every solve and raises `CNTL(1)` where
 //!   refinement fails). It is the cheapest route for small fronts; with the growth test every
 //!   warm lab factorization near a solution failed it (multipliers past `1/u`), without it
-//!   2326 of 2336 calls of a 30 s lab record at N = 16 take it. It only runs when `L`'s longest column is
-//!   shorter than [`SIMPLICIAL_MAX_COLUMN`]: above that (the lab from N = 20) the multifrontal
-//!   path alone is faster. Otherwise, or when it fails, a multifrontal LDLᵀ over the
+//!   2326 of 2336 calls of a 30 s lab record at N = 16 take it. With the growth test on it only
+//!   runs when `L`'s longest column is shorter than [`SIMPLICIAL_MAX_COLUMN`] (above that, the
+//!   lab from N = 20, it fails too often for its cost); without the test it runs at any length
+//!   (691 of the 720 calls of a receding N = 64 record factor on it, at half the pivoted path's
+//!   time). Otherwise, or when it fails, a multifrontal LDLᵀ over the
 //!   supernodes with threshold pivoting (1×1 and 2×2 pivots, `u ≥ 1e-4`) that delays to the
 //!   parent front the variables no acceptable pivot can be found for (see [`multifrontal`]).
 //!   `INFO(15)` is the exact number of negative eigenvalues. A matrix that leaves a pivot of at most
@@ -123,9 +125,15 @@ pub const ZERO_PIVOT_ROW_RELATIVE: f64 = 1e-20;
 /// `ZERO_PIVOT_ROW_RELATIVE` is not.
 pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 
-/// The unpivoted (simplicial) attempt runs first only when the longest column of `L` (in the
-/// analysed order, without pivoting) has fewer entries than this; otherwise the multifrontal
-/// factorization runs at once.
+/// With the growth test on (`CNTL(1)` above [`UNBOUNDED_GROWTH_UP_TO`]) the unpivoted
+/// (simplicial) attempt runs first only when the longest column of `L` (in the analysed order,
+/// without pivoting) has fewer entries than this; otherwise the multifrontal factorization runs
+/// at once. Without the growth test the attempt runs at any length: it then nearly always
+/// factors, and on its supernodal kernel it costs half the pivoted path. Replayed
+/// (`examples/replay.rs`, as `ma27bd_`, per call, records of `uavtraj run --nodes 64
+/// --duration 5`, `--nodes 32 --duration 10` and `uavtraj solve --nodes 64`, 2026-12-24): a receding N = 64 record 2192 → 1096 µs (691 of 720 calls
+/// unpivoted), a receding N = 32 record 567 → 321 µs (1056 of 1116), a cold N = 64 one the
+/// same (its solves ask for `CNTL(1)` = 1e-6).
 ///
 /// The simplicial path works column by column with scattered updates; the multifrontal one
 /// works on dense fronts, which pays once the fronts are large. In the lab's KKT matrices the
@@ -419,8 +427,8 @@ pub struct Plan {
     /// fundamental supernodes) for [`supernodal::factor_in`], `None` for the up-looking
     /// [`sparse::factor_in`] (see [`SUPERNODAL_MIN_WIDTH`]).
     kernel: Option<Option<supernodal::Blocks>>,
-    /// Whether the unpivoted attempt runs first: only when `L`'s longest column is shorter than
-    /// [`SIMPLICIAL_MAX_COLUMN`].
+    /// Whether the unpivoted attempt runs first under the growth test: only when `L`'s longest
+    /// column is shorter than [`SIMPLICIAL_MAX_COLUMN`] (without the test it always runs).
     simplicial_first: bool,
 }
 
@@ -493,9 +501,9 @@ pub fn factorize_planned(
     let max_l = unpivoted_growth_limit(u);
     let u = if u.is_finite() { u } else { 0.0 };
     let u_pivoted = u.clamp(MIN_PIVOTED_THRESHOLD, 0.5);
-    // First the unpivoted attempt where it is the cheaper path; if a pivot fails the test, the
-    // pivoted factorization.
-    let unpivoted = if plan.simplicial_first {
+    // First the unpivoted attempt where it is the cheaper path (short columns, or any length
+    // when any growth is accepted); if a pivot fails the test, the pivoted factorization.
+    let unpivoted = if plan.simplicial_first || max_l == f64::INFINITY {
         simplicial(plan, scratch, a, iw, max_l, &mut trace)
     } else {
         None

@@ -248,13 +248,22 @@ fn a_tridiagonal_spd_matrix_factors_without_pivoting() {
 }
 
 #[test]
-fn long_columns_go_straight_to_the_multifrontal_factorization() {
+fn long_columns_go_straight_to_the_multifrontal_factorization_unless_any_growth_is_accepted() {
     // A dense matrix of order n: whatever the order, L's first column has n − 1 entries below
-    // the diagonal. The unpivoted attempt runs first only below hsl::SIMPLICIAL_MAX_COLUMN, and
-    // IW(1) tells which path made the factors (1 simplicial, 3 multifrontal). Both must give
-    // the dense eigensolver's inertia and a solution with a small residual.
+    // the diagonal. With the growth test on (CNTL(1) = 1e-6, as the planner's cold solves ask),
+    // the unpivoted attempt runs first only below hsl::SIMPLICIAL_MAX_COLUMN; at Ipopt's 1e-8
+    // (any growth accepted) it runs at every length. IW(1) tells which path made the factors (1 simplicial,
+    // 3 multifrontal). Both must give the dense eigensolver's inertia and a solution with a small
+    // residual.
     let limit = hsl::SIMPLICIAL_MAX_COLUMN;
-    for (n, layout) in [(limit, 1), (limit + 1, 3)] {
+    let tested = 1e-6;
+    assert!(tested > hsl::UNBOUNDED_GROWTH_UP_TO);
+    for (n, u, layout) in [
+        (limit, tested, 1),
+        (limit + 1, tested, 3),
+        (limit + 1, hsl::UNBOUNDED_GROWTH_UP_TO, 1),
+        (3 * limit, hsl::UNBOUNDED_GROWTH_UP_TO, 1),
+    ] {
         // n·diag(±1, every third index negative) + ones: indefinite, far from singular.
         let mut t = Triplets::new(n);
         for i in 0..n {
@@ -267,15 +276,16 @@ fn long_columns_go_straight_to_the_multifrontal_factorization() {
         let mat = t.dense();
         let (neg, zero, _) = eigen_inertia(&mat, 1e-12);
         assert_eq!(zero, 0);
-        let an = analyse(&t);
-        let f = factor(&t, &an, 5.0);
-        assert_eq!(f.info[0], 0, "n = {n}");
-        assert_eq!(f.iw[0], layout, "n = {n}: factor layout");
-        assert_eq!(f.info[14] as usize, neg, "n = {n}: negative eigenvalues");
+        let (an, f) = factor_at(&t, u, n);
+        assert_eq!(f.iw[0], layout, "n = {n}, u = {u}: factor layout");
+        assert_eq!(
+            f.info[14] as usize, neg,
+            "n = {n}, u = {u}: negative eigenvalues"
+        );
         let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
         let mut x = b.clone();
         solve(&f, &an, &mut x);
-        assert!(residual(&mat, &x, &b) < 1e-13, "n = {n}");
+        assert!(residual(&mat, &x, &b) < 1e-13, "n = {n}, u = {u}");
     }
 }
 
