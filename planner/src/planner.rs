@@ -230,7 +230,9 @@ pub const COLD_MA27_PIVTOL: f64 = 1e-6;
 /// planner flags (no refinements, no elastic re-solve, no coarse start; a throw-away driver like
 /// `examples/receding.rs`, 2026-12-24), iterations without → with the rule: `static` 247 → 246,
 /// 539 → 404, 1438 → 516 at N = 16, 32, 64; `moving-obstacle` 241 → 239, 517 → 370,
-/// 1080 → 510; the lab (100, 60, 62), `waypoints` (60, 46, 53) unchanged. The limits 20 and 10
+/// 1080 → 510; the lab (100, 60, 62), `waypoints` (60, 46, 53) unchanged (measured before the
+/// warm factorizations at N ≥ 20 took the unpivoted path, which changed the N = 32 and 64
+/// sequences: docs/performance-log.md, nineteenth step). The limits 20 and 10
 /// were chosen there: entering after 15 also switched the lab's second re-solve at N = 16
 /// (17 iterations before it), and leaving at 20 made `static` at N = 64 swing between the two
 /// (660 iterations).
