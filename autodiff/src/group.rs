@@ -214,25 +214,20 @@ impl<E: Element<K>, const K: usize> GroupOps for Group<E, K> {
                 Target::Constraint(row) => std::array::from_fn(|k| jac(row, v[k])),
             })
             .collect();
-        self.hess_local = (0..K)
+        let kept: Vec<(usize, usize)> = (0..K)
             .flat_map(|a| (0..=a).map(move |b| (a, b)))
             .filter(|&(a, b)| !E::hessian_is_zero(a, b))
-            .map(|(a, b)| packed_index(a, b))
             .collect();
-        self.hess_pos = Vec::with_capacity(self.vars.len() * self.hess_local.len());
+        self.hess_local = kept.iter().map(|&(a, b)| packed_index(a, b)).collect();
+        self.hess_pos = Vec::with_capacity(self.vars.len() * kept.len());
         self.hess_twice.clear();
         for (i, v) in self.vars.iter().enumerate() {
-            for a in 0..K {
-                for b in 0..=a {
-                    if E::hessian_is_zero(a, b) {
-                        continue;
-                    }
-                    let (r, c) = (v[a].max(v[b]), v[a].min(v[b]));
-                    let pos = hess(r, c);
-                    self.hess_pos.push(pos);
-                    if a != b && r == c {
-                        self.hess_twice.push((i * p + packed_index(a, b), pos));
-                    }
+            for &(a, b) in &kept {
+                let (r, c) = (v[a].max(v[b]), v[a].min(v[b]));
+                let pos = hess(r, c);
+                self.hess_pos.push(pos);
+                if a != b && r == c {
+                    self.hess_twice.push((i * p + packed_index(a, b), pos));
                 }
             }
         }

@@ -27,13 +27,13 @@ impl Element<3> for CollocationDynamics {
         v[0] * (v[1] - v[2]) * -self.gain
     }
 
-    /// Closed form: `f = −K T (u − x)`, `∇f = −K (u − x, T, −T)`, and the Hessian's only entries
-    /// `∂²f/∂T∂u = −K`, `∂²f/∂T∂x = K`.
     /// Only `∂²f/∂T∂u` and `∂²f/∂T∂x` are not zero: `(1, 0)` and `(2, 0)`.
     fn hessian_is_zero(a: usize, b: usize) -> bool {
         b != 0 || a == 0
     }
 
+    /// Closed form: `f = −K T (u − x)`, `∇f = −K (u − x, T, −T)`, and the Hessian's only entries
+    /// `∂²f/∂T∂u = −K`, `∂²f/∂T∂x = K`.
     fn second_order(&self, v: &[f64; 3], grad: &mut [f64; 3], hess: &mut [f64]) -> f64 {
         let k = self.gain;
         let d = v[1] - v[2];

@@ -136,27 +136,24 @@ pub struct SegmentConstraint {
 impl SegmentConstraint {
     /// The value for node positions and times `v = [C_i, C_{i+1}, T, S]` and a radius.
     fn evaluate<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D], shrink: Option<D>) -> D {
-        let (duration, start) = (v[6], v[7]);
-        let pi = self
-            .obstacle
-            .position_at(node_time(start, duration, self.tau[0]));
-        let pj = self
-            .obstacle
-            .position_at(node_time(start, duration, self.tau[1]));
+        let [ti, tj] = self.node_times(v);
+        let (pi, pj) = (self.obstacle.position_at(ti), self.obstacle.position_at(tj));
         self.of_centres(v, pi, pj, shrink)
     }
 
     /// [`SegmentConstraint::evaluate`] on `f64`, bitwise, with the centres from
     /// [`ObstacleModel::position_at_remembered`].
     fn plain(&self, v: &[f64], shrink: Option<f64>) -> f64 {
-        let (duration, start) = (v[6], v[7]);
-        let pi = self
-            .obstacle
-            .position_at_remembered(node_time(start, duration, self.tau[0]));
-        let pj = self
-            .obstacle
-            .position_at_remembered(node_time(start, duration, self.tau[1]));
+        let [ti, tj] = self.node_times(v);
+        let o = &self.obstacle;
+        let (pi, pj) = (o.position_at_remembered(ti), o.position_at_remembered(tj));
         self.of_centres(v, pi, pj, shrink)
+    }
+
+    /// The two node times `S + τ T` from `v = [.., T, S]`.
+    fn node_times<D: DualNum<Primitive = f64> + Copy>(&self, v: &[D]) -> [D; 2] {
+        let (duration, start) = (v[6], v[7]);
+        self.tau.map(|tau| node_time(start, duration, tau))
     }
 
     /// The value once the centres `p(t_i)`, `p(t_{i+1})` are known.
@@ -188,8 +185,9 @@ impl SegmentConstraint {
     ///    (see [`segment_value_of_products`]), and σ when elastic (`KP` = 4): `f` is
     ///    differentiated with `KP` dual directions, not 8 or 9.
     /// 2. `P` is quadratic in `y = (a, b)`, and `y` depends on the node positions linearly and on
-    ///    `T` and `S` only through the two predicted centres `p(S + τ T)` (their time derivatives
-    ///    from [`ObstacleModel::jet_at`]). With `J = ∂y/∂x = [I | D]`, `D` the two columns `−p′ τ` and `−p′`:
+    ///    `T` and `S` only through the two predicted centres `p(S + τ T)` (their time
+    ///    derivatives from [`ObstacleModel::jet_at`]). With `J = ∂y/∂x = [I | D]`, `D` the two
+    ///    columns `−p′ τ` and `−p′`:
     ///    `∇F = Jᵀ∇_y f` and `∇²F = Jᵀ ∇²_y f J + Σ_m ∂f/∂y_m ∇²y_m`, where `∇²y_m` is
     ///    `−p″_m [τ² τ; τ 1]` in the `(T, S)` block.
     ///

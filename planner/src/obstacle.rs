@@ -73,10 +73,32 @@ fn turn_integrals<D: DualNum<Primitive = f64> + Copy>(omega: f64, dt: D) -> (D, 
         (s, c)
     } else {
         // One sin_cos of θ/2 for both: sin θ = 2 sin(θ/2) cos(θ/2).
-        let (sin_half, cos_half) = (dt * (0.5 * omega)).sin_cos();
-        let scale = 2.0 / omega;
-        (sin_half * cos_half * scale, sin_half * sin_half * scale)
+        turn_integrals_of(omega, (dt * (0.5 * omega)).sin_cos())
     }
+}
+
+/// [`turn_integrals`] for `|ω| ≥` [`TURN_RATE_EPSILON`] from `(sin(θ/2), cos(θ/2))`.
+fn turn_integrals_of<D: DualNum<Primitive = f64> + Copy>(
+    omega: f64,
+    (sin_half, cos_half): (D, D),
+) -> (D, D) {
+    let scale = 2.0 / omega;
+    (sin_half * cos_half * scale, sin_half * sin_half * scale)
+}
+
+/// The turning obstacle's centre from the integrals `(s, c)` of [`turn_integrals`]:
+/// `∫₀^Δ R(ωs) ds · v_h` with `R` the rotation about +z, and the vertical drift.
+fn turn_position<D: DualNum<Primitive = f64> + Copy>(
+    p: [f64; 3],
+    v: [f64; 3],
+    dt: D,
+    (s, c): (D, D),
+) -> [D; 3] {
+    [
+        s * v[0] - c * v[1] + p[0],
+        c * v[0] + s * v[1] + p[1],
+        dt * v[2] + p[2],
+    ]
 }
 
 impl ObstacleModel {
@@ -103,15 +125,7 @@ impl ObstacleModel {
             Prediction::ConstantTurnRate {
                 velocity: v,
                 turn_rate,
-            } => {
-                let (s, c) = turn_integrals(turn_rate, dt);
-                // ∫₀^Δ R(ωs) ds · v_h with R the rotation about +z.
-                [
-                    s * v[0] - c * v[1] + p[0],
-                    c * v[0] + s * v[1] + p[1],
-                    dt * v[2] + p[2],
-                ]
-            }
+            } => turn_position(p, v, dt, turn_integrals(turn_rate, dt)),
         }
     }
 
@@ -155,17 +169,9 @@ impl ObstacleModel {
                 velocity: v,
                 turn_rate,
             } if turn_rate.abs() >= TURN_RATE_EPSILON => {
-                let p = self.position;
                 let dt = t - self.t_ref;
-                // The same operations as `turn_integrals` and `position_at` on `f64`.
-                let (sin_half, cos_half) = remembered_sin_cos(dt * (0.5 * turn_rate));
-                let scale = 2.0 / turn_rate;
-                let (s, c) = (sin_half * cos_half * scale, sin_half * sin_half * scale);
-                [
-                    s * v[0] - c * v[1] + p[0],
-                    c * v[0] + s * v[1] + p[1],
-                    dt * v[2] + p[2],
-                ]
+                let half = remembered_sin_cos(dt * (0.5 * turn_rate));
+                turn_position(self.position, v, dt, turn_integrals_of(turn_rate, half))
             }
             _ => self.position_at_f64(t),
         }
@@ -188,8 +194,10 @@ impl ObstacleModel {
                 velocity: v,
                 turn_rate: omega,
             } if omega.abs() >= TURN_RATE_EPSILON => {
-                let p = self.position_at_remembered(t);
-                let (sin_half, cos_half) = remembered_sin_cos(dt * (0.5 * omega));
+                // One lookup for the centre and its derivatives.
+                let half = remembered_sin_cos(dt * (0.5 * omega));
+                let p = turn_position(self.position, v, dt, turn_integrals_of(omega, half));
+                let (sin_half, cos_half) = half;
                 let sin = 2.0 * sin_half * cos_half;
                 let cos = 1.0 - 2.0 * sin_half * sin_half;
                 (
