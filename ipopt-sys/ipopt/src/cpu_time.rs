@@ -8,20 +8,37 @@
 //!
 //! Ipopt 3.11 also times every step of every iteration (its `TimedTask`s, always on; 3.11 has no
 //! `timing_statistics` option), and each start and end of a timer reads `Ipopt::CpuTime()` and
-//! `Ipopt::SysTime()`, one `getrusage(RUSAGE_SELF)` system call each. `perf stat -e
+//! `Ipopt::SysTime()`, one `getrusage(RUSAGE_SELF)` system call each, and
+//! `Ipopt::WallclockTime()`, one `gettimeofday`. `perf stat -e
 //! 'syscalls:sys_enter_getrusage' uavtraj run scenarios/lab.toml --duration 30` counted 341 299
 //! calls over 3018 iterations (113 per iteration, about 0.44 µs each on the 2-core machine: 6 %
-//! of the loop). This module therefore defines those two functions itself: Ipopt's library
+//! of the loop). This module therefore defines the three functions itself: Ipopt's library
 //! calls them through its PLT, so the definitions of the executable or of `libuavtraj.so` win
 //! over Ipopt's own. [`ipopt_cpu_time`] and [`ipopt_sys_time`] read the calling thread's user
-//! and system time (`getrusage(RUSAGE_THREAD)`) at most once per [`IPOPT_CLOCK_REFRESH`] of
-//! monotonic time and answer from that reading in between. Nothing of a solve's answer depends
-//! on them: the only limit Ipopt checks against its clock, `max_cpu_time`, is enforced by
-//! [`crate::Solver`] against [`thread_cpu_time`] (Ipopt's own is set to 1e20). What changes is
-//! Ipopt's timing statistics (`print_timing_statistics`, "Total CPU secs in IPOPT"): they count
-//! the solving thread instead of the process, in steps of up to [`IPOPT_CLOCK_REFRESH`].
+//! and system time (`getrusage(RUSAGE_THREAD)`), and [`ipopt_wallclock_time`] the monotonic
+//! clock, once per [`IPOPT_CLOCK_CALLS`] calls of the three on a thread, and answer from that
+//! reading in between.
+//!
+//! The reading is refreshed by a count of calls rather than by its age, because telling its age
+//! takes a clock read too: a first version re-read the thread's clocks when the reading was
+//! 0.2 ms old, and still read the monotonic clock at every call. Uprobes on the three functions
+//! (`perf probe`, `perf stat` of `uavtraj run scenarios/lab.toml --duration 10`, 2026-12-24)
+//! counted 112 879 calls over 656 iterations, 172 per iteration; a C loop on the 2-core machine
+//! put `clock_gettime(CLOCK_MONOTONIC)` at 33–50 ns, `gettimeofday` at 34–36 ns and
+//! `getrusage(RUSAGE_THREAD)` at 0.79–0.80 µs, so about 7 µs per iteration went to the clocks, and
+//! with a reading per 256 calls 0.6 µs.
+//!
+//! Nothing of a solve's answer depends on these clocks: the only limit Ipopt checks against
+//! them, `max_cpu_time`, is enforced by [`crate::Solver`] against [`thread_cpu_time`] (Ipopt's
+//! own is set to 1e20), and Ipopt 3.11 has no wall-time limit. What changes is Ipopt's timing
+//! statistics (`print_timing_statistics`, "Total CPU secs in IPOPT"): they count the solving
+//! thread instead of the process, and each timer's start and end are read up to
+//! [`IPOPT_CLOCK_CALLS`] calls late (at 172 calls per iteration, about one and a half iterations
+//! of the lab problem), so short tasks may read zero and the totals are exact only to that
+//! granularity.
 
 use std::cell::Cell;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 /// CPU time consumed by the calling thread so far, or `None` where the clock is unavailable.
@@ -35,15 +52,32 @@ pub fn thread_cpu_time() -> Option<Duration> {
     (rc == 0).then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
 }
 
-/// Longest time [`ipopt_cpu_time`] and [`ipopt_sys_time`] answer from one reading of the thread's
-/// clocks: 0.2 ms, against solves of 1 ms and more.
-pub const IPOPT_CLOCK_REFRESH: Duration = Duration::from_micros(200);
+/// Calls of [`ipopt_cpu_time`], [`ipopt_sys_time`] and [`ipopt_wallclock_time`] on one thread
+/// answered from one reading of the clocks (the first of them reads them).
+pub const IPOPT_CLOCK_CALLS: u32 = 256;
 
-/// One reading of the thread's clocks: when it was taken, user seconds, system seconds.
-type Reading = (Instant, f64, f64);
+/// One reading of the thread's clocks, and how many more calls it answers.
+#[derive(Debug, Clone, Copy)]
+struct Reading {
+    /// User CPU seconds of the thread.
+    user: f64,
+    /// System CPU seconds of the thread.
+    system: f64,
+    /// Seconds of the monotonic clock since [`wall_origin`].
+    wall: f64,
+    /// Calls left before the next reading.
+    left: u32,
+}
 
 thread_local! {
     static LAST_READING: Cell<Option<Reading>> = const { Cell::new(None) };
+}
+
+/// The origin of [`ipopt_wallclock_time`]: the first time any thread read it. One for the
+/// process, so that the answers of all threads are on the same time axis.
+fn wall_origin() -> Instant {
+    static ORIGIN: OnceLock<Instant> = OnceLock::new();
+    *ORIGIN.get_or_init(Instant::now)
 }
 
 /// User and system CPU seconds of the calling thread, from `getrusage(RUSAGE_THREAD)` (or the
@@ -61,37 +95,56 @@ fn read_rusage() -> (f64, f64) {
     (0.0, 0.0)
 }
 
-/// The thread's (user, system) CPU seconds, read again when the last reading is older than
-/// [`IPOPT_CLOCK_REFRESH`]. Never goes backwards on one thread.
-fn ipopt_clock() -> (f64, f64) {
-    let now = Instant::now();
+/// A fresh reading of all three clocks, good for [`IPOPT_CLOCK_CALLS`] calls.
+fn read_clocks() -> Reading {
+    let origin = wall_origin();
+    let (user, system) = read_rusage();
+    Reading {
+        user,
+        system,
+        wall: origin.elapsed().as_secs_f64(),
+        left: IPOPT_CLOCK_CALLS,
+    }
+}
+
+/// The thread's clocks as of the last reading, read again every [`IPOPT_CLOCK_CALLS`] calls.
+/// Never goes backwards on one thread.
+fn ipopt_clock() -> Reading {
     LAST_READING
-        .try_with(|cell| match cell.get() {
-            Some((at, user, system)) if now.saturating_duration_since(at) < IPOPT_CLOCK_REFRESH => {
-                (user, system)
-            }
-            _ => {
-                let (user, system) = read_rusage();
-                cell.set(Some((now, user, system)));
-                (user, system)
-            }
+        .try_with(|cell| {
+            let mut reading = match cell.get() {
+                Some(r) if r.left > 0 => r,
+                _ => read_clocks(),
+            };
+            reading.left -= 1;
+            cell.set(Some(reading));
+            reading
         })
-        // Thread-local storage is being torn down: read the clock directly.
-        .unwrap_or_else(|_| read_rusage())
+        // Thread-local storage is being torn down: read the clocks directly.
+        .unwrap_or_else(|_| read_clocks())
 }
 
 /// Ipopt's `Ipopt::CpuTime()` (user CPU seconds), as this crate provides it: the calling thread's,
-/// from a reading at most [`IPOPT_CLOCK_REFRESH`] old (see the module's documentation).
+/// from a reading at most [`IPOPT_CLOCK_CALLS`] calls old (see the module's documentation).
 #[export_name = "_ZN5Ipopt7CpuTimeEv"]
 pub extern "C" fn ipopt_cpu_time() -> f64 {
-    ipopt_clock().0
+    ipopt_clock().user
 }
 
 /// Ipopt's `Ipopt::SysTime()` (system CPU seconds), as this crate provides it: the calling
 /// thread's, from the same reading as [`ipopt_cpu_time`].
 #[export_name = "_ZN5Ipopt7SysTimeEv"]
 pub extern "C" fn ipopt_sys_time() -> f64 {
-    ipopt_clock().1
+    ipopt_clock().system
+}
+
+/// Ipopt's `Ipopt::WallclockTime()` (seconds), as this crate provides it: the monotonic clock's
+/// seconds since the first call in the process, from the same reading as [`ipopt_cpu_time`].
+/// Ipopt's own reads `gettimeofday`, which can jump; only differences of it are used (its timing
+/// statistics).
+#[export_name = "_ZN5Ipopt13WallclockTimeEv"]
+pub extern "C" fn ipopt_wallclock_time() -> f64 {
+    ipopt_clock().wall
 }
 
 #[cfg(test)]

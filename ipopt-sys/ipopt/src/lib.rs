@@ -53,7 +53,9 @@ mod solver;
 mod status;
 pub mod test_problems;
 
-pub use cpu_time::{ipopt_cpu_time, ipopt_sys_time, thread_cpu_time, IPOPT_CLOCK_REFRESH};
+pub use cpu_time::{
+    ipopt_cpu_time, ipopt_sys_time, ipopt_wallclock_time, thread_cpu_time, IPOPT_CLOCK_CALLS,
+};
 pub use error::{EvalError, SolveError};
 pub use linear_solver::{
     builtin_counters, builtin_library_path, KktCounters, LinearSolver, BUILTIN_LIBRARY_ENV,

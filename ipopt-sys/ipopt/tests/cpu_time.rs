@@ -90,30 +90,116 @@ fn ipopts_own_timers_read_this_crates_clock() {
         ipopt::ipopt_sys_time as *const () as usize,
         "Ipopt::SysTime() resolves to Ipopt's own getrusage clock"
     );
+    assert_eq!(
+        resolved(c"_ZN5Ipopt13WallclockTimeEv"),
+        ipopt::ipopt_wallclock_time as *const () as usize,
+        "Ipopt::WallclockTime() resolves to Ipopt's own gettimeofday clock"
+    );
+}
+
+/// The three clocks of Ipopt's timers, counting the calls made on this thread: on a new thread
+/// the first call reads the clocks, and so does every `IPOPT_CLOCK_CALLS`-th after it.
+mod clock {
+    use std::cell::Cell;
+
+    thread_local! {
+        static CALLS: Cell<u32> = const { Cell::new(0) };
+    }
+
+    fn count() {
+        CALLS.with(|c| c.set(c.get() + 1));
+    }
+
+    pub fn cpu() -> f64 {
+        count();
+        ipopt::ipopt_cpu_time()
+    }
+
+    pub fn sys() -> f64 {
+        count();
+        ipopt::ipopt_sys_time()
+    }
+
+    pub fn wall() -> f64 {
+        count();
+        ipopt::ipopt_wallclock_time()
+    }
+
+    /// Calls the clocks until the next call reads them afresh.
+    pub fn use_up_the_reading() {
+        while !CALLS
+            .with(Cell::get)
+            .is_multiple_of(ipopt::IPOPT_CLOCK_CALLS)
+        {
+            wall();
+        }
+    }
+}
+
+/// Runs `f` on a new thread, whose clock readings start afresh.
+fn on_a_new_thread(f: impl FnOnce() + Send + 'static) {
+    std::thread::spawn(f).join().expect("test thread");
+}
+
+#[test]
+fn ipopts_clock_is_read_once_per_so_many_calls() {
+    on_a_new_thread(|| {
+        // The first call reads the clocks; the next IPOPT_CLOCK_CALLS − 1 calls of any of the
+        // three answer from that reading, however much time passes, and the call after them
+        // reads again.
+        let (wall, cpu, sys) = (clock::wall(), clock::cpu(), clock::sys());
+        std::thread::sleep(Duration::from_millis(20));
+        burn(Duration::from_millis(20));
+        for k in 3..ipopt::IPOPT_CLOCK_CALLS {
+            match k % 3 {
+                0 => assert_eq!(clock::wall(), wall),
+                1 => assert_eq!(clock::cpu(), cpu),
+                _ => assert_eq!(clock::sys(), sys),
+            }
+        }
+        let later = clock::wall();
+        assert!(
+            (0.039..1.0).contains(&(later - wall)),
+            "the wall clock moved {} s over 40 ms",
+            later - wall
+        );
+        let used = clock::cpu() + clock::sys() - cpu - sys;
+        assert!(
+            (0.019..0.5).contains(&used),
+            "Ipopt's clock moved {used} s over 20 ms of work"
+        );
+    });
 }
 
 #[test]
 fn ipopts_clock_counts_this_thread_only() {
-    let refresh = ipopt::IPOPT_CLOCK_REFRESH.as_secs_f64();
-    // User plus system time: the kernel splits a thread's CPU time between the two by sampling,
-    // and `burn` spends part of its time in `clock_gettime`.
-    let ipopt_clock = || ipopt::ipopt_cpu_time() + ipopt::ipopt_sys_time();
-    let t0 = ipopt_clock();
-    let c0 = thread_cpu_time().expect("thread clock");
-    // Another thread burns 80 ms while this one waits: the process's CPU time grows by that
-    // much, this thread's does not.
-    std::thread::spawn(|| burn(Duration::from_millis(80)))
-        .join()
-        .expect("burner");
-    std::thread::sleep(ipopt::IPOPT_CLOCK_REFRESH * 2);
-    let waited = ipopt_clock() - t0;
-    assert!(waited < 0.02, "waiting counted {waited} s");
-    burn(Duration::from_millis(80));
-    std::thread::sleep(ipopt::IPOPT_CLOCK_REFRESH * 2);
-    let worked = ipopt_clock() - t0;
-    let used = (thread_cpu_time().expect("thread clock") - c0).as_secs_f64();
-    assert!(
-        (worked - used).abs() <= refresh + 1e-3,
-        "Ipopt's clock moved {worked} s while this thread used {used} s"
-    );
+    on_a_new_thread(|| {
+        // User plus system time: the kernel splits a thread's CPU time between the two by
+        // sampling, and `burn` spends part of its time in `clock_gettime`.
+        let ipopt_clock = || clock::cpu() + clock::sys();
+        let t0 = ipopt_clock();
+        let w0 = clock::wall();
+        let c0 = thread_cpu_time().expect("thread clock");
+        // Another thread burns 80 ms while this one waits: the process's CPU time grows by
+        // that much, this thread's does not; the wall clock does.
+        std::thread::spawn(|| burn(Duration::from_millis(80)))
+            .join()
+            .expect("burner");
+        clock::use_up_the_reading();
+        let waited = ipopt_clock() - t0;
+        assert!(waited < 0.02, "waiting counted {waited} s");
+        let wall = clock::wall() - w0;
+        assert!(
+            wall >= 0.08,
+            "the wall clock moved {wall} s over 80 ms of work"
+        );
+        burn(Duration::from_millis(80));
+        clock::use_up_the_reading();
+        let worked = ipopt_clock() - t0;
+        let used = (thread_cpu_time().expect("thread clock") - c0).as_secs_f64();
+        assert!(
+            (worked - used).abs() <= 1e-3,
+            "Ipopt's clock moved {worked} s while this thread used {used} s"
+        );
+    });
 }
