@@ -26,6 +26,14 @@ use hsl::sparse::{self, UpperCsc};
 use hsl::supernodal;
 use std::time::Instant;
 
+/// The unpivoted kernels the replay times.
+#[derive(Clone, Copy)]
+enum Kernel {
+    Supernodal,
+    UpLooking,
+    RowReach,
+}
+
 /// What only depends on a call's pattern and pivot order.
 struct Pattern {
     irn: Vec<i32>,
@@ -39,6 +47,8 @@ struct Pattern {
     /// The elimination tree and the fundamental supernodes of the unpivoted kernels.
     sym: sparse::Symbolic,
     blocks: supernodal::Blocks,
+    /// Each row's reach, for the up-looking kernel without the tree walk.
+    reach: sparse::RowReach,
     /// Nonzeros of `L`, its longest column, and `Σ_j c_j²` (the simplicial path's
     /// multiply-adds, up to a factor) over its column counts `c_j`.
     shape: (usize, usize, f64),
@@ -55,6 +65,7 @@ impl Pattern {
         // As `ma27bd_` keeps them: the rows below each front worked out once.
         let sn = Supernodes::relaxed(&sym).with_rows_below(&lower);
         let blocks = supernodal::Blocks::of(&mat, &sym, &lower);
+        let reach = sparse::RowReach::of(&mat, &sym)?;
         Some(Self {
             irn: c.irn.clone(),
             icn: c.icn.clone(),
@@ -69,6 +80,7 @@ impl Pattern {
             ),
             sym,
             blocks,
+            reach,
             mat,
             slots,
         })
@@ -252,21 +264,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut ok_n, mut bad_n, mut stop) = (0usize, 0usize, 0.0);
     let (mut up_ok, mut up_bad, mut sn_ok, mut sn_bad) = (0.0, 0.0, 0.0, 0.0);
     let (mut apart, mut disagree) = (0.0f64, 0usize);
+    let (mut rows_y, mut rr_ok, mut rr_bad, mut rows_differ) = (Vec::new(), 0.0, 0.0, 0usize);
     for (c, &k) in calls.iter().zip(&which) {
         let p = &mut patterns[k];
         let tol = p.load(c);
         let (sym, blocks) = (&p.sym, &p.blocks);
         let n = p.mat.n;
         let max_l = hsl::unpivoted_growth_limit(c.u);
-        let mut run = |supernodes: bool| {
+        let reach = &p.reach;
+        let mut run = |kernel: Kernel| {
             let (mut d, mut colptr) = (vec![0.0; n], vec![0i32; n + 1]);
             let (mut li, mut lx) = (vec![0i32; sym.nnz], vec![0.0; sym.nnz]);
             // The fastest of the passes: this machine's noise only ever adds time.
             let (mut result, mut seconds) = (Ok(0), f64::INFINITY);
             for pass in 0..=repeat {
                 let started = Instant::now();
-                result = if supernodes {
-                    supernodal::factor_in(
+                result = match kernel {
+                    Kernel::Supernodal => supernodal::factor_in(
                         &p.mat,
                         blocks,
                         &tol,
@@ -276,9 +290,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         &mut li,
                         &mut lx,
                         &mut sn_scratch,
-                    )
-                } else {
-                    sparse::factor_in(
+                    ),
+                    Kernel::UpLooking => sparse::factor_in(
                         &p.mat,
                         sym,
                         &tol,
@@ -288,7 +301,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         &mut li,
                         &mut lx,
                         &mut up_scratch,
-                    )
+                    ),
+                    Kernel::RowReach => sparse::factor_rows(
+                        &p.mat,
+                        reach,
+                        &tol,
+                        max_l,
+                        &mut d,
+                        &mut colptr,
+                        &mut li,
+                        &mut lx,
+                        &mut rows_y,
+                    ),
                 };
                 if pass > 0 || repeat == 0 {
                     seconds = seconds.min(started.elapsed().as_secs_f64());
@@ -296,14 +320,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             (result, seconds, d, li, lx)
         };
-        let (r_up, s_up, d_up, li_up, lx_up) = run(false);
-        let (r_sn, s_sn, d_sn, li_sn, lx_sn) = run(true);
+        let (r_up, s_up, d_up, li_up, lx_up) = run(Kernel::UpLooking);
+        let (r_sn, s_sn, d_sn, li_sn, lx_sn) = run(Kernel::Supernodal);
+        let (r_rr, s_rr, d_rr, li_rr, lx_rr) = run(Kernel::RowReach);
         disagree += usize::from(r_up.is_ok() != r_sn.is_ok());
+        // The row-reach kernel does the up-looking one's operations: the same outcome and, on
+        // success, the same bits.
+        let same = r_up == r_rr
+            && (r_up.is_err()
+                || (li_up == li_rr
+                    && d_up
+                        .iter()
+                        .chain(&lx_up)
+                        .map(|v| v.to_bits())
+                        .eq(d_rr.iter().chain(&lx_rr).map(|v| v.to_bits()))));
+        rows_differ += usize::from(!same);
         match r_up {
             Ok(_) => {
                 ok_n += 1;
                 up_ok += s_up;
                 sn_ok += s_sn;
+                rr_ok += s_rr;
                 if r_sn.is_ok() {
                     if li_up != li_sn {
                         apart = f64::INFINITY;
@@ -317,6 +354,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 bad_n += 1;
                 up_bad += s_up;
                 sn_bad += s_sn;
+                rr_bad += s_rr;
                 stop += at as f64 / n as f64;
             }
         }
@@ -329,6 +367,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         us(up_ok, ok_n),
         us(up_bad, bad_n),
         100.0 * stop / bad_n.max(1) as f64,
+    );
+    println!(
+        "up-looking with each row's reach worked out once: {:.1} us per success, {:.1} us per failure; {rows_differ} calls differ from the up-looking kernel in outcome or bits",
+        us(rr_ok, ok_n),
+        us(rr_bad, bad_n),
     );
     if let Some(out) = inertia_out {
         let text: String = negative.iter().map(|v| format!("{v}\n")).collect();

@@ -145,15 +145,19 @@ pub const ZERO_PIVOT_RELATIVE: f64 = 64.0 * f64::EPSILON;
 pub const SIMPLICIAL_MAX_COLUMN: usize = 52;
 
 /// The unpivoted attempt runs on supernodes ([`supernodal::factor_in`]) when the pattern's widest
-/// fundamental supernode has at least this many columns, and column by column
-/// ([`sparse::factor_in`]) otherwise: the supernodal kernel pays a fixed cost per supernode and
-/// per update that only long dense columns repay. Recorded cold lab solves replayed
-/// (`cargo run --release -p hsl --example replay -- FILE --repeat 10`, the fastest pass of each
-/// successful unpivoted factorization, supernodal over up-looking time in the same run, two runs
-/// each, 2026-12-24, 2-core machine), by degree and widest supernode: N = 8 (23 columns)
-/// 1.19–1.23, N = 10 (29) 1.06–1.14, N = 12 (35) 0.93–0.94, N = 14 (41) 0.82–0.84, N = 16 (47)
-/// 0.73–0.77, N = 20 (59) 0.66–0.67.
-pub const SUPERNODAL_MIN_WIDTH: usize = 32;
+/// fundamental supernode has at least this many columns, and row by row with each row's reach
+/// worked out once ([`sparse::factor_rows`]) otherwise: the supernodal kernel pays a fixed cost
+/// per supernode and per update that only long dense columns repay. Replayed (`cargo run
+/// --release -p hsl --example replay -- FILE --repeat 3`, the fastest pass of each successful
+/// unpivoted factorization, records of `uavtraj run scenarios/lab.toml --nodes N --duration 5`,
+/// 2026-12-24, 2-core machine, a stress batch running beside), row-reach against supernodal µs
+/// per call by degree and widest supernode: N = 8 (16 columns) 7.0 / 13.2, N = 12 (25) 12.4 /
+/// 22.8, N = 16 (33; a 30 s record) 22.0 / 35.5, N = 20 (41) 57.6 / 73.3, N = 24 (50) 62.2 /
+/// 77.2, N = 32 (66) 131.3 / 137.0, N = 40 (83) 262.7 / 236.1, N = 48 (100) 426.5 / 377.5, N =
+/// 64 (130) 1162 / 918. The up-looking kernel that walks the tree at every row
+/// ([`sparse::factor_in`], the same operations as the row-reach one) took 9.5, 19.8, 35.8, 77.6,
+/// 95.7, 186.0, 384.6, 552.3 and 1402 µs.
+pub const SUPERNODAL_MIN_WIDTH: usize = 72;
 
 /// Smallest pivot threshold `u` of the unpivoted (simplicial) attempt (`|L| ≤ 1/u`), whatever
 /// `CNTL(1)` asks for above [`UNBOUNDED_GROWTH_UP_TO`].
@@ -423,10 +427,9 @@ pub struct Plan {
     sym: sparse::Symbolic,
     sn: Option<Supernodes>,
     lower: Option<multifrontal::Lower>,
-    /// The kernel of the unpivoted path, chosen when it first runs: `Some` (the pattern's
-    /// fundamental supernodes) for [`supernodal::factor_in`], `None` for the up-looking
-    /// [`sparse::factor_in`] (see [`SUPERNODAL_MIN_WIDTH`]).
-    kernel: Option<Option<supernodal::Blocks>>,
+    /// The kernel of the unpivoted path and what it needs of the pattern, chosen when it first
+    /// runs (see [`SUPERNODAL_MIN_WIDTH`]).
+    kernel: Option<Unpivoted>,
     /// Whether the unpivoted attempt runs first under the growth test: only when `L`'s longest
     /// column is shorter than [`SIMPLICIAL_MAX_COLUMN`] (without the test it always runs).
     simplicial_first: bool,
@@ -459,12 +462,39 @@ impl Plan {
     }
 }
 
+/// The kernel of a pattern's unpivoted attempt, with what it needs of the pattern.
+#[derive(Debug, Clone)]
+enum Unpivoted {
+    /// [`supernodal::factor_in`] on the pattern's fundamental supernodes.
+    Supernodal(supernodal::Blocks),
+    /// [`sparse::factor_rows`] with each row's reach.
+    Rows(sparse::RowReach),
+}
+
+impl Unpivoted {
+    /// The kernel [`SUPERNODAL_MIN_WIDTH`] picks for the pattern of `mat`, `lower` its lower
+    /// triangle, built only for the supernodal kernel.
+    fn of(mat: &UpperCsc, sym: &sparse::Symbolic, lower: &mut Option<multifrontal::Lower>) -> Self {
+        let rows = (supernodal::widest(sym) < SUPERNODAL_MIN_WIDTH)
+            .then(|| sparse::RowReach::of(mat, sym))
+            .flatten();
+        match rows {
+            Some(reach) => Self::Rows(reach),
+            // Also a pattern too large for the row-reach kernel's 32-bit positions.
+            None => {
+                let lower = lower.get_or_insert_with(|| multifrontal::Lower::of(mat));
+                Self::Supernodal(supernodal::Blocks::of(mat, sym, lower))
+            }
+        }
+    }
+}
+
 /// Work arrays of a factorization, kept (per thread) between calls: once grown to the problem,
 /// a factorization allocates nothing.
 #[derive(Default)]
 pub struct Scratch {
     tol: Vec<f64>,
-    simplicial: sparse::Scratch,
+    rows: Vec<f64>,
     supernodal: supernodal::Scratch,
     pivoted: multifrontal::Workspace,
 }
@@ -573,14 +603,9 @@ fn simplicial(
     }
     // The lower triangle is the pivoted path's too: built once per pattern, for whichever runs
     // first; the supernodes only where they pay.
-    let kernel = plan.kernel.get_or_insert_with(|| {
-        (supernodal::widest(sym) >= SUPERNODAL_MIN_WIDTH).then(|| {
-            let lower = plan
-                .lower
-                .get_or_insert_with(|| multifrontal::Lower::of(mat));
-            supernodal::Blocks::of(mat, sym, lower)
-        })
-    });
+    let kernel = plan
+        .kernel
+        .get_or_insert_with(|| Unpivoted::of(mat, sym, &mut plan.lower));
     let (head, rest) = iw.split_at_mut(HEADER + n);
     let (colptr, rest) = rest.split_at_mut(n + 1);
     let li = &mut rest[..sym.nnz];
@@ -588,7 +613,7 @@ fn simplicial(
     let lx = &mut rest[..sym.nnz];
     let tol = &scratch.tol;
     let factored = match kernel {
-        Some(blocks) => supernodal::factor_in(
+        Unpivoted::Supernodal(blocks) => supernodal::factor_in(
             mat,
             blocks,
             tol,
@@ -599,17 +624,9 @@ fn simplicial(
             lx,
             &mut scratch.supernodal,
         ),
-        None => sparse::factor_in(
-            mat,
-            sym,
-            tol,
-            max_l,
-            d,
-            colptr,
-            li,
-            lx,
-            &mut scratch.simplicial,
-        ),
+        Unpivoted::Rows(reach) => {
+            sparse::factor_rows(mat, reach, tol, max_l, d, colptr, li, lx, &mut scratch.rows)
+        }
     };
     trace.simplicial = Some(factored.is_ok());
     let negative = factored.ok()?;

@@ -204,9 +204,50 @@ pub enum Breakdown {
     Growth(usize),
 }
 
+/// The reach of row `k` of `L` in the elimination tree `parent`: the columns `i < k` of its
+/// entries, left in `pattern[top..n]` in the order the up-looking kernels visit them (each
+/// before its ancestors); returns `top`. `flag` marks the visited columns with `k` (so it must
+/// hold no `k` before the call: [`NONE`] at the start and rows in increasing order).
+fn reach_of_row(
+    a: &UpperCsc,
+    parent: &[usize],
+    k: usize,
+    flag: &mut [usize],
+    pattern: &mut [usize],
+) -> usize {
+    let n = a.n;
+    let mut top = n;
+    flag[k] = k;
+    for &row in &a.rows[a.colptr[k]..a.colptr[k + 1]] {
+        let mut i = row;
+        let mut len = 0;
+        while flag[i] != k {
+            pattern[len] = i;
+            len += 1;
+            flag[i] = k;
+            i = parent[i];
+        }
+        while len > 0 {
+            top -= 1;
+            len -= 1;
+            pattern[top] = pattern[len];
+        }
+    }
+    top
+}
+
+/// Whether the pivot `dk`, left of the diagonal entry and the terms `d_i l_ki²` subtracted from
+/// it whose magnitudes sum to `terms`, is no pivot: not finite, at most its tolerance `tol`, or
+/// at the rounding level of the terms that cancelled in it (the same matrix summed in another
+/// order could have left it zero, as the duplicated constraint rows of `tests/entry_points.rs`
+/// do; the pivoted path decides on it). The supernodal kernel applies the same test.
+pub(crate) fn is_no_pivot(dk: f64, terms: f64, tol: f64) -> bool {
+    !dk.is_finite() || dk.abs() <= tol || dk.abs() <= crate::ZERO_PIVOT_RELATIVE * terms
+}
+
 /// Numeric factorization into caller storage: `d` (n pivots), `colptr` (n + 1 column pointers
 /// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each). `tol[k]`
-/// is the zero-pivot tolerance of pivot `k`, `max_l` the bound on `|L|`.
+/// is the zero-pivot tolerance of pivot `k` (see [`is_no_pivot`] for the rest of the test), `max_l` the bound on `|L|`.
 /// Returns the number of negative pivots.
 #[allow(clippy::too_many_arguments)]
 pub fn factor(
@@ -282,50 +323,162 @@ pub fn factor_in(
     reset(flag, n, NONE);
     reset(fill, n, 0);
     let mut negative = 0;
-    for k in 0..n {
-        let mut top = n;
-        flag[k] = k;
-        for p in a.colptr[k]..a.colptr[k + 1] {
-            let mut i = a.rows[p];
-            y[i] += a.values[p];
-            let mut len = 0;
-            while flag[i] != k {
-                pattern[len] = i;
-                len += 1;
-                flag[i] = k;
-                i = sym.parent[i];
-            }
-            while len > 0 {
-                top -= 1;
-                len -= 1;
-                pattern[top] = pattern[len];
-            }
-        }
-        let mut dk = y[k];
-        y[k] = 0.0;
+    // One tolerance per pivot (too few is a caller's bug, and panics here as indexing would).
+    for (k, &tol_k) in tol[..n].iter().enumerate() {
+        let top = reach_of_row(a, &sym.parent, k, flag, pattern);
+        let entries = pattern[top..n]
+            .iter()
+            .map(|&i| (i, start[i], start[i] + fill[i]));
+        let dk = eliminate_row(a, k, entries, tol_k, max_l, y, d, li, lx)?;
+        // Row k's entries become part of their columns only now: the row itself reads the
+        // columns' rows above it.
         for &i in &pattern[top..n] {
-            let yi = y[i];
-            y[i] = 0.0;
-            let (s, e) = (start[i], start[i] + fill[i]);
-            for (&r, &v) in li[s..e].iter().zip(&lx[s..e]) {
-                y[r as usize] -= v * yi;
-            }
-            let l = yi / d[i];
-            if l.abs() > max_l || !l.is_finite() {
-                return Err(Breakdown::Growth(k));
-            }
-            dk -= l * yi;
-            li[e] = k as i32;
-            lx[e] = l;
+            li[start[i] + fill[i]] = k as i32;
             fill[i] += 1;
         }
-        if !dk.is_finite() || dk.abs() <= tol[k] {
-            return Err(Breakdown::Pivot(k));
+        negative += usize::from(dk < 0.0);
+    }
+    Ok(negative)
+}
+
+/// Row `k` of the up-looking factorization: `y` (zero on entry, zero again on success) takes
+/// column `k` of `a`, then each entry `(i, s, e)` of the row's reach in visiting order (column
+/// `i`, whose rows above `k` are `li[s..e]`, and the entry's own position `e`) is solved for,
+/// and the pivot `d[k]` is what is left. Returns the pivot.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn eliminate_row(
+    a: &UpperCsc,
+    k: usize,
+    entries: impl Iterator<Item = (usize, usize, usize)>,
+    tol: f64,
+    max_l: f64,
+    y: &mut [f64],
+    d: &mut [f64],
+    li: &[i32],
+    lx: &mut [f64],
+) -> Result<f64, Breakdown> {
+    for p in a.colptr[k]..a.colptr[k + 1] {
+        y[a.rows[p]] += a.values[p];
+    }
+    let mut dk = y[k];
+    let mut terms = dk.abs();
+    y[k] = 0.0;
+    for (i, s, e) in entries {
+        let yi = y[i];
+        y[i] = 0.0;
+        for (&r, &v) in li[s..e].iter().zip(&lx[s..e]) {
+            y[r as usize] -= v * yi;
         }
-        if dk < 0.0 {
-            negative += 1;
+        let l = yi / d[i];
+        if l.abs() > max_l || !l.is_finite() {
+            return Err(Breakdown::Growth(k));
         }
-        d[k] = dk;
+        dk -= l * yi;
+        terms += (l * yi).abs();
+        lx[e] = l;
+    }
+    if is_no_pivot(dk, terms, tol) {
+        return Err(Breakdown::Pivot(k));
+    }
+    d[k] = dk;
+    Ok(dk)
+}
+
+/// The pattern-only work of [`factor_in`] for one pattern, done once: each row's reach in the
+/// elimination tree (the columns `i < k` of row `k` of `L`, in the order the up-looking kernel
+/// visits them) and where each entry of `L` lands in `li`/`lx`, so that [`factor_rows`] does only
+/// the arithmetic.
+///
+/// Why: at the lab's N = 16 (n = 314, nnz(L) = 2116, Σ c_j² = 3.2e4 over the column counts,
+/// 282 fundamental supernodes of which the widest has 33 columns) neither kernel's arithmetic
+/// is what costs: [`factor_in`] walks the tree and flags at every row, and
+/// [`supernodal::factor_in`](crate::supernodal::factor_in) keeps books per supernode and per
+/// update. On the warm calls of a 30 s lab record (`examples/replay.rs`, fastest of 4 passes,
+/// 2026-12-24) they took 35.8 and 35.5 µs per call, this kernel 22.0 (see
+/// [`SUPERNODAL_MIN_WIDTH`](crate::SUPERNODAL_MIN_WIDTH) for other degrees).
+#[derive(Debug, Clone)]
+pub struct RowReach {
+    /// Row `k`'s entries are `cols[row_ptr[k]..row_ptr[k + 1]]`.
+    row_ptr: Vec<usize>,
+    /// The column `i` of each entry, and its position in `li`/`lx` (`at`).
+    cols: Vec<u32>,
+    at: Vec<u32>,
+    /// First position of each column in `li`/`lx`, and where its rows `< k` end just before row
+    /// `k` is worked out is `at` of entry `(k, i)`.
+    start: Vec<u32>,
+    /// `L`'s column pointers and row indices, as [`factor_in`] leaves them.
+    colptr: Vec<i32>,
+    li: Vec<i32>,
+}
+
+impl RowReach {
+    /// The reach of every row of the pattern of `a`, whose elimination tree and column counts
+    /// are `sym`. `None` if `L` has more entries than fit the `u32` positions.
+    pub fn of(a: &UpperCsc, sym: &Symbolic) -> Option<Self> {
+        let n = a.n;
+        u32::try_from(sym.nnz.max(n)).ok()?;
+        let mut start = vec![0usize; n + 1];
+        for k in 0..n {
+            start[k + 1] = start[k] + sym.counts[k];
+        }
+        let mut fill = vec![0usize; n];
+        let mut flag = vec![NONE; n];
+        let mut pattern = vec![0usize; n];
+        let mut row_ptr = Vec::with_capacity(n + 1);
+        row_ptr.push(0);
+        let (mut cols, mut at) = (Vec::with_capacity(sym.nnz), Vec::with_capacity(sym.nnz));
+        let mut li = vec![0i32; sym.nnz];
+        for k in 0..n {
+            let top = reach_of_row(a, &sym.parent, k, &mut flag, &mut pattern);
+            for &i in &pattern[top..n] {
+                let e = start[i] + fill[i];
+                fill[i] += 1;
+                li[e] = k as i32;
+                cols.push(i as u32);
+                at.push(e as u32);
+            }
+            row_ptr.push(cols.len());
+        }
+        Some(Self {
+            row_ptr,
+            cols,
+            at,
+            start: start[..n].iter().map(|&v| v as u32).collect(),
+            colptr: start.iter().map(|&v| v as i32).collect(),
+            li,
+        })
+    }
+}
+
+/// [`factor_in`] with the pattern's [`RowReach`]: the same factors, bit for bit (the same
+/// operations in the same order), the same breakdowns, and `y` a work array of any length.
+#[allow(clippy::too_many_arguments)]
+pub fn factor_rows(
+    a: &UpperCsc,
+    reach: &RowReach,
+    tol: &[f64],
+    max_l: f64,
+    d: &mut [f64],
+    colptr: &mut [i32],
+    li: &mut [i32],
+    lx: &mut [f64],
+    y: &mut Vec<f64>,
+) -> Result<usize, Breakdown> {
+    let n = a.n;
+    colptr.copy_from_slice(&reach.colptr);
+    li.copy_from_slice(&reach.li);
+    reset(y, n, 0.0);
+    let mut negative = 0;
+    // One tolerance per pivot (too few is a caller's bug, and panics here as indexing would).
+    for (k, &tol_k) in tol[..n].iter().enumerate() {
+        let range = reach.row_ptr[k]..reach.row_ptr[k + 1];
+        let entries = reach.cols[range.clone()]
+            .iter()
+            .zip(&reach.at[range])
+            .map(|(&i, &e)| (i as usize, reach.start[i as usize] as usize, e as usize));
+        let dk = eliminate_row(a, k, entries, tol_k, max_l, y, d, li, lx)?;
+        negative += usize::from(dk < 0.0);
     }
     Ok(negative)
 }

@@ -17,8 +17,7 @@
 //! LDLᵀ and with the up-looking kernel's.
 
 use crate::multifrontal::Lower;
-use crate::sparse::{reset, Breakdown, Symbolic, UpperCsc, NONE};
-use crate::ZERO_PIVOT_RELATIVE;
+use crate::sparse::{is_no_pivot, reset, Breakdown, Symbolic, UpperCsc, NONE};
 
 /// The first column of each fundamental supernode of the elimination tree `sym`, and `n` at the
 /// end: column j joins j − 1's when it is its parent and has one entry fewer, which makes column
@@ -324,8 +323,7 @@ pub fn factor_in(
             // A pivot at the rounding level of the terms that cancelled in it is no pivot: the
             // same matrix summed in another order could have left it zero (the duplicated
             // constraint rows of `tests/entry_points.rs`). The pivoted path decides on it.
-            let cancelled = dj.abs() <= ZERO_PIVOT_RELATIVE * terms[j];
-            if !dj.is_finite() || dj.abs() <= tol[f + j] || cancelled {
+            if is_no_pivot(dj, terms[j], tol[f + j]) {
                 return Err(Breakdown::Pivot(f + j));
             }
             if dj < 0.0 {

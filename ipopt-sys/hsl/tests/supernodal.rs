@@ -1,5 +1,6 @@
-//! The supernodal unpivoted kernel (`hsl::supernodal`) against a dense LDLᵀ written out here, the
-//! up-looking kernel (`hsl::sparse`), the closed-form inertia of quasi-definite matrices, and
+//! The unpivoted kernels, supernodal (`hsl::supernodal`) and up-looking (`hsl::sparse`, with the
+//! tree walked at every row and with each row's reach worked out once), against a dense LDLᵀ
+//! written out here, each other, the closed-form inertia of quasi-definite matrices, and
 //! singular matrices whose last pivot is zero in exact arithmetic.
 
 mod common;
@@ -162,6 +163,133 @@ fn up_looking_factors(a: &UpperCsc) -> Factors {
     f
 }
 
+/// The up-looking factorization of `a`, walking the tree at every row (`rows = false`) or with
+/// the rows' reach worked out first (`rows = true`), at a zero tolerance.
+fn up_looking(a: &UpperCsc, rows: bool, max_l: f64) -> Result<Factors, Breakdown> {
+    let sym = sparse::symbolic(a);
+    let tol = vec![0.0; a.n];
+    let mut f = Factors::for_matrix(a, &sym);
+    let r = if rows {
+        let reach = sparse::RowReach::of(a, &sym).expect("small enough");
+        sparse::factor_rows(
+            a,
+            &reach,
+            &tol,
+            max_l,
+            &mut f.d,
+            &mut f.colptr,
+            &mut f.li,
+            &mut f.lx,
+            &mut Vec::new(),
+        )
+    } else {
+        sparse::factor(
+            a,
+            &sym,
+            &tol,
+            max_l,
+            &mut f.d,
+            &mut f.colptr,
+            &mut f.li,
+            &mut f.lx,
+        )
+    };
+    r.map(|negative| Factors { negative, ..f })
+}
+
+/// `[[H, Jᵀ], [J, 0]]` with `H` symmetric but not definite and some diagonal entries of `H`
+/// zero: an unpivoted factorization may break down anywhere, at a zero pivot or on growth.
+fn indefinite(rng: &mut Rng, n: usize, m: usize, extra: f64) -> Triplets {
+    let mut t = Triplets::new(n + m);
+    for i in 0..n {
+        if rng.next() < 0.8 {
+            t.push(i, i, 2.0 * rng.sym());
+        }
+        for j in 0..i {
+            if rng.next() < extra {
+                t.push(i, j, rng.sym());
+            }
+        }
+    }
+    for r in 0..m {
+        for j in 0..n {
+            if rng.next() < 2.0 * extra {
+                t.push(n + r, j, rng.sym());
+            }
+        }
+    }
+    t
+}
+
+#[test]
+fn the_row_reach_kernel_does_the_up_looking_kernels_operations_bit_for_bit() {
+    let mut rng = Rng(0x0dd_5eed);
+    let (mut factored, mut pivot, mut growth) = (0, 0, 0);
+    for case in 0..60 {
+        let (n, m) = (5 + case % 9 * 4, 2 + case % 4 * 3);
+        let t = if case % 2 == 0 {
+            quasi_definite(&mut rng, n, m, [0, 5, 12][case % 3].min(n).min(m), 0.15)
+        } else {
+            indefinite(&mut rng, n, m, 0.2)
+        };
+        let iperm = random_order(&mut rng, n + m);
+        let a = t.upper(&iperm);
+        // A tight growth bound on every fourth case (all quasi-definite: no zero pivot first).
+        let max_l = if case % 4 == 0 { 0.1 } else { f64::INFINITY };
+        let walked = up_looking(&a, false, max_l);
+        let reached = up_looking(&a, true, max_l);
+        match (&walked, &reached) {
+            (Ok(w), Ok(r)) => {
+                factored += 1;
+                assert_eq!(w.negative, r.negative, "case {case}");
+                assert_eq!(w.colptr, r.colptr, "case {case}");
+                assert_eq!(w.li, r.li, "case {case}");
+                let bits = |f: &Factors| -> Vec<u64> {
+                    f.d.iter().chain(&f.lx).map(|v| v.to_bits()).collect()
+                };
+                assert_eq!(bits(w), bits(r), "case {case}");
+                // And both are the dense LDLᵀ of the permuted matrix.
+                let (d, l) = dense_ldlt(&t.dense(&iperm));
+                let scale = d.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+                for (k, (&got, &want)) in r.d.iter().zip(&d).enumerate() {
+                    assert!(
+                        (got - want).abs() <= 1e-9 * scale,
+                        "case {case}: d[{k}] {got} against {want}"
+                    );
+                }
+                for (j, w) in r.colptr.windows(2).enumerate() {
+                    for p in w[0] as usize..w[1] as usize {
+                        let i = r.li[p] as usize;
+                        assert!(
+                            (r.lx[p] - l[i][j]).abs() <= 1e-8 * (1.0 + l[i][j].abs()),
+                            "case {case}: L[{i}][{j}] {} against {}",
+                            r.lx[p],
+                            l[i][j]
+                        );
+                    }
+                }
+            }
+            (Err(w), Err(r)) => {
+                assert_eq!(w, r, "case {case}");
+                match r {
+                    Breakdown::Pivot(_) => pivot += 1,
+                    Breakdown::Growth(_) => growth += 1,
+                }
+            }
+            _ => panic!(
+                "case {case}: {:?} against {:?}",
+                walked.err(),
+                reached.err()
+            ),
+        }
+    }
+    // The cases must exercise both outcomes and both breakdowns.
+    assert!(
+        factored >= 20 && pivot >= 3 && growth >= 3,
+        "{factored} factored, {pivot} zero pivots, {growth} growth"
+    );
+}
+
 #[test]
 fn supernodal_factors_are_the_dense_ldlt_of_quasi_definite_matrices() {
     let mut rng = Rng(0x51de_b10c);
@@ -259,7 +387,7 @@ fn a_zero_pivot_and_a_large_multiplier_stop_it_at_their_column() {
 fn a_singular_matrix_stops_at_its_zero_pivot_whatever_the_rounding_left_of_it() {
     // B Bᵀ with B random n × (n − 1): positive semidefinite of rank n − 1, so the last pivot is
     // zero in exact arithmetic. Rounding leaves a residue; at the rounding level of the terms
-    // that cancelled in it, the kernel must call it a zero pivot even with a zero tolerance.
+    // that cancelled in it, every kernel must call it a zero pivot even with a zero tolerance.
     let mut rng = Rng(0xdead_beef);
     let mut residues = 0;
     for case in 0..20 {
@@ -276,6 +404,14 @@ fn a_singular_matrix_stops_at_its_zero_pivot_whatever_the_rounding_left_of_it() 
         let order: Vec<usize> = (0..n).collect();
         let (r, _) = supernodal_factors(&t.upper(&order), f64::INFINITY);
         assert_eq!(r.err(), Some(Breakdown::Pivot(n - 1)), "case {case}");
+        for rows in [false, true] {
+            let r = up_looking(&t.upper(&order), rows, f64::INFINITY);
+            assert_eq!(
+                r.err(),
+                Some(Breakdown::Pivot(n - 1)),
+                "case {case}, up-looking, rows' reach first: {rows}"
+            );
+        }
         let (d, _) = dense_ldlt(&t.dense(&order));
         residues += usize::from(d[n - 1] != 0.0);
     }
@@ -313,32 +449,57 @@ fn through_the_entry_points(t: &Triplets) -> (bool, usize, f64) {
     (f.pivoted, f.negative, residual)
 }
 
+/// The widest fundamental supernode of `t` in the order `hsl::analyse` gives it.
+fn widest_in_the_analysed_order(t: &Triplets) -> usize {
+    let irn: Vec<i32> = t.rows.iter().map(|&r| r as i32 + 1).collect();
+    let icn: Vec<i32> = t.cols.iter().map(|&c| c as i32 + 1).collect();
+    let mut ikeep = vec![0; 3 * t.n];
+    hsl::analyse(t.n, &irn, &icn, &mut ikeep, false).expect("analysis");
+    let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
+    let a = t.upper(&iperm);
+    let sym = sparse::symbolic(&a);
+    Blocks::of(&a, &sym, &Lower::of(&a)).widest()
+}
+
+/// The quasi-definite `t` with `m` constraint rows factorizes without pivoting through the entry
+/// points, with `m` negative pivots and a solve to rounding.
+fn factors_unpivoted_through_the_entry_points(t: &Triplets, m: usize, case: usize) {
+    let (pivoted, negative, residual) = through_the_entry_points(t);
+    assert!(
+        !pivoted,
+        "case {case}: a quasi-definite matrix needs no pivoting"
+    );
+    assert_eq!(negative, m, "case {case}");
+    assert!(residual < 1e-12, "case {case}: residual {residual:e}");
+}
+
 #[test]
 fn wide_supernodes_take_the_supernodal_kernel_through_the_entry_points() {
     let mut rng = Rng(0xfeed_face);
     for case in 0..6 {
-        let (n, m) = (44 + 10 + 3 * case, 44 + case);
-        let t = quasi_definite(&mut rng, n, m, 44, 0.005);
+        let (n, m) = (80 + 10 + 3 * case, 80 + case);
+        let t = quasi_definite(&mut rng, n, m, 80, 0.005);
         // The analysed order must give this pattern a supernode wide enough for the kernel.
-        let irn: Vec<i32> = t.rows.iter().map(|&r| r as i32 + 1).collect();
-        let icn: Vec<i32> = t.cols.iter().map(|&c| c as i32 + 1).collect();
-        let mut ikeep = vec![0; 3 * t.n];
-        hsl::analyse(t.n, &irn, &icn, &mut ikeep, false).expect("analysis");
-        let iperm: Vec<usize> = ikeep[..t.n].iter().map(|&p| p as usize - 1).collect();
-        let a = t.upper(&iperm);
-        let sym = sparse::symbolic(&a);
-        let widest = Blocks::of(&a, &sym, &Lower::of(&a)).widest();
-        let longest = sym.counts.iter().copied().max().unwrap_or(0);
+        let widest = widest_in_the_analysed_order(&t);
         assert!(
-            widest >= hsl::SUPERNODAL_MIN_WIDTH && longest < hsl::SIMPLICIAL_MAX_COLUMN,
-            "case {case}: widest supernode {widest}, longest column {longest}"
+            widest >= hsl::SUPERNODAL_MIN_WIDTH,
+            "case {case}: widest supernode {widest}"
         );
-        let (pivoted, negative, residual) = through_the_entry_points(&t);
+        factors_unpivoted_through_the_entry_points(&t, m, case);
+    }
+}
+
+#[test]
+fn narrow_supernodes_take_the_row_reach_kernel_through_the_entry_points() {
+    let mut rng = Rng(0xface_feed);
+    for case in 0..6 {
+        let (n, m) = (30 + 4 * case, 20 + case);
+        let t = quasi_definite(&mut rng, n, m, 20, 0.02);
+        let widest = widest_in_the_analysed_order(&t);
         assert!(
-            !pivoted,
-            "case {case}: a quasi-definite matrix needs no pivoting"
+            (16..hsl::SUPERNODAL_MIN_WIDTH).contains(&widest),
+            "case {case}: widest supernode {widest}"
         );
-        assert_eq!(negative, m, "case {case}");
-        assert!(residual < 1e-12, "case {case}: residual {residual:e}");
+        factors_unpivoted_through_the_entry_points(&t, m, case);
     }
 }
