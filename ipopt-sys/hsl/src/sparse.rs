@@ -247,7 +247,8 @@ pub(crate) fn is_no_pivot(dk: f64, terms: f64, tol: f64) -> bool {
 
 /// Numeric factorization into caller storage: `d` (n pivots), `colptr` (n + 1 column pointers
 /// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each). `tol[k]`
-/// is the zero-pivot tolerance of pivot `k` (see [`is_no_pivot`] for the rest of the test), `max_l` the bound on `|L|`.
+/// is the zero-pivot tolerance of pivot `k` (see [`is_no_pivot`] for the rest of the test),
+/// `max_l` the bound on `|L|`.
 /// Returns the number of negative pivots.
 #[allow(clippy::too_many_arguments)]
 pub fn factor(
@@ -401,12 +402,10 @@ fn eliminate_row(
 pub struct RowReach {
     /// Row `k`'s entries are `cols[row_ptr[k]..row_ptr[k + 1]]`.
     row_ptr: Vec<usize>,
-    /// The column `i` of each entry, and its position in `li`/`lx` (`at`).
+    /// The column `i` of each entry, and its position in `li`/`lx` (`at`): column `i`'s rows
+    /// above `k` are `li[colptr[i]..at]` when row `k` is worked out.
     cols: Vec<u32>,
     at: Vec<u32>,
-    /// First position of each column in `li`/`lx`, and where its rows `< k` end just before row
-    /// `k` is worked out is `at` of entry `(k, i)`.
-    start: Vec<u32>,
     /// `L`'s column pointers and row indices, as [`factor_in`] leaves them.
     colptr: Vec<i32>,
     li: Vec<i32>,
@@ -414,10 +413,10 @@ pub struct RowReach {
 
 impl RowReach {
     /// The reach of every row of the pattern of `a`, whose elimination tree and column counts
-    /// are `sym`. `None` if `L` has more entries than fit the `u32` positions.
+    /// are `sym`. `None` if `L` has more entries than fit its 32-bit positions and indices.
     pub fn of(a: &UpperCsc, sym: &Symbolic) -> Option<Self> {
         let n = a.n;
-        u32::try_from(sym.nnz.max(n)).ok()?;
+        i32::try_from(sym.nnz.max(n)).ok()?;
         let mut start = vec![0usize; n + 1];
         for k in 0..n {
             start[k + 1] = start[k] + sym.counts[k];
@@ -444,7 +443,6 @@ impl RowReach {
             row_ptr,
             cols,
             at,
-            start: start[..n].iter().map(|&v| v as u32).collect(),
             colptr: start.iter().map(|&v| v as i32).collect(),
             li,
         })
@@ -476,7 +474,7 @@ pub fn factor_rows(
         let entries = reach.cols[range.clone()]
             .iter()
             .zip(&reach.at[range])
-            .map(|(&i, &e)| (i as usize, reach.start[i as usize] as usize, e as usize));
+            .map(|(&i, &e)| (i as usize, reach.colptr[i as usize] as usize, e as usize));
         let dk = eliminate_row(a, k, entries, tol_k, max_l, y, d, li, lx)?;
         negative += usize::from(dk < 0.0);
     }

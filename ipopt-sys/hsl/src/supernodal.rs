@@ -320,9 +320,7 @@ pub fn factor_in(
             let (left, right) = panel.split_at_mut((j + 1) * ld);
             let col = &mut left[j * ld..];
             let dj = col[j];
-            // A pivot at the rounding level of the terms that cancelled in it is no pivot: the
-            // same matrix summed in another order could have left it zero (the duplicated
-            // constraint rows of `tests/entry_points.rs`). The pivoted path decides on it.
+            // Also a pivot at the rounding level of the terms that cancelled in it.
             if is_no_pivot(dj, terms[j], tol[f + j]) {
                 return Err(Breakdown::Pivot(f + j));
             }

@@ -147,20 +147,8 @@ fn supernodal_factors(a: &UpperCsc, max_l: f64) -> (Result<Factors, Breakdown>, 
 }
 
 fn up_looking_factors(a: &UpperCsc) -> Factors {
-    let sym = sparse::symbolic(a);
-    let mut f = Factors::for_matrix(a, &sym);
-    f.negative = sparse::factor(
-        a,
-        &sym,
-        &vec![0.0; a.n],
-        f64::INFINITY,
-        &mut f.d,
-        &mut f.colptr,
-        &mut f.li,
-        &mut f.lx,
-    )
-    .expect("a quasi-definite matrix factorizes without pivoting");
-    f
+    up_looking(a, false, f64::INFINITY)
+        .expect("a quasi-definite matrix factorizes without pivoting")
 }
 
 /// The up-looking factorization of `a`, walking the tree at every row (`rows = false`) or with
