@@ -340,8 +340,29 @@ fn hessian_and_cost(c: &mut Criterion) {
     g.finish();
 }
 
+/// The clearance certificate of a converged lab plan (`Trajectory::clearance`: 321 samples of
+/// the polynomial at N = 16, each a barycentric interpolation), which the planner computes after
+/// every solve.
+fn certificate(c: &mut Criterion) {
+    let mut g = c.benchmark_group("certificate");
+    for n in [8, 16, 32] {
+        let s = scenario(n, 1);
+        let mut p = s.planner().expect("planner");
+        let plan = p.solve(SolveMode::Cold, &Budget::default()).expect("cold");
+        let pred = s.effective_predictor();
+        let obstacles: Vec<ObstacleModel> = (0..s.obstacles.len())
+            .map(|k| s.prediction_at(k, 0.0, pred))
+            .collect();
+        g.bench_function(BenchmarkId::from_parameter(format!("N{n}")), |b| {
+            b.iter(|| black_box(plan.trajectory.clearance(black_box(&obstacles))))
+        });
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
+    certificate,
     cold_and_warm,
     constraint_variants,
     receding_sequence,

@@ -217,12 +217,7 @@ impl Cgl {
     /// `c_k = w_k` and `c_j = w_j (τ − τ_k)/(τ − τ_j)`, and returns `Σ_j c_j`. At a node exactly
     /// all other coefficients vanish, so the interpolant takes the node's value exactly.
     fn coefficients(&self, tau: f64, mut f: impl FnMut(usize, f64)) -> f64 {
-        let k = self
-            .nodes
-            .iter()
-            .enumerate()
-            .min_by(|a, b| (tau - a.1).abs().total_cmp(&(tau - b.1).abs()))
-            .map_or(0, |(k, _)| k);
+        let k = self.nearest(tau);
         let h = tau - self.nodes[k];
         let mut den = 0.0;
         for (j, (&t, &w)) in self.nodes.iter().zip(&self.bary).enumerate() {
@@ -231,6 +226,34 @@ impl Cgl {
             den += c;
         }
         den
+    }
+
+    /// The node nearest to `tau` by the computed distance `|τ − τ_j|`, the first of equally near
+    /// ones: the node a scan of all nodes with `min_by` picks, found by bisection.
+    ///
+    /// The nodes ascend, and rounding is monotone, so the computed distances do not rise up to
+    /// the last node below `tau` and do not fall from the first node at or above it: the nearest
+    /// is one of those two, or an earlier node at the same rounded distance (a walk to the left
+    /// finds it; ties of that kind take a `tau` far outside `[0, 1]`). NaN gives node 0, as the
+    /// scan does. The clearance certificate interpolates at every sample of every plan; the scan
+    /// of all 17 nodes at degree 16 was about a third of the coefficients' time.
+    fn nearest(&self, tau: f64) -> usize {
+        let nodes = &self.nodes;
+        let dist = |j: usize| (tau - nodes[j]).abs();
+        // `i` is the first node at or above `tau` (0 for NaN: no comparison with it holds).
+        let i = nodes.partition_point(|&t| t < tau);
+        if i == 0 {
+            return 0;
+        }
+        if i < nodes.len() && dist(i) < dist(i - 1) {
+            return i;
+        }
+        let mut k = i - 1;
+        let d = dist(k);
+        while k > 0 && dist(k - 1) == d {
+            k -= 1;
+        }
+        k
     }
 
     /// `Σ_j D_kj v_j`, the derivative of the interpolant at node `k`.
@@ -302,15 +325,26 @@ impl Cgl {
     ///
     /// # Panics
     /// If `points.len() != N + 1`.
+    // Not inlined: inside the certificate's loop the compiler ran out of registers and kept the
+    // denominator's sum on the stack (a store and a load at every node, on the loop's critical
+    // path; `perf annotate` of the lab loop, 2026-12-24).
+    #[inline(never)]
     pub fn interpolate3(&self, points: &[[f64; 3]], tau: f64) -> [f64; 3] {
         assert_eq!(points.len(), self.len(), "one point per CGL node expected");
-        let mut num = [0.0; 3];
-        let den = self.coefficients(tau, |j, c| {
-            for a in 0..3 {
-                num[a] += c * points[j][a];
-            }
-        });
-        num.map(|x| x / den)
+        // The coefficients of `Cgl::coefficients` in the same order and the same operations, with
+        // the three sums in named locals: through the closure they went to the stack and back at
+        // every node (`perf annotate` of the lab loop, 2026-12-24).
+        let k = self.nearest(tau);
+        let h = tau - self.nodes[k];
+        let (mut x, mut y, mut z, mut den) = (0.0, 0.0, 0.0, 0.0);
+        for (j, ((&t, &w), p)) in self.nodes.iter().zip(&self.bary).zip(points).enumerate() {
+            let c = if j == k { w } else { w * (h / (tau - t)) };
+            x += c * p[0];
+            y += c * p[1];
+            z += c * p[2];
+            den += c;
+        }
+        [x / den, y / den, z / den]
     }
 
     /// [`Cgl::interpolate_derivative`] of each coordinate of 3-D points.
@@ -586,6 +620,83 @@ mod tests {
         for k in 0..50 {
             let t = k as f64 / 49.0 + 0.003;
             assert!((c.interpolate(&v, t) - f(t)).abs() < 1e-11 || t > 1.0);
+        }
+    }
+
+    /// The node a scan of all nodes picks: the first with the smallest computed distance.
+    fn nearest_by_scan(c: &Cgl, tau: f64) -> usize {
+        c.nodes()
+            .iter()
+            .enumerate()
+            .min_by(|a, b| (tau - a.1).abs().total_cmp(&(tau - b.1).abs()))
+            .map_or(0, |(k, _)| k)
+    }
+
+    #[test]
+    fn the_nearest_node_is_the_one_a_scan_of_all_nodes_finds() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut ties = 0;
+        for n in MIN_DEGREE..=64 {
+            let c = Cgl::new(n).unwrap();
+            let nodes = c.nodes().to_vec();
+            let mut taus = vec![
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                1e300,
+                -1e300,
+                1e20,
+                -1e20,
+                -0.0,
+                -0.5,
+                1.5,
+            ];
+            for w in nodes.windows(2) {
+                let mid = 0.5 * (w[0] + w[1]);
+                taus.extend([mid, mid.next_down(), mid.next_up()]);
+                // The certificate's samples (`Trajectory::dense_times`, 20 per segment).
+                taus.extend((0..20).map(|s| w[0] + (w[1] - w[0]) * s as f64 / 20.0));
+            }
+            for &t in &nodes {
+                taus.extend([t, t.next_down(), t.next_up()]);
+            }
+            taus.extend((0..200).map(|_| 3.0 * uniform() - 1.0));
+            for tau in taus {
+                let scan = nearest_by_scan(&c, tau);
+                assert_eq!(c.nearest(tau), scan, "degree {n}, tau {tau:e}");
+                let d = (tau - nodes[scan]).abs();
+                if nodes.iter().filter(|&&t| (tau - t).abs() == d).count() > 1 {
+                    ties += 1;
+                }
+            }
+        }
+        // Ties (midpoints, and every node at once far away) were among the cases.
+        assert!(ties > 100, "only {ties} ties");
+    }
+
+    #[test]
+    fn interpolate3_is_the_scalar_interpolant_bit_for_bit() {
+        for n in [MIN_DEGREE, 8, 16, 33] {
+            let c = Cgl::new(n).unwrap();
+            let pts: Vec<[f64; 3]> = c
+                .nodes()
+                .iter()
+                .map(|&t| [(3.0 * t).sin(), t * t - 0.3, (t * 2.0).cos()])
+                .collect();
+            let col = |a: usize| -> Vec<f64> { pts.iter().map(|p| p[a]).collect() };
+            for s in 0..=400 {
+                let t = -0.1 + 1.2 * s as f64 / 400.0;
+                let p = c.interpolate3(&pts, t);
+                for (a, &pa) in p.iter().enumerate() {
+                    assert_eq!(pa.to_bits(), c.interpolate(&col(a), t).to_bits());
+                }
+            }
         }
     }
 

@@ -523,7 +523,8 @@ pub fn factorize_planned(
         }
     }
     let mat = &plan.mat;
-    if mat.values.iter().any(|v| !v.is_finite()) {
+    // Counted, not `any`: without an early exit the test is a vector loop.
+    if mat.values.iter().filter(|v| !v.is_finite()).count() != 0 {
         // NaN or Inf in the matrix: nothing can be factorized.
         return (Err(fail(flag::SINGULAR, 0)), trace);
     }
@@ -556,6 +557,10 @@ pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
     // largest entry kept in a register: the scattered row updates are the only stores left.
     // The same tolerances, bit for bit; `perf record` of `examples/replay` on a cold N = 64
     // record (2026-12-23): this function's share of the samples 3.0 → 2.1 %.
+    // The row update is a select and an unconditional store, not a branch around the store:
+    // whether an entry beats its row's maximum so far is a coin toss the branch predictor lost
+    // (`perf annotate` of the lab loop, 2026-12-24: a third of this function's samples on that
+    // branch and its jump).
     for k in 0..mat.n {
         let (start, end) = (mat.colptr[k], mat.colptr[k + 1]);
         let mut column = 0.0f64;
@@ -564,9 +569,8 @@ pub fn zero_pivot_tolerances(mat: &UpperCsc, zero: f64, tol: &mut Vec<f64>) {
             if v > column {
                 column = v;
             }
-            if v > tol[r] {
-                tol[r] = v;
-            }
+            let t = tol[r];
+            tol[r] = if v > t { v } else { t };
         }
         if column > tol[k] {
             tol[k] = column;
@@ -703,13 +707,25 @@ pub fn solve(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
     ok
 }
 
+/// Whether every index lies in `0..n`.
+///
+/// Every triangular solve checks all of `L`'s row indices (2116 at the lab's N = 16) before it
+/// trusts them. Counted without an early exit, the check is a vector loop; `any` walked it index
+/// by index and took three quarters of `solve`'s own samples (`perf annotate` of the lab loop,
+/// 2026-12-24).
+fn all_below(indices: &[i32], n: usize) -> bool {
+    // As u32 a negative index is 2^31 or more, beyond any order an `i32` header can state.
+    let n = u32::try_from(n).unwrap_or(u32::MAX);
+    indices.iter().filter(|&&i| i as u32 >= n).count() == 0
+}
+
 fn solve_checked(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bool {
     let n = rhs.len();
     if iw.len() < HEADER + n || iw[1] < 0 || iw[1] as usize != n || iw[2] < 0 || work.len() < n {
         return false;
     }
     let perm = &iw[HEADER..HEADER + n];
-    if perm.iter().any(|&p| p < 0 || p as usize >= n) {
+    if !all_below(perm, n) {
         return false;
     }
     let w = &mut work[..n];
@@ -729,10 +745,7 @@ fn solve_checked(a: &[f64], iw: &[i32], rhs: &mut [f64], work: &mut [f64]) -> bo
                 return false;
             };
             let monotone = colptr.windows(2).all(|w| w[0] >= 0 && w[0] <= w[1]);
-            if !monotone
-                || colptr[n] as usize != nnz
-                || li.iter().any(|&r| r < 0 || r as usize >= n)
-            {
+            if !monotone || colptr[n] as usize != nnz || !all_below(li, n) {
                 return false;
             }
             sparse::solve(d, colptr, li, lx, w);

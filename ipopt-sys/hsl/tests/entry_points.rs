@@ -333,6 +333,61 @@ fn duplicates_are_summed_and_out_of_range_entries_reported() {
 }
 
 #[test]
+fn a_solve_refuses_factors_whose_indices_were_tampered_with() {
+    // A tridiagonal SPD matrix of order 6: short columns, so the unpivoted simplicial path
+    // factors it (tag 1). Its factors are `iw = [tag, n, nnz(L), perm (n), colptr (n + 1),
+    // row indices of L (nnz)]`, `a = [d (n), L's values (nnz)]`.
+    let n = 6;
+    let mut t = Triplets::new(n);
+    for i in 0..n {
+        t.push(i, i, 4.0 + i as f64);
+        if i > 0 {
+            t.push(i, i - 1, -1.0);
+        }
+    }
+    let an = analyse(&t);
+    let f = factor(&t, &an, 5.0);
+    assert_eq!(f.info[0], 0);
+    assert_eq!(f.iw[0], 1, "the simplicial path factored it");
+    let nnz = f.iw[2] as usize;
+    assert!(nnz > 0);
+    let b: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+    let x_dense = t
+        .dense()
+        .lu()
+        .solve(&DVector::from_vec(b.clone()))
+        .expect("nonsingular");
+
+    let mut work = vec![0.0; n];
+    let mut x = b.clone();
+    assert!(hsl::solve(&f.a, &f.iw, &mut x, &mut work));
+    for i in 0..n {
+        assert!((x[i] - x_dense[i]).abs() < 1e-14, "x[{i}] = {}", x[i]);
+    }
+
+    let perm_at = 3;
+    let rows_at = 3 + n + n + 1;
+    let cases = [
+        (rows_at, -1),
+        (rows_at + nnz - 1, n as i32),
+        (rows_at + nnz / 2, i32::MAX),
+        (rows_at, i32::MIN),
+        (perm_at, -1),
+        (perm_at + n - 1, n as i32),
+    ];
+    for (at, bad) in cases {
+        let mut iw = f.iw.clone();
+        iw[at] = bad;
+        let mut x = b.clone();
+        assert!(
+            !hsl::solve(&f.a, &iw, &mut x, &mut work),
+            "iw[{at}] = {bad} was accepted"
+        );
+        assert!(x.iter().all(|v| v.is_nan()), "iw[{at}] = {bad}: {x:?}");
+    }
+}
+
+#[test]
 fn a_singular_matrix_is_reported_as_singular() {
     // [[1,1],[1,1]] has rank 1; the zero matrix has rank 0.
     let mut t = Triplets::new(2);
