@@ -75,6 +75,9 @@ impl Drop for ProblemGuard {
 pub(crate) struct Application {
     ptr: NonNull<c_void>,
     locked: bool,
+    /// The options its options list holds now, in the order they were set: the last
+    /// [`Application::apply`] that Ipopt took whole (`None` after a refusal, and at first).
+    applied: Option<Vec<(CString, CValue)>>,
 }
 
 // SAFETY: the application is a heap object of Ipopt's without thread affinity; it is used by one
@@ -89,7 +92,44 @@ impl Application {
         // SAFETY: no arguments; returns an owned application or null (exceptions are caught).
         let raw = unsafe { shim::uavtraj_ipopt_app_new() };
         let ptr = NonNull::new(raw).ok_or(SolveError::CreateFailed)?;
-        Ok(Self { ptr, locked })
+        Ok(Self {
+            ptr,
+            locked,
+            applied: None,
+        })
+    }
+
+    /// Gives the next solve exactly `options`: forgets the last solve's options ([`reset`])
+    /// and sets these, unless they are the ones the application holds already, set in the
+    /// same order. Then the reset and the settings would rebuild the same list, since Ipopt
+    /// reads its options during a solve but does not set any. The list is always rebuilt when
+    /// an option file is named: `Initialize` reads the file at every solve, and a line taken
+    /// out of it since the last solve must not stay in force. A warm solver re-solves with the
+    /// same options every time, and setting them was 1.3–1.5 % of the lab loop's samples
+    /// (`perf record --call-graph dwarf` of `uavtraj run scenarios/lab.toml`, 2026-12-24;
+    /// 0.04 % now). `Err((name, value))` names the option Ipopt refused.
+    ///
+    /// [`reset`]: Application::reset
+    pub(crate) fn apply(
+        &mut self,
+        options: Vec<(CString, CValue)>,
+    ) -> Result<Result<(), (CString, CValue)>, SolveError> {
+        let no_file = CValue::Str(CString::default());
+        let reads_a_file = options
+            .iter()
+            .any(|(name, value)| name.as_bytes() == b"option_file_name" && *value != no_file);
+        if !reads_a_file && self.applied.as_ref() == Some(&options) {
+            return Ok(Ok(()));
+        }
+        self.applied = None;
+        self.reset()?;
+        for (name, value) in &options {
+            if !self.set(name, value) {
+                return Ok(Err((name.clone(), value.clone())));
+            }
+        }
+        self.applied = Some(options);
+        Ok(Ok(()))
     }
 
     /// Forgets every option of the last solve and restores the journals of a new application.
@@ -146,10 +186,23 @@ impl Drop for Application {
 }
 
 /// An option value ready for C.
+#[derive(Debug, Clone)]
 pub(crate) enum CValue {
     Str(CString),
     Num(f64),
     Int(i32),
+}
+
+/// Equal when Ipopt would be given the same value: numbers compare by their bits.
+impl PartialEq for CValue {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (CValue::Str(a), CValue::Str(b)) => a == b,
+            (CValue::Num(a), CValue::Num(b)) => a.to_bits() == b.to_bits(),
+            (CValue::Int(a), CValue::Int(b)) => a == b,
+            _ => false,
+        }
+    }
 }
 
 pub(crate) fn to_c_options(options: &Options) -> Result<Vec<(CString, CValue)>, SolveError> {

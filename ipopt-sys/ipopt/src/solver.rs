@@ -46,9 +46,9 @@ pub fn default_warm_options() -> Options {
 ///
 /// A solver keeps one Ipopt application (Ipopt's `IpoptApplication`, through the C++ shim of
 /// `ipopt-sys`) alive from its first solve until it is dropped, so that Ipopt registers its
-/// options once rather than at every solve. Each solve sets all its options afresh on it (nothing
-/// set for one solve carries over to the next) and gives Ipopt the problem's current bounds and
-/// starting point. A clone starts with an application of its own; two threads solving with one
+/// options once rather than at every solve. Each solve gives it exactly its own options (nothing
+/// set for one solve carries over to the next: the options list is rebuilt unless it holds these
+/// options already) and gives Ipopt the problem's current bounds and starting point. A clone starts with an application of its own; two threads solving with one
 /// solver at the same time are served by the kept application and, for the second, a temporary
 /// one.
 #[derive(Debug, Clone)]
@@ -321,12 +321,9 @@ impl Solver {
                 Some(slot) => kept_or_new(slot, self.locked)?,
                 None => temporary.insert(Application::new(false)?),
             };
-            app.reset()?;
-            for (name, value) in &options {
-                if !app.set(name, value) {
-                    let name = name.to_string_lossy().into_owned();
-                    return Err(registry::explain_rejection(&name, value));
-                }
+            if let Err((name, value)) = app.apply(options)? {
+                let name = name.to_string_lossy().into_owned();
+                return Err(registry::explain_rejection(&name, &value));
             }
             // SAFETY: every array of `nlp` has the problem's size (x_l, x_u, x, z_l, z_u: n;
             // g_l, g_u, g, lambda: m) and outlives the call; `ctx` outlives it and only the

@@ -29,5 +29,20 @@ fn a_stray_ipopt_opt_is_ignored_unless_named() {
         "the named file was not read"
     );
     assert_eq!(sol.stats.iterations, 1);
+
+    // The file is read again at every solve of the same solver: a line taken out of it is
+    // out of force at the next solve, although the solver's own options are the same.
+    std::fs::write(dir.join("ipopt.opt"), "\n").unwrap();
+    let sol = named.solve(&mut Hs071, Start::Cold, None).unwrap();
+    assert_eq!(
+        sol.status,
+        Status::SolveSucceeded,
+        "the old file stayed in force"
+    );
+    assert!(sol.stats.iterations > 1);
+    std::fs::write(dir.join("ipopt.opt"), "max_iter 2\n").unwrap();
+    let sol = named.solve(&mut Hs071, Start::Cold, None).unwrap();
+    assert_eq!(sol.status, Status::MaximumIterationsExceeded);
+    assert_eq!(sol.stats.iterations, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
