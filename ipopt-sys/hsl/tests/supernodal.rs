@@ -209,10 +209,40 @@ fn indefinite(rng: &mut Rng, n: usize, m: usize, extra: f64) -> Triplets {
     t
 }
 
+/// Where an unpivoted LDLᵀ of the dense matrix `a` breaks down, by [`dense_ldlt`]: `Ok(None)`
+/// when it does not, `Ok(Some(b))` at the first row `k` with a multiplier `|L[k][i]|` above
+/// `max_l` (a row's multipliers come before its pivot, as in the kernels) or a pivot that
+/// vanishes beside the terms it was computed from, and `Err(k)` when row `k` is too close to
+/// either line to tell from another summation order.
+fn dense_breakdown(a: &[Vec<f64>], max_l: f64) -> Result<Option<Breakdown>, usize> {
+    let (d, l) = dense_ldlt(a);
+    for k in 0..a.len() {
+        let mut growth = false;
+        for v in l[k][..k].iter().map(|v| v.abs()) {
+            if max_l.is_finite() && (v - max_l).abs() <= 1e-9 * max_l {
+                return Err(k);
+            }
+            growth |= v > max_l;
+        }
+        if growth {
+            return Ok(Some(Breakdown::Growth(k)));
+        }
+        let terms = a[k][k].abs() + (0..k).map(|i| l[k][i] * l[k][i] * d[i].abs()).sum::<f64>();
+        if d[k].abs() <= 1e-15 * terms {
+            return Ok(Some(Breakdown::Pivot(k)));
+        }
+        if d[k].abs() <= 1e-12 * terms {
+            return Err(k);
+        }
+    }
+    Ok(None)
+}
+
 #[test]
 fn the_row_reach_kernel_does_the_up_looking_kernels_operations_bit_for_bit() {
     let mut rng = Rng(0x0dd_5eed);
     let (mut factored, mut pivot, mut growth) = (0, 0, 0);
+    let (mut pivot_checked, mut growth_checked) = (0, 0);
     for case in 0..60 {
         let (n, m) = (5 + case % 9 * 4, 2 + case % 4 * 3);
         let t = if case % 2 == 0 {
@@ -245,6 +275,11 @@ fn the_row_reach_kernel_does_the_up_looking_kernels_operations_bit_for_bit() {
                         "case {case}: d[{k}] {got} against {want}"
                     );
                 }
+                let dense = dense_breakdown(&t.dense(&iperm), max_l);
+                assert!(
+                    matches!(dense, Ok(None) | Err(_)),
+                    "case {case}: factored, but the dense factorization says {dense:?}"
+                );
                 for (j, w) in r.colptr.windows(2).enumerate() {
                     for p in w[0] as usize..w[1] as usize {
                         let i = r.li[p] as usize;
@@ -263,6 +298,26 @@ fn the_row_reach_kernel_does_the_up_looking_kernels_operations_bit_for_bit() {
                     Breakdown::Pivot(_) => pivot += 1,
                     Breakdown::Growth(_) => growth += 1,
                 }
+                // The row and the kind, independently: the dense factorization of the same
+                // permuted matrix, unless a row before it is too close to a line to tell.
+                match dense_breakdown(&t.dense(&iperm), max_l) {
+                    Ok(dense) => {
+                        assert_eq!(dense.as_ref(), Some(r), "case {case}");
+                        match r {
+                            Breakdown::Pivot(_) => pivot_checked += 1,
+                            Breakdown::Growth(_) => growth_checked += 1,
+                        }
+                    }
+                    Err(k) => {
+                        let at = match r {
+                            Breakdown::Pivot(k) | Breakdown::Growth(k) => *k,
+                        };
+                        assert!(
+                            k <= at,
+                            "case {case}: unclear row {k} after the breakdown {r:?}"
+                        );
+                    }
+                }
             }
             _ => panic!(
                 "case {case}: {:?} against {:?}",
@@ -275,6 +330,11 @@ fn the_row_reach_kernel_does_the_up_looking_kernels_operations_bit_for_bit() {
     assert!(
         factored >= 20 && pivot >= 3 && growth >= 3,
         "{factored} factored, {pivot} zero pivots, {growth} growth"
+    );
+    // Most breakdowns were checked against the dense factorization.
+    assert!(
+        2 * pivot_checked >= pivot && 2 * growth_checked >= growth,
+        "checked {pivot_checked} of {pivot} zero pivots, {growth_checked} of {growth} growth"
     );
 }
 
