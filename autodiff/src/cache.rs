@@ -48,6 +48,10 @@ impl Cache {
     /// Moves the cache to `x`: kept only if Ipopt says the point is not new *and* `x` is bitwise
     /// the cached point (a cheap guard against callers whose `new_x` is wrong).
     pub fn move_to(&mut self, x: &[f64], new_x: bool) {
+        // Counting the differing entries without an early exit compiles to a vector loop; `all`
+        // compares entry by entry. Ipopt passes the same point back three times or so at every
+        // accepted point (`∇f`, `J`, `H` after `f` and `g`), so this runs about as often as an
+        // evaluation.
         let same = !new_x
             && self.tier > Tier::Empty
             && self.x.len() == x.len()
@@ -55,7 +59,9 @@ impl Cache {
                 .x
                 .iter()
                 .zip(x)
-                .all(|(a, b)| a.to_bits() == b.to_bits());
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count()
+                == 0;
         if !same {
             self.x.copy_from_slice(x);
             self.tier = Tier::Empty;
@@ -87,5 +93,26 @@ mod tests {
         c.move_to(&[1.0, 2.5], false);
         assert_eq!(c.tier, Tier::Empty);
         assert_eq!(c.x, vec![1.0, 2.5]);
+    }
+
+    /// One differing entry anywhere (in the vector body or the remainder of the compare) makes
+    /// the point new, and so does a differing sign of zero or NaN payload: the compare is of bits.
+    #[test]
+    fn any_differing_bit_anywhere_makes_the_point_new() {
+        let base: Vec<f64> = (0..11).map(|i| i as f64 * 0.5 - 1.0).collect();
+        let mut c = Cache::new(base.len(), 0, 0);
+        for at in 0..base.len() {
+            for other in [f64::from_bits(base[at].to_bits() ^ 1), -base[at], f64::NAN] {
+                c.move_to(&base, true);
+                c.tier = Tier::First;
+                c.move_to(&base, false);
+                assert_eq!(c.tier, Tier::First, "the same point is kept");
+                let mut y = base.clone();
+                y[at] = other;
+                c.move_to(&y, false);
+                assert_eq!(c.tier, Tier::Empty, "entry {at} = {other}");
+                assert_eq!(c.x[at].to_bits(), other.to_bits());
+            }
+        }
     }
 }

@@ -197,15 +197,24 @@ impl Nlp {
         self.mode
     }
 
-    /// Whether a first-derivative request (`∇f` or `J`) at a new point computes the second tier
-    /// at once (default `false`; ignored in [`HessianMode::LimitedMemory`]).
+    /// Whether any request at a new point (values, `∇f` or `J`) computes the second tier at once
+    /// (default `false`; ignored in [`HessianMode::LimitedMemory`]).
     ///
     /// Ipopt asks for `∇f` and `J` at every accepted point and, with the exact Hessian, for `H` at
     /// the same point right after (all but the last point of a solve). When the elements' second
     /// orders are closed forms ([`Element::second_order`] overridden) rather than `Dual2` types,
     /// one pass of them costs about as much as a pass of first-order duals, so computing both in
     /// that one pass saves the first-order pass at the price of one unused Hessian per solve.
-    /// Whether that wins depends on the elements: measure (the planner does).
+    ///
+    /// Ipopt asks for `f` and `g` at a trial point before it knows whether the point is
+    /// accepted, and almost every trial point is: over the planner's 150 s lab run it called
+    /// `eval_f` 13 237 times and `eval_grad_f` 13 538 times (uprobes). So the values request runs
+    /// the second tier too, and the accepted point's derivatives cost no second pass over the
+    /// elements; a rejected trial point costs a second-order pass instead of a values pass.
+    /// The values then come from [`Element::second_order`], so they are the values tier's
+    /// numbers only where each element's second-order value is its [`Element::value`] bit for
+    /// bit (the planner's elements are, and are tested to be).
+    /// Whether all this wins depends on the elements: measure (the planner does).
     pub fn set_eager_hessian(&mut self, on: bool) {
         self.eager_hessian = on;
     }
@@ -285,7 +294,8 @@ impl Nlp {
 
     /// Brings the cache to `x` and to at least `tier`.
     fn ensure(&mut self, tier: Tier, x: &[f64], new_x: bool) {
-        let tier = if tier == Tier::First && self.eager_hessian && self.mode == HessianMode::Exact {
+        let eager = self.eager_hessian && self.mode == HessianMode::Exact;
+        let tier = if eager && tier > Tier::Empty {
             Tier::Second
         } else {
             tier

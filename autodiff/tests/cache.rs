@@ -176,17 +176,29 @@ fn an_eager_hessian_comes_with_the_first_derivatives() {
     let mut t = Fixture::new();
     assert!(!t.nlp.eager_hessian(), "off by default");
     t.nlp.set_eager_hessian(true);
-    t.nlp.objective(&X, true).expect("f");
-    assert_eq!(t.take(), [3, 0, 0], "values alone stay a plain pass");
+    let f = t.nlp.objective(&X, true).expect("f");
+    assert_eq!(
+        t.take(),
+        [0, 0, 3],
+        "the values at a new point come from the second-order pass"
+    );
     let (grad, jac) = t.derivatives(&X, false);
     let h = t.hessian(&X, false, 1.0, 1.0);
     assert_eq!(
         t.take(),
-        [0, 0, 3],
-        "one second-order pass for ∇f, J and H, no first-order one"
+        [0, 0, 0],
+        "∇f, J and H at the same point need no pass of their own"
     );
     // The closed forms of f = x₀²x₁ + x₂ and g = 2 x₁² x₂ − x₂² x₀ + x₁ at X = (1.5, −0.5, 2).
     let [x0, x1, x2] = X;
+    assert_eq!(f, x0 * x0 * x1 + x2);
+    let mut g = [0.0];
+    t.nlp.constraints(&X, false, &mut g).expect("g");
+    assert_eq!(t.take(), [0, 0, 0]);
+    assert!(
+        (g[0] - (2.0 * x1 * x1 * x2 - x2 * x2 * x0 + x1)).abs() < 1e-14,
+        "{g:?}"
+    );
     let expected_grad = [2.0 * x0 * x1, x0 * x0, 1.0];
     for (a, b) in grad.iter().zip(&expected_grad) {
         assert!((a - b).abs() < 1e-14, "{grad:?} {expected_grad:?}");
@@ -289,4 +301,72 @@ fn moving_an_obstacle_changes_the_segment_constraints() {
 fn nlp_is_send() {
     fn assert_send<T: Send>() {}
     assert_send::<Nlp>();
+}
+
+/// `x₀ x₁`.
+#[derive(Clone)]
+struct Product;
+
+impl Element<2> for Product {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; 2]) -> D {
+        x[0] * x[1]
+    }
+}
+
+/// `x²`.
+#[derive(Clone)]
+struct Square;
+
+impl Element<1> for Square {
+    fn eval<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; 1]) -> D {
+        x[0] * x[0]
+    }
+}
+
+/// The gradient and Jacobian entries that several writes share are summed, and each pass
+/// starts from the constant parts again, not from what the last pass left: two instances of a
+/// group on the same pair of variables, an instance whose two variables are one, a second group
+/// on an entry of the first, and linear terms under all of them. Against the closed forms, at
+/// three points in turn, with and without the eager Hessian (the second- and first-order passes).
+#[test]
+fn shared_derivative_entries_are_summed_afresh_at_every_point() {
+    for eager in [false, true] {
+        let mut b = NlpBuilder::new(3);
+        let (r0, r1) = (b.add_constraint(0.0, 1.0), b.add_constraint(0.0, 1.0));
+        b.add_linear(Target::Constraint(r0), 0, 2.0);
+        b.add_linear(Target::Constraint(r0), 1, 1.5);
+        b.add_linear(Target::Constraint(r1), 2, -1.0);
+        b.add_linear(Target::Objective, 1, 0.5);
+        b.add_group(vec![
+            (Product, [0, 1], Target::Constraint(r0)),
+            (Product, [1, 0], Target::Constraint(r0)),
+            (Product, [2, 2], Target::Constraint(r1)),
+            (Product, [0, 2], Target::Objective),
+            (Product, [2, 0], Target::Objective),
+        ]);
+        b.add_group(vec![
+            (Square, [1], Target::Constraint(r0)),
+            (Square, [1], Target::Objective),
+        ]);
+        let mut nlp = b.build().expect("builds");
+        nlp.set_eager_hessian(eager);
+        let mut rows = vec![0; nlp.jacobian_nonzeros()];
+        let mut cols = rows.clone();
+        Problem::jacobian_structure(&nlp, &mut rows, &mut cols);
+        assert_eq!((rows, cols), (vec![0, 0, 1], vec![0, 1, 2]));
+        for x in [X, Y, X, [-4.0, 0.75, 0.5]] {
+            let [x0, x1, x2] = x;
+            // g₀ = 2x₀ + 1.5x₁ + 2x₀x₁ + x₁², g₁ = −x₂ + x₂², f = 0.5x₁ + 2x₀x₂ + x₁².
+            let want_jac = [2.0 + 2.0 * x1, 1.5 + 2.0 * x0 + 2.0 * x1, -1.0 + 2.0 * x2];
+            let want_grad = [2.0 * x2, 0.5 + 2.0 * x1, 2.0 * x0];
+            let f = nlp.objective(&x, true).expect("f");
+            let mut grad = [0.0; 3];
+            nlp.objective_gradient(&x, false, &mut grad).expect("grad");
+            let mut jac = [0.0; 3];
+            nlp.jacobian_values(&x, false, &mut jac).expect("J");
+            assert_eq!(f, 0.5 * x1 + 2.0 * x0 * x2 + x1 * x1, "eager {eager}");
+            assert_eq!(grad, want_grad, "eager {eager} at {x:?}");
+            assert_eq!(jac, want_jac, "eager {eager} at {x:?}");
+        }
+    }
 }

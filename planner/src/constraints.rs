@@ -218,7 +218,7 @@ impl SegmentConstraint {
         } else if let Some(node) = self.outside_end(q) {
             return self.at_end(node, &y, &dp, &ddp, grad, hess);
         }
-        let (value, fq, fqq) = match self.linear_in_products::<KP>(q) {
+        let (_, fq, fqq) = match self.linear_in_products::<KP>(q) {
             Some(linear) => linear,
             None => {
                 let qd: [Dual2SVec64<KP>; KP] =
@@ -238,6 +238,12 @@ impl SegmentConstraint {
                 (f.re, fq, fqq)
             }
         };
+        // The value Ipopt sees is the values tier's ([`SegmentConstraint::plain`]), bit for bit:
+        // with an eager Hessian the values at a new point come from this pass
+        // (`autodiff::Nlp::set_eager_hessian`), and over the products the same number rounds
+        // differently (one point in ten of the test below). `plain` reads the remembered sines;
+        // only segments that project the obstacle inside, and elastic ones, come here.
+        let value = self.plain(&x[..8], elastic.then(|| x[8]));
         let curved = fqq.is_some();
         let fqq = |i: usize, j: usize| fqq.map_or(0.0, |v| v[i][j]);
         // Step 2a: to y (and σ, as index 6). ∂P/∂y: |a|² → (2a, 0), a·b → (b, a), |b|² → (0, 2b).
@@ -630,10 +636,15 @@ impl Element<7> for VelocityRegularization {
         let (w, t) = (self.weight, v[0]);
         hess.fill(0.0);
         let mut sum = 0.0;
+        // The value on `eval`'s rounding (`(K d)²`, not `K² d²`): with an eager Hessian the
+        // values at a new point come from this pass (`autodiff::Nlp::set_eager_hessian`).
+        let mut value_sum = 0.0;
         for a in 0..3 {
             let k = self.gains[a] * self.gains[a];
             let d = v[1 + a] - v[4 + a];
             sum += k * d * d;
+            let vel = d * self.gains[a];
+            value_sum += vel * vel;
             grad[1 + a] = 2.0 * w * t * k * d;
             grad[4 + a] = -grad[1 + a];
             hess[packed_index(1 + a, 0)] = 2.0 * w * k * d;
@@ -643,7 +654,7 @@ impl Element<7> for VelocityRegularization {
             hess[packed_index(4 + a, 1 + a)] = -2.0 * w * t * k;
         }
         grad[0] = w * sum;
-        t * sum * w
+        t * value_sum * w
     }
 }
 
@@ -704,10 +715,15 @@ mod tests {
         let v = e.second_order(x, &mut g, &mut h);
         let vd = dual_second_order(e, x, &mut gd, &mut hd);
         // The values tier's override is the generic code's number, bitwise; twice, so that the
-        // second call reads the remembered sines.
+        // second call reads the remembered sines. The second order's value is that number too
+        // (the values at a new point come from the second-order pass); against the full dual
+        // evaluation it agrees to `tol_value` only, since `eval` on `f64` and on second-order
+        // duals round differently (for the segment, by up to 2.8e-15 relative over the points
+        // of the test below; the node constraint and the regularization not at all).
         for _ in 0..2 {
             assert_eq!(e.value(x).to_bits(), e.eval(x).to_bits(), "{e:?} at {x:?}");
         }
+        assert_eq!(v.to_bits(), e.value(x).to_bits(), "{e:?} at {x:?}");
         assert!(
             (v - vd).abs() <= tol_value * vd.abs().max(1.0),
             "{e:?}: {v} {vd}"
@@ -747,7 +763,7 @@ mod tests {
                     x[7] = rng.uniform(-1.0, 3.0);
                     x[8] = rng.uniform(0.0, 0.3);
                     let plain: [f64; 8] = std::array::from_fn(|k| x[k]);
-                    let (v, hd) = agrees(&e, &plain, 0.0, 1e-10);
+                    let (v, hd) = agrees(&e, &plain, 1e-14, 1e-10);
                     if variant == ConstraintVariant::Segment {
                         // Against the closest point of the segment, found directly.
                         let t = [0, 1].map(|j| x[7] + x[6] * e.tau[j]);
@@ -763,7 +779,7 @@ mod tests {
                     // ∂²/∂T² (packed (6, 6)): nonzero only through p′ and p″.
                     largest_time_curvature = largest_time_curvature.max(hd[27].abs());
 
-                    agrees(&ElasticSegment(e.clone()), &x, 0.0, 1e-10);
+                    agrees(&ElasticSegment(e.clone()), &x, 1e-14, 1e-10);
                 }
             }
         }
@@ -791,8 +807,8 @@ mod tests {
                     _ => rng.uniform(-1.0, 1.0),
                 });
                 let plain: [f64; 5] = std::array::from_fn(|k| x[k]);
-                agrees(&node, &plain, 1e-14, 1e-12);
-                agrees(&ElasticNode(node.clone()), &x, 1e-14, 1e-12);
+                agrees(&node, &plain, 0.0, 1e-12);
+                agrees(&ElasticNode(node.clone()), &x, 0.0, 1e-12);
             }
         }
         let reg = VelocityRegularization {
@@ -807,7 +823,127 @@ mod tests {
                     rng.uniform(-2.0, 2.0)
                 }
             });
-            agrees(&reg, &x, 1e-13, 1e-13);
+            agrees(&reg, &x, 0.0, 1e-13);
         }
+    }
+
+    /// 300 points, coordinate `k` uniform in `range(k)`.
+    fn random_points<const K: usize>(
+        rng: &mut Lcg,
+        range: impl Fn(usize) -> (f64, f64),
+    ) -> Vec<[f64; K]> {
+        (0..300)
+            .map(|_| {
+                std::array::from_fn(|k| {
+                    let (lo, hi) = range(k);
+                    rng.uniform(lo, hi)
+                })
+            })
+            .collect()
+    }
+
+    /// The first `L` coordinates of each point.
+    fn leading<const K: usize, const L: usize>(points: &[[f64; K]]) -> Vec<[f64; L]> {
+        points
+            .iter()
+            .map(|x| std::array::from_fn(|k| x[k]))
+            .collect()
+    }
+
+    /// Counts the points of `points` where `e`'s [`Element::second_order`] value is not the
+    /// values tier's [`Element::value`] bit for bit (each point twice, so that the second
+    /// evaluation reads the remembered sines).
+    fn value_mismatches<E: Element<K>, const K: usize>(e: &E, points: &[[f64; K]]) -> usize {
+        let (mut g, mut h) = ([0.0; K], vec![0.0; packed_len(K)]);
+        let mut bad = 0;
+        for x in points {
+            for _ in 0..2 {
+                let second = e.second_order(x, &mut g, &mut h);
+                bad += usize::from(second.to_bits() != e.value(x).to_bits());
+            }
+        }
+        bad
+    }
+
+    /// Asserts [`value_mismatches`] zero for a plain element on the leading `K` coordinates of
+    /// the points and for its elastic form on all `KE`; returns the number of points checked.
+    fn plain_and_elastic<A, B, const K: usize, const KE: usize>(
+        plain: &A,
+        elastic: &B,
+        points: &[[f64; KE]],
+    ) -> usize
+    where
+        A: Element<K> + std::fmt::Debug,
+        B: Element<KE> + std::fmt::Debug,
+    {
+        assert_eq!(value_mismatches(plain, &leading(points)), 0, "{plain:?}");
+        assert_eq!(value_mismatches(elastic, points), 0, "{elastic:?}");
+        2 * points.len()
+    }
+
+    /// An NLP whose values are asked for at a new point may take them from the second-order pass
+    /// (`autodiff::Nlp::set_eager_hessian`), so every element's second-order value must be the
+    /// values tier's number bit for bit: the two passes then give Ipopt the same `f` and `g`.
+    /// Checked for every element of the planner's NLPs, every variant and prediction (a turn
+    /// below `TURN_RATE_EPSILON` too), at points whose obstacle projection falls before, on and
+    /// after a segment, and against an independent number: the node constraint's value from
+    /// the distance computed here.
+    #[test]
+    fn every_second_order_value_is_the_values_tiers_bit_for_bit() {
+        let mut rng = Lcg(23);
+        let mut predictions = sample_predictions(1.3).to_vec();
+        predictions.push(Prediction::ConstantTurnRate {
+            velocity: [0.4, 0.3, 0.02],
+            turn_rate: 1e-12,
+        });
+        let mut checked = 0;
+        for prediction in predictions {
+            for variant in [
+                ConstraintVariant::Paper,
+                ConstraintVariant::PaperSquared,
+                ConstraintVariant::Segment,
+            ] {
+                let e = segment(variant, prediction);
+                let points: Vec<[f64; 9]> = random_points(&mut rng, |k| match k {
+                    2 | 5 => (-0.25, 1.75),
+                    6 => (0.5, 8.0),
+                    7 => (-1.0, 3.0),
+                    8 => (0.0, 0.3),
+                    _ => (-1.0, 1.0),
+                });
+                checked += plain_and_elastic::<_, _, 8, 9>(&e, &ElasticSegment(e.clone()), &points);
+            }
+            let node = NodeConstraint {
+                obstacle: segment(ConstraintVariant::Segment, prediction).obstacle,
+                radius: 0.53,
+                tau: 0.35,
+            };
+            let points: Vec<[f64; 6]> = random_points(&mut rng, |k| match k {
+                3 => (0.5, 8.0),
+                4 => (-1.0, 3.0),
+                5 => (0.0, 0.3),
+                _ => (-1.0, 1.0),
+            });
+            checked += plain_and_elastic::<_, _, 5, 6>(&node, &ElasticNode(node.clone()), &points);
+            let plain: Vec<[f64; 5]> = leading(&points);
+            for x in &plain {
+                let c = node.obstacle.position_at_f64(x[4] + x[3] * node.tau);
+                let d: f64 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum();
+                let want = 0.53 * 0.53 - d;
+                assert!((node.value(x) - want).abs() <= 1e-12, "{x:?}");
+            }
+        }
+        let reg = VelocityRegularization {
+            weight: 0.37,
+            gains: [1.0, 0.8, 1.7],
+        };
+        let dynamics = crate::collocation::CollocationDynamics { gain: 1.3 };
+        let points: Vec<[f64; 7]> =
+            random_points(&mut rng, |k| if k == 0 { (0.5, 8.0) } else { (-2.0, 2.0) });
+        assert_eq!(value_mismatches(&reg, &points), 0, "{reg:?}");
+        let three: Vec<[f64; 3]> = leading(&points);
+        assert_eq!(value_mismatches(&dynamics, &three), 0, "{dynamics:?}");
+        checked += 2 * points.len();
+        assert_eq!(checked, 4 * (3 * 2 + 2) * 300 + 2 * 300);
     }
 }

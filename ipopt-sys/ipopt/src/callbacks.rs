@@ -65,12 +65,19 @@ impl CpuLimit {
     }
 }
 
+// `v - v` on purpose: see below.
+#[allow(clippy::eq_op)]
 fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
     // Counting without an early exit compiles to a vector loop; `find` walks value by value, and
-    // every evaluation's output passes through here (2 175 values at each accepted point of the
-    // lab problem at degree 16: f, g, ∇f, and the Jacobian's 1 279 and the Hessian's 657
+    // every evaluation's output passes through here (2 022 values at each accepted point of the
+    // lab problem at degree 16: f, g, ∇f, and the Jacobian's 1 279 and the Hessian's 504
     // nonzeros). The index is looked up only when something is wrong.
-    if values.iter().filter(|v| !v.is_finite()).count() == 0 {
+    //
+    // `v - v` is +0 exactly for every finite `v` and NaN for ±∞ and NaN, so `v - v != 0` is
+    // `!v.is_finite()`; as a floating-point compare it is one instruction per pair of values in
+    // the baseline x86-64 instruction set, where `is_finite`'s test of the exponent bits
+    // compiled to an emulated 64-bit integer compare.
+    if values.iter().filter(|&&v| v - v != 0.0).count() == 0 {
         return None;
     }
     values
@@ -369,6 +376,58 @@ pub(crate) unsafe extern "C" fn intermediate(
                 message,
             });
             FALSE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_non_finite;
+
+    /// The first non-finite entry is found wherever it sits (in the vector body and in the
+    /// remainder), whatever its kind: every value is checked against `f64::is_finite`, over the
+    /// edges of the finite range (±0, subnormals, ±`f64::MAX`) and NaNs of either sign, quiet or
+    /// signalling, with payloads.
+    #[test]
+    fn the_first_non_finite_entry_is_the_one_is_finite_finds() {
+        let finite = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            -f64::from_bits(1),
+            f64::MAX,
+            -f64::MAX,
+            1.0,
+            -3.5e300,
+        ];
+        let bad = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::from_bits(0xfff4_0000_0000_0000),
+            f64::from_bits(0x7fff_ffff_ffff_ffff),
+        ];
+        for len in [0, 1, 3, 4, 7, 8, 33] {
+            let clean: Vec<f64> = (0..len).map(|i| finite[i % finite.len()]).collect();
+            assert_eq!(first_non_finite(&clean), None, "{clean:?}");
+            for at in 0..len {
+                for &b in &bad {
+                    let mut v = clean.clone();
+                    v[at] = b;
+                    // A later bad entry too: the first one is reported.
+                    if at + 2 < len {
+                        v[at + 2] = f64::NAN;
+                    }
+                    let want = v.iter().position(|x| !x.is_finite());
+                    let got = first_non_finite(&v);
+                    assert_eq!(got.map(|(i, _)| i), want, "{v:?}");
+                    assert_eq!(got.map(|(_, x)| x.to_bits()), Some(b.to_bits()));
+                }
+            }
         }
     }
 }
