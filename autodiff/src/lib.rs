@@ -40,9 +40,11 @@
 //! 3. **second derivatives**: second-order duals give value, gradient and Hessian of every instance
 //!    together; if this tier comes first it fills the other two as well.
 //!
-//! With [`Nlp::set_eager_hessian`] a first-derivative request runs the third tier at once, for
-//! elements whose second orders are closed forms: the planner's transcription does, since Ipopt
-//! asks for the Hessian at every accepted point right after the gradient.
+//! With [`Nlp::set_eager_hessian`] any request at a new point (values or first derivatives)
+//! runs the third tier at once, for elements whose second orders are closed forms and give the
+//! values tier's numbers bit for bit: the planner's transcription does, since Ipopt asks for the
+//! derivatives at nearly every point whose values it asked for, and for the Hessian right after
+//! the gradient.
 //!
 //! The point counts as unchanged only if Ipopt says `new_x == false` *and* `x` equals the cached
 //! point bit for bit. `σ` and `λ` are not cached (they change between calls), but the per-instance
