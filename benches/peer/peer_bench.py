@@ -18,6 +18,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import casadi as ca
@@ -593,6 +594,19 @@ def main(argv=None) -> int:
     if a.cold_repeats < 1:
         print("--cold-repeats must be at least 1", file=sys.stderr)
         return 2
+    # A full run takes minutes: find out now, not after it, that the JSON file cannot be
+    # written (its folder, `out/`, is not in a fresh clone).
+    if a.json:
+        folder = os.path.dirname(os.path.abspath(a.json))
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as e:
+            print(f"cannot create the folder of --json {a.json}: {e}", file=sys.stderr)
+            return 2
+        if not os.access(folder, os.W_OK) or (
+                os.path.exists(a.json) and not os.access(a.json, os.W_OK)):
+            print(f"cannot write --json {a.json}", file=sys.stderr)
+            return 2
     out = print
     started = time.time()
     ticks_before = cpu_ticks()
@@ -689,9 +703,18 @@ def main(argv=None) -> int:
             if isinstance(o, (np.floating, np.integer)):
                 return clean(o.item())
             return o
-        with open(a.json, "w") as f:
-            json.dump(clean({"meta": meta, "cold": cold_rows, "warm": warm_rows}), f, indent=1)
-        out(f"wrote {a.json}")
+        text = json.dumps(clean({"meta": meta, "cold": cold_rows, "warm": warm_rows}), indent=1)
+        try:
+            with open(a.json, "w") as f:
+                f.write(text)
+            out(f"wrote {a.json}")
+        except OSError as e:
+            # Keep the run's numbers even if the file went away during the run.
+            fd, spare = tempfile.mkstemp(prefix="peer-benchmark-", suffix=".json")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            print(f"cannot write {a.json} ({e}); wrote {spare} instead", file=sys.stderr)
+            return 1
     return 0
 
 
