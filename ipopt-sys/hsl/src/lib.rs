@@ -53,6 +53,23 @@
 //! the optional [`record`] of the factorizations' inputs, a file opened (and locked per call)
 //! only when `UAVTRAJ_KKT_RECORD` is set.
 //!
+//! # CPU features
+//! The numeric kernels ([`multifrontal::factor_in`], [`supernodal::factor_in`],
+//! [`sparse::factor_rows`], both triangular solves) are compiled twice, for the x86-64 baseline
+//! (SSE2: two `f64` lanes) and for AVX2 + FMA (four), and the first call picks the copy the CPU
+//! runs (the `multiversion` crate: one feature detection per process, then an atomic load per
+//! call). Both copies are one source with the same operations in the same order (Rust neither
+//! fuses a multiply and an add nor reorders a sum on its own), so they give the same factors bit
+//! for bit: on the 58 recorded `ma27bd_` calls of a cold lab solve at N = 16 and 64, the pivoted
+//! factors' digests of the build before and after are equal, natively (AVX2) and under
+//! `qemu-x86_64 -cpu Westmere` (no AVX2), and the lab run's trajectory is byte-identical
+//! (`examples/replay.rs`; the performance log's twenty-fourth step). The bits do depend on the CPU
+//! through faer, which picks its own SIMD kernels at run time: those digests differ between the
+//! two CPUs, with either build. On the same records, a factorization as `ma27bd_` does it took
+//! 743 µs instead of 1097 at N = 64 and 89 instead of 119 at N = 16 (medians of 6 alternating
+//! runs, AMD EPYC with AVX-512). `scripts/test-baseline-cpu` runs this crate's tests under qemu
+//! on a CPU without AVX2, so the baseline copies are tested too.
+//!
 //! # `INFO(1)` values
 //! | value | meaning |
 //! |---|---|

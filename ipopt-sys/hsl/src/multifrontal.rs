@@ -46,6 +46,7 @@
 use crate::sparse::{reset, Symbolic, UpperCsc, NONE};
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
+use multiversion::multiversion;
 
 /// Supernodes of up to this many columns are always merged into their parent by
 /// [`Supernodes::relaxed`].
@@ -452,6 +453,11 @@ pub fn factor(upper: &UpperCsc, sn: &Supernodes, tol: &[f64], u: f64) -> Result<
 
 /// [`factor`] with the lower triangle's pattern `lower` (of `upper`) given and all work arrays
 /// in `ws`; the factors are [`Workspace::factors`].
+///
+/// Compiled for the baseline and for AVX2 + FMA, picked at the first call (see the crate's
+/// *CPU features*). Every helper it calls is `#[inline(always)]`: a helper left out of line is
+/// compiled once, for the baseline, and the AVX2 copy would run its loops two lanes wide.
+#[multiversion(targets("x86_64+avx2+fma"))]
 pub fn factor_in(
     upper: &UpperCsc,
     lower: &Lower,
@@ -772,6 +778,7 @@ pub fn factor_in(
 /// Adds an update matrix (packed lower triangle, indices mapped to the front's positions `map`,
 /// increasing) into the front. The positions mostly come in runs of consecutive ones (a child's
 /// rows below are most of its parent's), so each column is added run by run, as slices.
+#[inline(always)]
 fn add_update(
     front: &mut [f64],
     nf: usize,
@@ -849,6 +856,7 @@ struct Panel {
 /// `L₂₁` columns gathered side by side as `P` (rows: the front positions `U` any of them
 /// touches), `W = P D`, then `F(U, U) −= P Wᵀ`: group by group when the columns fall into
 /// groups with few nonzero rows (true is returned), else as one dense product.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn apply_deferred(
     front: &mut [f64],
@@ -912,6 +920,7 @@ fn apply_deferred(
 
 /// `F(U, U) −= C` for the lower triangle of the `nu × nu` matrix `c` (column-major), `U` the
 /// increasing front positions `upos`.
+#[inline(always)]
 fn scatter_subtract(front: &mut [f64], nf: usize, upos: &[usize], c: &[f64], nu: usize) {
     for (j, &pj) in upos.iter().enumerate() {
         let fc = pj * nf;
@@ -969,6 +978,7 @@ impl Groups {
     /// Reads the children's columns from the factors: the rows (as positions `uidx` in `U`)
     /// where a column is nonzero, or for a 2×2 pivot where either of its two columns is, with
     /// the values there.
+    #[inline(always)]
     fn collect(
         &mut self,
         late: &[Update],
@@ -1055,6 +1065,7 @@ impl Groups {
 
     /// Groups the `k` collected columns; false when the grouped products would not save
     /// enough (the dense product is then used).
+    #[inline(always)]
     fn find(&mut self, nu: usize, k: usize, share: f64) -> bool {
         self.keys.clear();
         self.runs.clear();
@@ -1086,6 +1097,7 @@ impl Groups {
     }
 
     /// The values of column `c` of `W`, into `w`.
+    #[inline(always)]
     fn w_column(&self, c: usize, w: &mut Vec<f64>) {
         let own = self.col_vals(c);
         match self.scale[c] {
@@ -1102,6 +1114,7 @@ impl Groups {
     }
 
     /// Subtracts each group's product from the front.
+    #[inline(always)]
     fn subtract(&mut self, front: &mut [f64], nf: usize, upos: &[usize], tmp: &mut Vec<f64>) {
         let (mut gp, mut gw, mut gpos) = (
             std::mem::take(&mut self.gp),
@@ -1130,6 +1143,7 @@ impl Groups {
     }
 
     /// The collected columns as the dense `nu × k` panels `P` and `W`.
+    #[inline(always)]
     fn dense(&mut self, panel: &mut Vec<f64>, wpanel: &mut Vec<f64>, nu: usize, k: usize) {
         reset(panel, nu * k, 0.0);
         reset(wpanel, nu * k, 0.0);
@@ -1148,6 +1162,7 @@ impl Groups {
 
 /// The lower triangle of `dst = accum(dst) + alpha · P Wᵀ`, at the speed of a dense product
 /// (faer's kernels, sequential).
+#[inline(always)]
 fn lower_product(
     dst: MatMut<'_, f64>,
     accum: Accum,
@@ -1181,6 +1196,7 @@ struct Partial {
 
 /// Swaps positions `k < p` of the front (rows and columns of the trailing matrix, and the rows
 /// of the `L` columns already computed), with their indices and tolerances.
+#[inline(always)]
 fn swap(f: &mut [f64], nf: usize, k: usize, p: usize, idx: &mut [usize], tol: &mut [f64]) {
     if k == p {
         return;
@@ -1206,6 +1222,7 @@ fn swap(f: &mut [f64], nf: usize, k: usize, p: usize, idx: &mut [usize], tol: &m
 /// pivot (`L(c + 1, c) = 0` inside a 2×2 pivot, whose off-diagonal is in `d`) and the trailing
 /// matrix from `npiv` on is the update matrix, the rejected (delayed) variables first. `Err`
 /// gives the pivots eliminated before a fully summed row turned out to be zero.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn partial_factor(
     f: &mut [f64],
@@ -1342,6 +1359,7 @@ fn one_by_one(a: f64, gamma: f64, tol: f64, u: f64) -> Result<bool, ()> {
 /// Whether the first candidate of `choose` at position `k`, column `k` itself, passes as a 1×1
 /// pivot: the same test on the same values (the column must be up to date; nothing else is
 /// read). False also where `choose` would report a singular row; `choose` then says so.
+#[inline(always)]
 fn first_candidate_passes(f: &[f64], nf: usize, k: usize, u: f64, tol: &[f64]) -> bool {
     let gamma = abs_max(&f[k * nf + k + 1..(k + 1) * nf]);
     one_by_one(f[k + k * nf], gamma, tol[k], u) == Ok(true)
@@ -1358,6 +1376,7 @@ pub const WIDE_RUN: usize = 16;
 /// columns `from..nfs` (lower triangle) and the rows below it, each `−= V Wᵀ` with `V` the run's
 /// columns (not yet divided) and `W = V D⁻¹` on the rows `from..nfs`. Rounding differs from
 /// one pivot at a time (no term is skipped, the order is faer's).
+#[inline(always)]
 fn wide_update(
     f: &mut [f64],
     nf: usize,
@@ -1396,6 +1415,7 @@ fn wide_update(
 /// pivots) from the fully summed columns `from..nfs`, rows from each column's diagonal down:
 /// the terms of each entry in pivot order and each skipped where its multiplier is zero, so the
 /// result is the one of `b` rank-1 updates in turn, bit for bit.
+#[inline(always)]
 fn run_update(f: &mut [f64], nf: usize, k: usize, b: usize, from: usize, nfs: usize) {
     let (src, dst) = f.split_at_mut((k + b) * nf);
     let cols = &src[k * nf..];
@@ -1448,6 +1468,7 @@ fn subtract_terms<const Q: usize>(
 /// columns `nfs..nf`, with `L₂₁` the rows `nfs..nf` of the pivot columns. Column by column of
 /// `C`, so each stays in cache while every pivot column is applied to it (the per-pivot rank-1
 /// form streamed the whole block once per pivot).
+#[inline(always)]
 fn schur_update(
     f: &mut [f64],
     nf: usize,
@@ -1501,6 +1522,7 @@ fn schur_update(
 /// Chooses the next pivot among the fully summed positions `k..nfs` of the trailing matrix
 /// `k..nf`, or `None` if none passes the threshold test. `Err` means a fully summed row is
 /// zero: the matrix is singular.
+#[inline(always)]
 fn choose(
     f: &[f64],
     nf: usize,
@@ -1578,6 +1600,7 @@ fn abs_max(s: &[f64]) -> f64 {
 
 /// Largest `|f(i, c)|` of the symmetric front (lower triangle stored, column-major) over the
 /// rows `i` in `k..nf` other than `c` and `skip`.
+#[inline(always)]
 fn column_max(f: &[f64], nf: usize, k: usize, c: usize, skip: usize) -> f64 {
     let mut m = 0.0f64;
     for i in (k..c).filter(|&i| i != skip) {
@@ -1672,6 +1695,9 @@ pub fn solve(fronts_count: usize, ints: &[i32], reals: &[f64], x: &mut [f64]) ->
     })
 }
 
+/// Compiled for the baseline and for AVX2 + FMA, picked at the first call (the crate's *CPU
+/// features*).
+#[multiversion(targets("x86_64+avx2+fma"))]
 fn solve_in(
     fronts_count: usize,
     ints: &[i32],

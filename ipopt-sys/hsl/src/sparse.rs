@@ -4,6 +4,8 @@
 //! The matrix comes as the upper triangle of the *permuted* matrix in compressed columns (column
 //! `k` holds rows `i ≤ k`; duplicates are kept as separate entries and summed when used).
 
+use multiversion::multiversion;
+
 /// "No parent" in the elimination tree.
 pub const NONE: usize = usize::MAX;
 
@@ -451,6 +453,10 @@ impl RowReach {
 
 /// [`factor_in`] with the pattern's [`RowReach`]: the same factors, bit for bit (the same
 /// operations in the same order), the same breakdowns, and `y` a work array of any length.
+///
+/// Compiled for the baseline and for AVX2 + FMA, picked at the first call (the crate's *CPU
+/// features*).
+#[multiversion(targets("x86_64+avx2+fma"))]
 #[allow(clippy::too_many_arguments)]
 pub fn factor_rows(
     a: &UpperCsc,
@@ -482,6 +488,10 @@ pub fn factor_rows(
 }
 
 /// Solves `L D Lᵀ x = b` in place (`x` is in the permuted order).
+///
+/// Compiled for the baseline and for AVX2 + FMA, picked at the first call (the crate's *CPU
+/// features*).
+#[multiversion(targets("x86_64+avx2+fma"))]
 pub fn solve(d: &[f64], colptr: &[i32], li: &[i32], lx: &[f64], x: &mut [f64]) {
     let n = d.len();
     for j in 0..n {

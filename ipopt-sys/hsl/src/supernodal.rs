@@ -18,6 +18,7 @@
 
 use crate::multifrontal::Lower;
 use crate::sparse::{is_no_pivot, reset, Breakdown, Symbolic, UpperCsc, NONE};
+use multiversion::multiversion;
 
 /// The first column of each fundamental supernode of the elimination tree `sym`, and `n` at the
 /// end: column j joins j − 1's when it is its parent and has one entry fewer, which makes column
@@ -232,6 +233,10 @@ pub struct Scratch {
 /// `lx` (`L`'s row indices and values by columns, rows ascending). A pivot `k` with
 /// `|d_k| ≤ tol[k]` (or not finite) and an entry of `L` above `max_l` stop it as there.
 /// Returns the number of negative pivots.
+///
+/// Compiled for the baseline and for AVX2 + FMA, picked at the first call (the crate's *CPU
+/// features*).
+#[multiversion(targets("x86_64+avx2+fma"))]
 #[allow(clippy::too_many_arguments)]
 pub fn factor_in(
     a: &UpperCsc,
