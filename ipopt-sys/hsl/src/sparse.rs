@@ -249,7 +249,7 @@ pub(crate) fn is_no_pivot(dk: f64, terms: f64, tol: f64) -> bool {
 
 /// Numeric factorization into caller storage: `d` (n pivots), `colptr` (n + 1 column pointers
 /// of `L`, filled here), `li`/`lx` (row indices and values of `L`, `sym.nnz` each). `tol[k]`
-/// is the zero-pivot tolerance of pivot `k` (see [`is_no_pivot`] for the rest of the test),
+/// is the zero-pivot tolerance of pivot `k` (see `is_no_pivot` for the rest of the test),
 /// `max_l` the bound on `|L|`.
 /// Returns the number of negative pivots.
 #[allow(clippy::too_many_arguments)]
