@@ -370,3 +370,53 @@ fn shared_derivative_entries_are_summed_afresh_at_every_point() {
         }
     }
 }
+
+/// Jacobian and gradient entries that no element touches hold their linear coefficients at
+/// every point, and the touched ones between them are reset and summed afresh: a dense linear
+/// row with one element in its middle, a row whose linear entry sits before two element entries,
+/// and an objective with a linear-only entry. Against the closed forms, at four points in turn,
+/// with and without the eager Hessian.
+#[test]
+fn untouched_linear_entries_keep_their_coefficients_at_every_point() {
+    for eager in [false, true] {
+        let mut b = NlpBuilder::new(5);
+        let (r0, r1) = (b.add_constraint(0.0, 1.0), b.add_constraint(0.0, 1.0));
+        for (col, c) in [1.0, 2.0, 3.0, 4.0, 5.0].into_iter().enumerate() {
+            b.add_linear(Target::Constraint(r0), col, c);
+        }
+        b.add_linear(Target::Constraint(r1), 0, -1.0);
+        b.add_linear(Target::Objective, 4, 7.0);
+        b.add_group(vec![
+            (Product, [1, 3], Target::Constraint(r1)),
+            (Product, [0, 0], Target::Objective),
+        ]);
+        b.add_group(vec![(Square, [2], Target::Constraint(r0))]);
+        let mut nlp = b.build().expect("builds");
+        nlp.set_eager_hessian(eager);
+        let mut rows = vec![0; nlp.jacobian_nonzeros()];
+        let mut cols = rows.clone();
+        Problem::jacobian_structure(&nlp, &mut rows, &mut cols);
+        assert_eq!(
+            (rows, cols),
+            (vec![0, 0, 0, 0, 0, 1, 1, 1], vec![0, 1, 2, 3, 4, 0, 1, 3])
+        );
+        for x in [
+            [1.0, 2.0, 3.0, 4.0, 5.0],
+            [-0.5, 0.25, -2.0, 3.5, 1.0],
+            [1.0, 2.0, 3.0, 4.0, 5.0],
+            [0.0, -1.0, 0.5, -3.0, 2.0],
+        ] {
+            // g₀ = x₀ + 2x₁ + 3x₂ + 4x₃ + 5x₄ + x₂², g₁ = −x₀ + x₁x₃, f = 7x₄ + x₀².
+            let want_jac = [1.0, 2.0, 3.0 + 2.0 * x[2], 4.0, 5.0, -1.0, x[3], x[1]];
+            let want_grad = [2.0 * x[0], 0.0, 0.0, 0.0, 7.0];
+            let f = nlp.objective(&x, true).expect("f");
+            let mut grad = [0.0; 5];
+            nlp.objective_gradient(&x, false, &mut grad).expect("grad");
+            let mut jac = [0.0; 8];
+            nlp.jacobian_values(&x, false, &mut jac).expect("J");
+            assert_eq!(f, 7.0 * x[4] + x[0] * x[0], "eager {eager}");
+            assert_eq!(grad, want_grad, "eager {eager} at {x:?}");
+            assert_eq!(jac, want_jac, "eager {eager} at {x:?}");
+        }
+    }
+}
