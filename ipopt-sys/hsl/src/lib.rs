@@ -62,11 +62,11 @@
 //! fuses a multiply and an add nor reorders a sum on its own), so they give the same factors bit
 //! for bit: on the 58 recorded `ma27bd_` calls of a cold lab solve at N = 16 and 64, the pivoted
 //! factors' digests of the build before and after are equal, natively (AVX2) and under
-//! `qemu-x86_64 -cpu Westmere` (no AVX2) (the digests from `examples/replay.rs`), and the lab
-//! run's `trajectory.csv` is byte-identical with either build's `libhsl.so` (`uavtraj run
+//! `qemu-x86_64 -cpu Westmere`, which has no AVX2 (digests from `examples/replay.rs`), and the
+//! lab run's `trajectory.csv` is byte-identical with either build's `libhsl.so` (`uavtraj run
 //! scenarios/lab.toml --out DIR`; the performance log's twenty-fourth step). The bits do depend
-//! on the CPU through faer, which picks its own SIMD kernels at run time: those digests differ between the
-//! two CPUs, with either build. On the same records, a factorization as `ma27bd_` does it took
+//! on the CPU through faer, which picks its own SIMD kernels at run time: those digests differ
+//! between the two CPUs, with either build. On the same records, a factorization as `ma27bd_` does it took
 //! 743 µs instead of 1097 at N = 64 and 89 instead of 119 at N = 16 (medians of 6 alternating
 //! runs, AMD EPYC with AVX-512). `scripts/test-baseline-cpu` runs this crate's tests under qemu
 //! on a CPU without AVX2, so the baseline copies are tested too.
