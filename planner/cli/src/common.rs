@@ -143,6 +143,79 @@ pub struct ScenarioArgs {
     pub linear_solver: Option<planner::planner::LinearSolverKind>,
 }
 
+/// Raw Ipopt options for the solves of one command, by Ipopt's own names: for experiments that
+/// the scenario's `[solver]` table cannot express (another barrier strategy, other warm-start
+/// pushes). The planner's own choices are documented at `planner::SolverConfig`; these are
+/// merged over them, so each one you give wins.
+#[derive(Debug, Args)]
+pub struct IpoptOptionArgs {
+    /// An Ipopt option for every solve, cold and warm, NAME=VALUE (repeatable; merged last, so
+    /// it wins over the planner's own, the iteration caps included when NAME is `max_iter`). The
+    /// value's type follows how it is written: `100` an integer, `1e-6` or `1.0` a number,
+    /// anything else a string; Ipopt checks name, type and range before the first solve.
+    /// `print_level` above 0 writes Ipopt's log to standard output, ahead of `--json`'s
+    /// document; `output_file=PATH` with `file_print_level=5` keeps it apart.
+    #[arg(long = "ipopt-option", value_name = "NAME=VALUE", value_parser = parse_ipopt_option)]
+    pub every_solve: Vec<(String, ipopt::OptionValue)>,
+    /// An Ipopt option for warm re-solves only, NAME=VALUE (repeatable), merged over the
+    /// planner's warm options (`mu_init 1e-9`, the warm-start pushes; see `planner::warm`) and
+    /// over `--ipopt-option`.
+    #[arg(long = "warm-option", value_name = "NAME=VALUE", value_parser = parse_ipopt_option)]
+    pub warm_only: Vec<(String, ipopt::OptionValue)>,
+}
+
+impl IpoptOptionArgs {
+    /// The scenario's planner with these options merged into its settings (and checked by
+    /// Ipopt: an unknown name, a wrong type or a value out of range is an error naming it).
+    pub fn planner(&self, scenario: &Scenario) -> Result<planner::Planner, planner::PlanError> {
+        let mut config = scenario.solver_config();
+        for (name, value) in &self.every_solve {
+            config.extra_options.set(name, value.clone());
+        }
+        for (name, value) in &self.warm_only {
+            config.warm_options.set(name, value.clone());
+        }
+        scenario.planner_with(&config)
+    }
+}
+
+/// `NAME=VALUE` as an Ipopt option: an integer if VALUE is one (digits, an optional sign), a
+/// number if it parses as one, else a string.
+fn parse_ipopt_option(s: &str) -> Result<(String, ipopt::OptionValue), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}` is not NAME=VALUE (e.g. mu_strategy=adaptive)"))?;
+    let name = name.trim();
+    let value = value.trim();
+    if name.is_empty() || name.contains(char::is_whitespace) {
+        return Err(format!("`{name}` is not an Ipopt option name"));
+    }
+    if value.is_empty() {
+        return Err(format!("option `{name}` has no value"));
+    }
+    if name == "linear_solver" {
+        // Ipopt's own option would bypass the loading of the built-in library
+        // (`ipopt::Options::with_linear_solver`).
+        return Err("use --linear-solver to choose the linear solver".into());
+    }
+    let digits = value.strip_prefix(['+', '-']).unwrap_or(value);
+    let v = if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+        ipopt::OptionValue::Int(
+            value
+                .parse::<i32>()
+                .map_err(|_| format!("option `{name}`: {value} does not fit an Ipopt integer"))?,
+        )
+    } else if let Ok(x) = value.parse::<f64>() {
+        if !x.is_finite() {
+            return Err(format!("option `{name}`: {value} is not a finite number"));
+        }
+        ipopt::OptionValue::Num(x)
+    } else {
+        ipopt::OptionValue::Str(value.to_owned())
+    };
+    Ok((name.to_owned(), v))
+}
+
 fn parse_linear(s: &str) -> Result<planner::planner::LinearSolverKind, String> {
     match s {
         "mumps" => Ok(planner::planner::LinearSolverKind::Mumps),

@@ -1,6 +1,10 @@
 //! `--max-iterations` and `--warm-max-iterations` reach the solves they cap (the peer benchmark
 //! uses them to give our side Ipopt's default limits, those CasADi runs with), and a zero is
 //! refused by the scenario validator, naming the field.
+//!
+//! `--ipopt-option` and `--warm-option` (`uavtraj solve`, `uavtraj peer-sequence`) reach the
+//! solves they name and only those, typed as written; a bad name, type or value is refused before
+//! any solve, naming the option.
 
 use std::process::{Command, Output};
 
@@ -86,5 +90,111 @@ fn a_zero_cap_names_its_field() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{flag}: {err}");
         assert!(err.contains(field), "{flag}: {err}");
+    }
+}
+
+fn sequence(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["peer-sequence", "--nodes", "16", "--steps", "2"];
+    args.extend(&ONE_ATTEMPT[..5]);
+    args.extend(extra);
+    json(&uavtraj(&args))
+}
+
+#[test]
+fn a_warm_option_reaches_the_warm_solves_only() {
+    // Ipopt's `max_iter` of 2 for warm solves: the lab's warm re-solves at N = 16 take 3 or more
+    // iterations (`the_warm_cap_stops_the_warm_attempt_only` checks > 1 at the default
+    // cap), so 2 is the option's doing; the cold solve is not capped by it.
+    let v = sequence(&["--warm-option", "max_iter=2"]);
+    assert_eq!(v["cold"]["converged"], true, "{}", v["cold"]);
+    assert!(
+        v["cold"]["iterations"].as_i64().unwrap() > 2,
+        "{}",
+        v["cold"]
+    );
+    for step in v["steps"].as_array().unwrap() {
+        let first = &step["attempts"][0];
+        assert_eq!(first["warm"], true, "{step}");
+        assert_eq!(first["iterations"], 2, "{step}");
+        assert_eq!(first["status"], "maximum_iterations_exceeded", "{step}");
+    }
+}
+
+#[test]
+fn an_option_for_every_solve_reaches_the_cold_solve_and_a_warm_one_wins_over_it() {
+    let mut args = vec!["solve", "--nodes", "16", "--ipopt-option", "max_iter=3"];
+    args.extend(ONE_ATTEMPT);
+    let v = json(&uavtraj(&args));
+    assert_eq!(v["iterations"], 3, "{v}");
+    assert_eq!(v["status"], "maximum_iterations_exceeded", "{v}");
+
+    // For warm solves, a `--warm-option` of the same name is merged over `--ipopt-option`.
+    let v = sequence(&[
+        "--ipopt-option",
+        "max_iter=40",
+        "--warm-option",
+        "max_iter=1",
+    ]);
+    assert_eq!(v["cold"]["converged"], true, "{}", v["cold"]);
+    for step in v["steps"].as_array().unwrap() {
+        assert_eq!(step["attempts"][0]["iterations"], 1, "{step}");
+    }
+}
+
+#[test]
+fn values_are_typed_as_written() {
+    // `mu_init` is a real option: `1e-6` is a number and accepted, `1` an integer and refused.
+    let mut args = vec!["solve", "--nodes", "8", "--ipopt-option", "mu_init=1e-6"];
+    args.extend(ONE_ATTEMPT);
+    let v = json(&uavtraj(&args));
+    assert_eq!(v["converged"], true, "{v}");
+    let o = uavtraj(&["solve", "--nodes", "8", "--ipopt-option", "mu_init=1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("mu_init") && err.contains("expects a number, got integer 1"),
+        "{err}"
+    );
+    // A word is a string: one that is not among the option's settings is refused as such.
+    let o = uavtraj(&["solve", "--nodes", "8", "--warm-option", "mu_strategy=fast"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("mu_strategy") && err.contains("\"fast\" is not one of its settings"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_options_are_refused_with_their_name() {
+    for (flag, given, expected) in [
+        (
+            "--ipopt-option",
+            "no_such_option=3",
+            "unknown Ipopt option `no_such_option`",
+        ),
+        (
+            "--warm-option",
+            "no_such_option=3",
+            "unknown Ipopt option `no_such_option`",
+        ),
+        ("--ipopt-option", "max_iter=-1", "outside its range"),
+        ("--ipopt-option", "mu_init", "is not NAME=VALUE"),
+        ("--ipopt-option", "=3", "is not an Ipopt option name"),
+        ("--ipopt-option", "tol=", "has no value"),
+        ("--ipopt-option", "tol=nan", "is not a finite number"),
+        (
+            "--ipopt-option",
+            "max_iter=99999999999",
+            "does not fit an Ipopt integer",
+        ),
+        ("--ipopt-option", "linear_solver=ma27", "--linear-solver"),
+    ] {
+        for command in ["solve", "peer-sequence"] {
+            let o = uavtraj(&[command, "--nodes", "8", flag, given]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{command} {flag} {given}: {err}");
+            assert!(err.contains(expected), "{command} {flag} {given}: {err}");
+        }
     }
 }
