@@ -288,6 +288,10 @@ pub mod shim {
         /// Clears every option and recreates the console journal as a new application has it.
         /// 0 on success.
         pub fn uavtraj_ipopt_app_reset(app: *mut c_void) -> c_int;
+        /// Removes every journal of the application: nothing it does prints (a refused option
+        /// would print its refusal and documentation to standard output). 0 on success; a
+        /// later [`uavtraj_ipopt_app_reset`] restores the console journal.
+        pub fn uavtraj_ipopt_app_mute(app: *mut c_void) -> c_int;
         /// Sets a string option: 1 if Ipopt took it, 0 if not.
         pub fn uavtraj_ipopt_app_set_str(
             app: *mut c_void,

@@ -271,6 +271,23 @@ int uavtraj_ipopt_app_reset(void* app)
    }
 }
 
+/// Removes every journal of the application, so that nothing it does prints: Ipopt's options
+/// list writes a refusal, with the option's documentation, to the console journal at once,
+/// before any print_level is read. 0 on success. A later uavtraj_ipopt_app_reset restores the
+/// console journal.
+int uavtraj_ipopt_app_mute(void* app)
+{
+   try
+   {
+      static_cast<Ipopt::IpoptApplication*>(app)->Jnlst()->DeleteAllJournals();
+      return 0;
+   }
+   catch( ... )
+   {
+      return -1;
+   }
+}
+
 /// Sets a string option: 1 if Ipopt took it, 0 if it refused it (or threw).
 int uavtraj_ipopt_app_set_str(void* app, const char* keyword, const char* value)
 {

@@ -17,7 +17,9 @@
 //! pivoted factors, and a digest of the pivoted factors' bits (equal digests: the same factors,
 //! bit for bit). Last, the unpivoted attempt alone with each of its two kernels (supernodal and
 //! up-looking, whichever `ma27bd_` would pick), per successful and per failed call (the fastest
-//! of the `K` passes of each call), and how far apart their factors are. `--inertia OUT` writes
+//! of the `K` passes of each call), and how far apart their factors are, beside the pivoted
+//! path's fastest pass on the same two sets of calls (whether the attempt pays where `ma27bd_`
+//! does not run it first depends on that pair). `--inertia OUT` writes
 //! the negative-eigenvalue count of every call, one per line, to compare two builds.
 
 use hsl::multifrontal::{self, Supernodes};
@@ -223,15 +225,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // digests, bit-identical factors.
     let mut digest = 0xcbf2_9ce4_8422_2325u64;
     let mut seconds = 0.0;
+    // The fastest pass of each call too, to set beside the unpivoted attempt's below.
+    let mut pivoted_fastest = Vec::with_capacity(calls.len());
     for (c, &k) in calls.iter().zip(&which) {
         let p = &mut patterns[k];
         let tol = p.load(c);
         let u = c.u.clamp(hsl::MIN_PIVOTED_THRESHOLD, 0.5);
+        let mut fastest = f64::INFINITY;
         for pass in 0..=repeat {
             let started = Instant::now();
             let ok = multifrontal::factor_in(&p.mat, &p.lower, &p.sn, &tol, u, &mut ws).is_ok();
+            let elapsed = started.elapsed().as_secs_f64();
+            if pass > 0 || repeat == 0 {
+                fastest = fastest.min(elapsed);
+            }
             if pass > 0 {
-                seconds += started.elapsed().as_secs_f64();
+                seconds += elapsed;
             } else if ok {
                 let f = ws.factors();
                 delayed += f.delayed;
@@ -245,6 +254,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
+        pivoted_fastest.push(fastest);
     }
     let mean = |v: usize| v as f64 / calls.len() as f64;
     println!(
@@ -265,7 +275,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut up_ok, mut up_bad, mut sn_ok, mut sn_bad) = (0.0, 0.0, 0.0, 0.0);
     let (mut apart, mut disagree) = (0.0f64, 0usize);
     let (mut rows_y, mut rr_ok, mut rr_bad, mut rows_differ) = (Vec::new(), 0.0, 0.0, 0usize);
-    for (c, &k) in calls.iter().zip(&which) {
+    let (mut piv_ok, mut piv_bad) = (0.0, 0.0);
+    for ((c, &k), &piv) in calls.iter().zip(&which).zip(&pivoted_fastest) {
         let p = &mut patterns[k];
         let tol = p.load(c);
         let (sym, blocks) = (&p.sym, &p.blocks);
@@ -338,6 +349,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         match r_up {
             Ok(_) => {
                 ok_n += 1;
+                piv_ok += piv;
                 up_ok += s_up;
                 sn_ok += s_sn;
                 rr_ok += s_rr;
@@ -352,6 +364,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             Err(sparse::Breakdown::Pivot(at) | sparse::Breakdown::Growth(at)) => {
                 bad_n += 1;
+                piv_bad += piv;
                 up_bad += s_up;
                 sn_bad += s_sn;
                 rr_bad += s_rr;
@@ -372,6 +385,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "up-looking with each row's reach worked out once: {:.1} us per success, {:.1} us per failure; {rows_differ} calls differ from the up-looking kernel in outcome or bits",
         us(rr_ok, ok_n),
         us(rr_bad, bad_n),
+    );
+    // Whether running the attempt first pays depends on what the pivoted path costs on the calls
+    // the attempt would factor: where it factors, few pivots are delayed.
+    println!(
+        "pivoted alone on the same calls (fastest pass): {:.1} us per call the unpivoted attempt factors, {:.1} us per call it does not",
+        us(piv_ok, ok_n),
+        us(piv_bad, bad_n),
     );
     if let Some(out) = inertia_out {
         let text: String = negative.iter().map(|v| format!("{v}\n")).collect();

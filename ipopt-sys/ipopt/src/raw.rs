@@ -141,6 +141,17 @@ impl Application {
         }
     }
 
+    /// Removes the application's journals: until the next [`Application::reset`] nothing it
+    /// does prints, not even the refusal of an option (which Ipopt writes to standard output
+    /// with the option's documentation).
+    pub(crate) fn mute(&mut self) -> Result<(), SolveError> {
+        // SAFETY: a live application, used by this thread only (`&mut self`).
+        match unsafe { shim::uavtraj_ipopt_app_mute(self.ptr.as_ptr()) } {
+            0 => Ok(()),
+            _ => Err(SolveError::CreateFailed),
+        }
+    }
+
     /// Sets one option; false if Ipopt refuses it.
     pub(crate) fn set(&mut self, name: &CString, value: &CValue) -> bool {
         let app = self.ptr.as_ptr();

@@ -6,7 +6,7 @@
 
 use crate::error::SolveError;
 use crate::options::{OptionValue, Options};
-use crate::raw::{to_c_options, with_ipopt_lock, CValue, ProblemGuard};
+use crate::raw::{to_c_options, with_ipopt_lock, Application, CValue, ProblemGuard};
 use std::collections::HashMap;
 use std::ffi::CString;
 use std::sync::OnceLock;
@@ -24,8 +24,8 @@ pub(crate) fn validate(options: &Options) -> Result<(), SolveError> {
         return Ok(());
     }
     let (rejected, _) = with_ipopt_lock(|| {
-        let scratch = scratch_problem()?;
-        Ok::<_, SolveError>(c.iter().position(|(n, v)| !scratch.set(n, v)))
+        let mut probe = muted_application()?;
+        Ok::<_, SolveError>(c.iter().position(|(n, v)| !probe.set(n, v)))
     });
     match rejected? {
         None => Ok(()),
@@ -105,11 +105,21 @@ fn numeric_is_real(name: &str, default: &str) -> bool {
         return true;
     };
     let (ok, _) = with_ipopt_lock(|| {
-        scratch_problem()
-            .map(|p| p.set(&key, &value))
+        muted_application()
+            .map(|mut p| p.set(&key, &value))
             .unwrap_or(true)
     });
     ok
+}
+
+/// An application to try options on that prints nothing: Ipopt writes the refusal of an option,
+/// with the option's documentation, to standard output as soon as it is set, which would land
+/// in the middle of a program's own output (`uavtraj solve --json`, a C client's). Its solves
+/// never run.
+fn muted_application() -> Result<Application, SolveError> {
+    let mut app = Application::new(false)?;
+    app.mute()?;
+    Ok(app)
 }
 
 fn documented() -> &'static HashMap<String, Kind> {
@@ -191,7 +201,8 @@ fn parse_documentation(text: &str) -> HashMap<String, Kind> {
     out
 }
 
-/// A one-variable problem that options can be tried on. Its callbacks are never called.
+/// A one-variable problem whose solve prints Ipopt's documentation of its options (see
+/// [`read_documentation`]). Its callbacks are never called.
 fn scratch_problem() -> Result<ProblemGuard, SolveError> {
     unsafe extern "C" fn f(
         _: i32,

@@ -4,7 +4,7 @@
 //!
 //! `--ipopt-option` and `--warm-option` (`uavtraj solve`, `uavtraj peer-sequence`) reach the
 //! solves they name and only those, typed as written; a bad name, type or value is refused before
-//! any solve, naming the option.
+//! any solve, naming the option, with nothing on standard output.
 
 use std::process::{Command, Output};
 
@@ -155,6 +155,11 @@ fn values_are_typed_as_written() {
         err.contains("mu_init") && err.contains("expects a number, got integer 1"),
         "{err}"
     );
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     // A word is a string: one that is not among the option's settings is refused as such.
     let o = uavtraj(&["solve", "--nodes", "8", "--warm-option", "mu_strategy=fast"]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -162,6 +167,11 @@ fn values_are_typed_as_written() {
     assert!(
         err.contains("mu_strategy") && err.contains("\"fast\" is not one of its settings"),
         "{err}"
+    );
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
     );
 }
 
@@ -195,6 +205,10 @@ fn bad_options_are_refused_with_their_name() {
             let err = String::from_utf8_lossy(&o.stderr);
             assert_eq!(o.status.code(), Some(2), "{command} {flag} {given}: {err}");
             assert!(err.contains(expected), "{command} {flag} {given}: {err}");
+            // Ipopt prints a refusal and the option's documentation to standard output unless
+            // the application that tries the option is muted.
+            let out = String::from_utf8_lossy(&o.stdout);
+            assert!(out.is_empty(), "{command} {flag} {given}: stdout {out}");
         }
     }
 }
