@@ -141,42 +141,20 @@ pub struct ScenarioArgs {
     /// itself auto.
     #[arg(long, value_parser = parse_linear)]
     pub linear_solver: Option<planner::planner::LinearSolverKind>,
-}
-
-/// Raw Ipopt options for the solves of one command, by Ipopt's own names: for experiments that
-/// the scenario's `[solver]` table cannot express (another barrier strategy, other warm-start
-/// pushes). The planner's own choices are documented at `planner::SolverConfig`; these are
-/// merged over them, so each one you give wins.
-#[derive(Debug, Args)]
-pub struct IpoptOptionArgs {
-    /// An Ipopt option for every solve, cold and warm, NAME=VALUE (repeatable; merged last, so
-    /// it wins over the planner's own, the iteration caps included when NAME is `max_iter`). The
-    /// value's type follows how it is written: `100` an integer, `1e-6` or `1.0` a number,
-    /// anything else a string; Ipopt checks name, type and range before the first solve.
-    /// `print_level` above 0 writes Ipopt's log to standard output, ahead of `--json`'s
-    /// document; `output_file=PATH` with `file_print_level=5` keeps it apart.
+    /// An Ipopt option for every solve, cold and warm, NAME=VALUE (repeatable; sets
+    /// solver.ipopt.NAME). Merged last over the planner's own options, so it wins, the
+    /// iteration caps included when NAME is `max_iter`. The value's type follows how it is
+    /// written: `100` an integer, `1e-6` or `1.0` a number, anything else a string; Ipopt checks
+    /// name, type and range before the first solve. `print_level` above 0 writes Ipopt's log to
+    /// standard output, ahead of any JSON document; `output_file=PATH` with `file_print_level=5`
+    /// keeps it apart.
     #[arg(long = "ipopt-option", value_name = "NAME=VALUE", value_parser = parse_ipopt_option)]
-    pub every_solve: Vec<(String, ipopt::OptionValue)>,
-    /// An Ipopt option for warm re-solves only, NAME=VALUE (repeatable), merged over the
-    /// planner's warm options (`mu_init 1e-9`, the warm-start pushes; see `planner::warm`) and
-    /// over `--ipopt-option`.
+    pub ipopt_options: Vec<(String, ipopt::OptionValue)>,
+    /// An Ipopt option for warm re-solves only, NAME=VALUE (repeatable; sets
+    /// solver.warm_ipopt.NAME), merged over the planner's warm options (`mu_init 1e-9`, the
+    /// warm-start pushes; see `planner::warm`) and over `--ipopt-option`.
     #[arg(long = "warm-option", value_name = "NAME=VALUE", value_parser = parse_ipopt_option)]
-    pub warm_only: Vec<(String, ipopt::OptionValue)>,
-}
-
-impl IpoptOptionArgs {
-    /// The scenario's planner with these options merged into its settings (and checked by
-    /// Ipopt: an unknown name, a wrong type or a value out of range is an error naming it).
-    pub fn planner(&self, scenario: &Scenario) -> Result<planner::Planner, planner::PlanError> {
-        let mut config = scenario.solver_config();
-        for (name, value) in &self.every_solve {
-            config.extra_options.set(name, value.clone());
-        }
-        for (name, value) in &self.warm_only {
-            config.warm_options.set(name, value.clone());
-        }
-        scenario.planner_with(&config)
-    }
+    pub warm_options: Vec<(String, ipopt::OptionValue)>,
 }
 
 /// `NAME=VALUE` as an Ipopt option: an integer if VALUE is one (digits, an optional sign), a
@@ -288,6 +266,14 @@ impl ScenarioArgs {
         }
         if let Some(l) = self.linear_solver {
             s.solver.linear_solver = l;
+        }
+        for (name, value) in &self.ipopt_options {
+            s.solver.ipopt.insert(name.clone(), value.clone().into());
+        }
+        for (name, value) in &self.warm_options {
+            s.solver
+                .warm_ipopt
+                .insert(name.clone(), value.clone().into());
         }
         s.validate()?;
         Ok(s)

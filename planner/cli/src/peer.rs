@@ -4,7 +4,7 @@
 //! warm receding-horizon sequence and prints, per step, the problem, the shifted starting point
 //! it used and its result.
 
-use crate::common::{IpoptOptionArgs, ScenarioArgs};
+use crate::common::ScenarioArgs;
 use clap::Args;
 use planner::{Budget, Plan, Planner, SolveMode};
 use serde_json::{json, Value};
@@ -16,8 +16,6 @@ use std::process::ExitCode;
 pub struct SequenceArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    #[command(flatten)]
-    pub ipopt: IpoptOptionArgs,
     /// Warm re-solves after the cold one.
     #[arg(long, default_value_t = 20)]
     pub steps: usize,
@@ -150,7 +148,7 @@ pub fn run_sequence(args: SequenceArgs) -> Result<ExitCode, Box<dyn std::error::
     }
     let scenario: Scenario = args.scenario.load()?;
     let predictor = scenario.effective_predictor();
-    let mut planner = args.ipopt.planner(&scenario)?;
+    let mut planner = scenario.planner()?;
     let layout = layout_json(&planner)?;
     let cold = planner.solve(SolveMode::Cold, &Budget::default())?;
     let cold_x0 = initial_point(&mut planner);

@@ -1,6 +1,6 @@
 //! `uavtraj solve`.
 
-use crate::common::{at_path, outln, IpoptOptionArgs, ScenarioArgs};
+use crate::common::{at_path, outln, ScenarioArgs};
 use autodiff::{check_derivatives, CheckSettings};
 use clap::Args;
 use lab::report::{draw_top_view, write_plan_csv, TopView};
@@ -14,8 +14,6 @@ use std::process::ExitCode;
 pub struct SolveArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    #[command(flatten)]
-    pub ipopt: IpoptOptionArgs,
     /// Print the result as JSON (status, iterations, T, clearance certificate, solve time).
     #[arg(long)]
     pub json: bool,
@@ -34,7 +32,7 @@ pub struct SolveArgs {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let scenario = args.scenario.load()?;
-    let mut planner = args.ipopt.planner(&scenario)?;
+    let mut planner = scenario.planner()?;
     let plan = planner.solve(SolveMode::Cold, &Budget::default())?;
     // The cold solve started from the fresh guess, which is still the NLP's starting point.
     let emitted = if args.emit_iterates {

@@ -200,7 +200,7 @@ fn bad_options_are_refused_with_their_name() {
         ),
         ("--ipopt-option", "linear_solver=ma27", "--linear-solver"),
     ] {
-        for command in ["solve", "peer-sequence"] {
+        for command in ["solve", "peer-sequence", "run"] {
             let o = uavtraj(&[command, "--nodes", "8", flag, given]);
             let err = String::from_utf8_lossy(&o.stderr);
             assert_eq!(o.status.code(), Some(2), "{command} {flag} {given}: {err}");
@@ -210,5 +210,21 @@ fn bad_options_are_refused_with_their_name() {
             let out = String::from_utf8_lossy(&o.stdout);
             assert!(out.is_empty(), "{command} {flag} {given}: stdout {out}");
         }
+    }
+}
+
+#[test]
+fn a_scenarios_warm_ipopt_table_reaches_the_warm_solves() {
+    // The flags set `solver.ipopt` and `solver.warm_ipopt`; a scenario file can set them too.
+    let lab = include_str!("../../../scenarios/lab.toml");
+    let dir = std::env::temp_dir().join(format!("uavtraj-warm-ipopt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("lab-warm-ipopt.toml");
+    std::fs::write(&path, format!("{lab}\n[solver.warm_ipopt]\nmax_iter = 2\n")).unwrap();
+    let v = sequence(&[path.to_str().unwrap()]);
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(v["cold"]["converged"], true, "{}", v["cold"]);
+    for step in v["steps"].as_array().unwrap() {
+        assert_eq!(step["attempts"][0]["iterations"], 2, "{step}");
     }
 }

@@ -2,7 +2,7 @@
 //! `experiment.latency_s`, `uav.start[2]`): how sweeps and Monte Carlo draws override a base
 //! scenario. Unknown paths are errors, checked against the schema.
 
-use sim::scenario::{ObstacleMotion, ObstacleSpec, Scenario, ScenarioError};
+use sim::scenario::{IpoptValue, ObstacleMotion, ObstacleSpec, Scenario, ScenarioError};
 
 /// Whether `doc` has a value at the field `path` (`obstacles[2].speed`): every key exists and every
 /// index is within its array. A malformed path has none.
@@ -69,11 +69,19 @@ fn parse_path(path: &str) -> Result<Vec<Seg<'_>>, ScenarioError> {
 /// A document holding every key the schema knows, used to reject unknown paths in [`set_path`]:
 /// the lab scenario with every optional key present, and one obstacle holding the keys of all
 /// four motions.
+/// The key of a template table that takes any key (`solver.ipopt`, `solver.warm_ipopt`): no
+/// path can name it, since [`parse_path`] takes letters, digits, `_` and `-` only.
+const ANY_KEY: &str = "*";
+
 fn schema_template() -> toml::Value {
     let mut s = Scenario::lab();
     s.uav.waypoints = vec![[0.0; 3]];
     s.bounds.initial_speed = Some([0.0; 3]);
     s.experiment.manoeuvre_reaction_s = Some(0.0);
+    // The raw Ipopt tables take any option name: `ANY_KEY` stands for every key of them.
+    for table in [&mut s.solver.ipopt, &mut s.solver.warm_ipopt] {
+        table.insert(ANY_KEY.into(), IpoptValue::Str(String::new()));
+    }
     let motions = [
         ObstacleMotion::Static { position: [0.0; 3] },
         ObstacleMotion::Line {
@@ -141,7 +149,9 @@ pub fn set_path(
     for (n, seg) in segs.iter().enumerate() {
         match *seg {
             Seg::Key(key) => {
-                let t_child = tmpl.and_then(|t| t.as_table()).and_then(|t| t.get(key));
+                let t_child = tmpl
+                    .and_then(|t| t.as_table())
+                    .and_then(|t| t.get(key).or_else(|| t.get(ANY_KEY)));
                 if t_child.is_none() {
                     let place = if walked.is_empty() {
                         "the scenario".to_string()
@@ -317,5 +327,50 @@ mod tests {
         let s = Scenario::from_toml_value(d).unwrap();
         assert_eq!(s.experiment.duration_s, 20.0);
         assert_eq!(s.bounds.initial_speed, Some([0.1; 3]));
+    }
+
+    #[test]
+    fn the_raw_ipopt_tables_take_any_option_name() {
+        let mut doc = Scenario::lab().to_toml_value().unwrap();
+        // Neither table is in the lab's document: both are made on the way.
+        set_path(
+            &mut doc,
+            "solver.warm_ipopt.max_iter",
+            toml::Value::Integer(5),
+        )
+        .unwrap();
+        set_path(
+            &mut doc,
+            "solver.ipopt.mu_strategy",
+            toml::Value::String("adaptive".into()),
+        )
+        .unwrap();
+        let s = Scenario::from_toml_value(doc.clone()).unwrap();
+        assert_eq!(s.solver.warm_ipopt.len(), 1);
+        assert_eq!(
+            s.solver_config().warm_options.get("max_iter"),
+            Some(&ipopt::OptionValue::Int(5))
+        );
+        assert_eq!(
+            s.solver_config().extra_options.get("mu_strategy"),
+            Some(&ipopt::OptionValue::Str("adaptive".into()))
+        );
+        // Any name passes the path check; Ipopt refuses an unknown one when the scenario loads.
+        set_path(&mut doc, "solver.ipopt.no_such_option", f(1.0)).unwrap();
+        match Scenario::from_toml_value(doc.clone()) {
+            Err(ScenarioError::Invalid { field, .. }) => {
+                assert_eq!(field, "solver.ipopt.no_such_option")
+            }
+            other => panic!("expected Invalid, got {other:?}"),
+        }
+        // Only those two tables take any key, and no deeper path goes through them.
+        for path in [
+            "solver.no_such",
+            "solver.ipopt.tol.x",
+            "transcription.ipopt",
+        ] {
+            let err = set_path(&mut doc.clone(), path, f(1.0)).unwrap_err();
+            assert!(matches!(err, ScenarioError::Invalid { .. }), "{path}");
+        }
     }
 }

@@ -13,6 +13,7 @@
 //! crate (`lab::batch::path`): [`Scenario::to_toml_value`], an edit, then
 //! [`Scenario::from_toml_value`].
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -394,6 +395,64 @@ pub struct SolverSettings {
     /// fresh guess only if either fails (`planner::SolverConfig::coarse_degree`). 0 turns it
     /// off; else in `2..=200`. Default 16.
     pub coarse_degree: u32,
+    /// Raw Ipopt options for every solve, by Ipopt's own names (the `[solver.ipopt]` table, e.g.
+    /// `mu_strategy = "adaptive"`): a TOML integer is an Ipopt integer, a float a number, a
+    /// string a string. Merged last over the planner's own options
+    /// (`planner::SolverConfig::extra_options`), so each one wins, `max_iter` over the iteration
+    /// caps above included; checked by Ipopt when the scenario is validated. For experiments;
+    /// default none.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub ipopt: BTreeMap<String, IpoptValue>,
+    /// Raw Ipopt options for warm re-solves only (the `[solver.warm_ipopt]` table), merged over
+    /// the planner's warm options (`planner::warm::default_options`) and over
+    /// [`SolverSettings::ipopt`]. Default none.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub warm_ipopt: BTreeMap<String, IpoptValue>,
+}
+
+/// The value of a raw Ipopt option in a scenario, typed as TOML writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum IpoptValue {
+    /// A TOML integer: an Ipopt integer option (`max_iter = 100`); it must fit 32 bits.
+    Int(i64),
+    /// A TOML float: an Ipopt numeric option (`mu_init = 1e-6`).
+    Num(f64),
+    /// A TOML string: an Ipopt string option (`mu_strategy = "adaptive"`).
+    Str(String),
+}
+
+impl IpoptValue {
+    /// As Ipopt takes it; `None` for an integer that does not fit Ipopt's 32-bit `int`.
+    pub fn to_option_value(&self) -> Option<ipopt::OptionValue> {
+        match self {
+            IpoptValue::Int(v) => i32::try_from(*v).ok().map(ipopt::OptionValue::Int),
+            IpoptValue::Num(v) => Some(ipopt::OptionValue::Num(*v)),
+            IpoptValue::Str(v) => Some(ipopt::OptionValue::Str(v.clone())),
+        }
+    }
+}
+
+impl From<ipopt::OptionValue> for IpoptValue {
+    fn from(v: ipopt::OptionValue) -> Self {
+        match v {
+            ipopt::OptionValue::Int(v) => IpoptValue::Int(v.into()),
+            ipopt::OptionValue::Num(v) => IpoptValue::Num(v),
+            ipopt::OptionValue::Str(v) => IpoptValue::Str(v),
+        }
+    }
+}
+
+/// The options of a `[solver.ipopt]`-like table as Ipopt takes them (values that do not fit are
+/// left out; [`Scenario::validate`] refuses them first).
+fn ipopt_options(table: &BTreeMap<String, IpoptValue>) -> ipopt::Options {
+    let mut o = ipopt::Options::new();
+    for (name, value) in table {
+        if let Some(v) = value.to_option_value() {
+            o.set(name, v);
+        }
+    }
+    o
 }
 
 impl Default for SolverSettings {
@@ -408,6 +467,8 @@ impl Default for SolverSettings {
             elastic: true,
             lift_guess: true,
             coarse_degree: 16,
+            ipopt: BTreeMap::new(),
+            warm_ipopt: BTreeMap::new(),
             // Default linear solver: [`LinearSolverKind::Auto`], which a planner resolves to
             // [`LinearSolverKind::Builtin`] when its library is found, else to [`LinearSolverKind::Mumps`].
             //
@@ -542,8 +603,12 @@ impl Scenario {
             max_iterations: i32::try_from(s.max_iterations).unwrap_or(i32::MAX),
             warm_max_iterations: i32::try_from(s.warm_max_iterations).unwrap_or(i32::MAX),
             max_time_s: s.max_time_s,
-            extra_options: ipopt::Options::new(),
-            warm_options: planner::warm::default_options(),
+            extra_options: ipopt_options(&s.ipopt),
+            warm_options: {
+                let mut o = planner::warm::default_options();
+                o.merge(&ipopt_options(&s.warm_ipopt));
+                o
+            },
             linear_solver: s.linear_solver.to_ipopt(),
             max_refinements: usize::try_from(s.max_refinements).unwrap_or(MAX_REFINEMENTS),
             elastic: s.elastic,

@@ -505,6 +505,13 @@ impl Scenario {
             ));
         }
 
+        for (table, options) in [
+            ("solver.ipopt", &s.ipopt),
+            ("solver.warm_ipopt", &s.warm_ipopt),
+        ] {
+            check_ipopt_options(table, options)?;
+        }
+
         let e = &self.experiment;
         Check::positive("experiment.duration_s", e.duration_s)?;
         Check::positive("experiment.control_rate_hz", e.control_rate_hz)?;
@@ -690,6 +697,40 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// The raw Ipopt options of `[solver.ipopt]` or `[solver.warm_ipopt]`: each value representable
+/// (an integer in 32 bits, a finite number), no `linear_solver` (which `solver.linear_solver`
+/// chooses, loading the built-in library), then every name, type and value as the linked Ipopt
+/// takes it. The error names the option, `solver.ipopt.NAME`.
+fn check_ipopt_options(
+    table: &str,
+    options: &std::collections::BTreeMap<String, super::IpoptValue>,
+) -> Result<(), ScenarioError> {
+    if options.is_empty() {
+        return Ok(());
+    }
+    for (name, value) in options {
+        let field = format!("{table}.{name}");
+        if name == "linear_solver" {
+            return Err(ScenarioError::invalid(
+                &field,
+                "choose the linear solver with solver.linear_solver",
+            ));
+        }
+        let v = value
+            .to_option_value()
+            .ok_or_else(|| ScenarioError::invalid(&field, "does not fit Ipopt's 32-bit integer"))?;
+        if let ipopt::OptionValue::Num(x) = v {
+            if !x.is_finite() {
+                return Err(ScenarioError::invalid(&field, "must be finite"));
+            }
+        }
+        // One at a time, so that the error names the option Ipopt refused.
+        ipopt::Solver::new(ipopt::Options::new().with(name, v))
+            .map_err(|e| ScenarioError::invalid(&field, e.to_string()))?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
