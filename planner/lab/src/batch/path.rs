@@ -66,13 +66,13 @@ fn parse_path(path: &str) -> Result<Vec<Seg<'_>>, ScenarioError> {
     Ok(segs)
 }
 
-/// A document holding every key the schema knows, used to reject unknown paths in [`set_path`]:
-/// the lab scenario with every optional key present, and one obstacle holding the keys of all
-/// four motions.
 /// The key of a template table that takes any key (`solver.ipopt`, `solver.warm_ipopt`): no
 /// path can name it, since [`parse_path`] takes letters, digits, `_` and `-` only.
 const ANY_KEY: &str = "*";
 
+/// A document holding every key the schema knows, used to reject unknown paths in [`set_path`]:
+/// the lab scenario with every optional key present, and one obstacle holding the keys of all
+/// four motions.
 fn schema_template() -> toml::Value {
     let mut s = Scenario::lab();
     s.uav.waypoints = vec![[0.0; 3]];

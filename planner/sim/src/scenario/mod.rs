@@ -579,19 +579,11 @@ impl Scenario {
     /// A planner for this scenario: its start, goal, waypoints, bounds and its obstacles at
     /// `t = 0` predicted with the experiment's predictor, and its `[solver]` settings.
     pub fn planner(&self) -> Result<Planner, PlanError> {
-        self.planner_with(&self.solver_config())
-    }
-
-    /// A planner for this scenario's problem, as [`Scenario::planner`], with settings of your own
-    /// instead of its `[solver]` table: start from [`Scenario::solver_config`] and change what
-    /// the experiment needs (raw Ipopt options, say). The settings' options are checked here,
-    /// against the linked Ipopt.
-    pub fn planner_with(&self, config: &SolverConfig) -> Result<Planner, PlanError> {
         let data = self.problem_data(0.0, self.effective_predictor());
         // `transcription.nodes` is the degree N (N + 1 nodes), as everywhere else.
         let degree = Degree::new(self.transcription.nodes)
             .map_err(|e| PlanError::invalid("transcription.nodes", e.to_string()))?;
-        Planner::new(degree, data, config)
+        Planner::new(degree, data, &self.solver_config())
     }
 
     /// The planner's settings from the `[solver]` table.

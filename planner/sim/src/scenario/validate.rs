@@ -707,30 +707,37 @@ fn check_ipopt_options(
     table: &str,
     options: &std::collections::BTreeMap<String, super::IpoptValue>,
 ) -> Result<(), ScenarioError> {
-    if options.is_empty() {
-        return Ok(());
-    }
+    let field = |name: &str| format!("{table}.{name}");
+    let mut all = ipopt::Options::new();
     for (name, value) in options {
-        let field = format!("{table}.{name}");
         if name == "linear_solver" {
             return Err(ScenarioError::invalid(
-                &field,
+                field(name),
                 "choose the linear solver with solver.linear_solver",
             ));
         }
-        let v = value
-            .to_option_value()
-            .ok_or_else(|| ScenarioError::invalid(&field, "does not fit Ipopt's 32-bit integer"))?;
+        let v = value.to_option_value().ok_or_else(|| {
+            ScenarioError::invalid(field(name), "does not fit Ipopt's 32-bit integer")
+        })?;
         if let ipopt::OptionValue::Num(x) = v {
             if !x.is_finite() {
-                return Err(ScenarioError::invalid(&field, "must be finite"));
+                return Err(ScenarioError::invalid(field(name), "must be finite"));
             }
         }
-        // One at a time, so that the error names the option Ipopt refused.
-        ipopt::Solver::new(ipopt::Options::new().with(name, v))
-            .map_err(|e| ScenarioError::invalid(&field, e.to_string()))?;
+        all.set(name, v);
     }
-    Ok(())
+    if all.iter().next().is_none() {
+        return Ok(());
+    }
+    // One check of them all (one scratch application); Ipopt's error names the option it refused.
+    ipopt::Solver::new(all).map(drop).map_err(|e| {
+        let at = match &e {
+            ipopt::SolveError::UnknownOption { name }
+            | ipopt::SolveError::InvalidOption { name, .. } => field(name),
+            _ => table.to_owned(),
+        };
+        ScenarioError::invalid(at, e.to_string())
+    })
 }
 
 #[cfg(test)]
